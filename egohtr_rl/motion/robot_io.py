@@ -1,0 +1,93 @@
+"""G1 motion files: BeyondMimic/mjlab npz (read/write) and LAFAN1-G1 CSV (read/write)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from egohtr_rl.atomic import atomic_open
+from egohtr_rl.errors import InputError
+from egohtr_rl.motion.types import RobotMotion
+
+NPZ_ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w")
+LAFAN_FPS = 30.0
+
+
+def write_npz(path: str | Path, motion: RobotMotion) -> None:
+    """BeyondMimic-compatible npz plus names, foot-contact labels and the terrain transform."""
+    arrays = {name: getattr(motion, name).astype(np.float32) for name in NPZ_ARRAYS}
+    with atomic_open(path) as f:
+        np.savez(
+            f,
+            fps=np.array([motion.fps]),
+            joint_names=np.array(motion.joint_names),
+            body_names=np.array(motion.body_names),
+            contact=motion.contact,
+            terrain_transform_w=motion.terrain_transform_w,
+            **arrays,
+        )
+
+
+def read_npz(path: str | Path) -> RobotMotion:
+    src = str(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise InputError(src, None, f"cannot read npz: {err}") from None
+    with data:
+        for key in ("fps", *NPZ_ARRAYS, "joint_names", "body_names"):
+            if key not in data:
+                raise InputError(src, key, "missing (BeyondMimic npz written by other tools must name joints and bodies)")
+        t = data["joint_pos"].shape[0]
+        contact = data["contact"] if "contact" in data else np.zeros((t, 2), bool)
+        transform = data["terrain_transform_w"] if "terrain_transform_w" in data else np.eye(4)
+        fps = np.asarray(data["fps"]).reshape(-1)
+        if fps.size != 1:
+            raise InputError(src, "fps", f"expected one value, got {fps.size}")
+        return RobotMotion(
+            fps=float(fps[0]),
+            joint_names=tuple(str(n) for n in data["joint_names"]),
+            body_names=tuple(str(n) for n in data["body_names"]),
+            contact=contact,
+            terrain_transform_w=transform,
+            source=src,
+            **{k: data[k] for k in NPZ_ARRAYS},
+        )
+
+
+def write_lafan_csv(path: str | Path, motion: RobotMotion) -> None:
+    """No header; per row ``x y z qx qy qz qw`` then 29 joint angles in Unitree SDK order."""
+    from egohtr_rl.robot import g1
+
+    joints = g1.reorder(motion.joint_pos, motion.joint_names, g1.SDK_JOINT_ORDER)
+    q = motion.root_quat_w
+    rows = np.hstack([motion.root_pos_w, q[:, 1:], q[:, :1], joints])
+    with atomic_open(path, "w") as f:
+        np.savetxt(f, rows, delimiter=",", fmt="%.6f")
+
+
+def read_lafan_csv(path: str | Path, fps: float | None = None) -> RobotMotion:
+    """LAFAN1-G1 CSV (30 fps unless given) -> RobotMotion, body states by FK."""
+    from egohtr_rl.robot import g1
+    from egohtr_rl.robot.fk import motion_from_qpos
+
+    src = str(path)
+    try:
+        rows = np.loadtxt(path, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as err:
+        raise InputError(src, None, f"cannot read CSV: {err}") from None
+    if rows.shape[1] != 7 + len(g1.SDK_JOINT_ORDER) or rows.shape[0] < 2:
+        raise InputError(src, "columns", f"expected >=2 rows of 36 columns (x y z qx qy qz qw + 29 joints), got {rows.shape}")
+    bad = np.unique(np.argwhere(~np.isfinite(rows))[:, 0])
+    if bad.size:
+        raise InputError(src, "rows", f"non-finite values at row(s) {bad[:10].tolist()}")
+    model = g1.kinematic_model()
+    qpos = np.tile(model.qpos0, (rows.shape[0], 1))
+    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
+    qpos[:, adr : adr + 3] = rows[:, :3]
+    quat = np.hstack([rows[:, 6:7], rows[:, 3:6]])
+    qpos[:, adr + 3 : adr + 7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    for i, name in enumerate(g1.SDK_JOINT_ORDER):
+        qpos[:, model.joint(name).qposadr[0]] = rows[:, 7 + i]
+    return motion_from_qpos(qpos, fps or LAFAN_FPS, model=model, source=src)

@@ -1,0 +1,1 @@
+"""Human motion -> G1 reference motion with mink IK."""

@@ -1,0 +1,197 @@
+"""The retargeting stage: HumanMotion (+ terrain mesh) -> RobotMotion and a quality report."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+import trimesh
+from scipy.ndimage import median_filter
+
+from egohtr_rl.motion.resample import resample_human
+from egohtr_rl.motion.skeleton_map import SkeletonMap, check_joints, mean_joint, validate_robot_bodies
+from egohtr_rl.motion.types import HumanMotion, RobotMotion
+from egohtr_rl.retarget import contacts as contact_mod
+from egohtr_rl.retarget.frames import build_frames, frame_from_forward
+from egohtr_rl.retarget.ik import BodyTargets, IkOptions, Solver, ik_model
+from egohtr_rl.retarget.report import quality_report
+from egohtr_rl.retarget.scaling import apply_transform, estimate_height_m, heading_rad, world_transform
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import motion_from_qpos
+from egohtr_rl.scene.convex import ConvexOptions, convex_pieces
+from egohtr_rl.scene.heights import top_heights
+from egohtr_rl.scene.mjcf import DEFAULT_CONTACT_GEOMS, add_terrain
+
+FEET = (("left", g1.FOOT_BODIES[0], g1.FOOT_SITES[0]), ("right", g1.FOOT_BODIES[1], g1.FOOT_SITES[1]))
+
+
+@dataclass(frozen=True)
+class RetargetOptions:
+    fps_out: float = 50.0
+    human_height_m: float | None = None  # None: estimated from bone lengths
+    terrain_scale: Literal["scaled", "real"] = "scaled"
+    heading_deg: float | None = None  # initial facing direction in the output; None keeps the input's
+    lock_feet: bool = True  # hold each foot still and flat on the terrain during its contacts
+    contact: contact_mod.ContactOptions = field(default_factory=contact_mod.ContactOptions)
+    ik: IkOptions = field(default_factory=IkOptions)
+    collision_geoms: tuple[str, ...] = DEFAULT_CONTACT_GEOMS
+    convex: ConvexOptions = field(default_factory=ConvexOptions)
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    motion: RobotMotion
+    report: dict
+
+
+def _robot_ankle_height_m(model: mujoco.MjModel) -> float:
+    """Ankle-roll body origin above the sole site when the foot is flat."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = g1.default_qpos(model)
+    mujoco.mj_kinematics(model, data)
+    foot, site = FEET[0][1], FEET[0][2]
+    return float(data.body(foot).xpos[2] - data.site(site).xpos[2])
+
+
+class Ground:
+    """Terrain top-surface heights in the output world (floor at z = 0 everywhere else)."""
+
+    def __init__(self, mesh_w: trimesh.Trimesh | None):
+        self.mesh_w = mesh_w
+
+    def __call__(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy)
+        if self.mesh_w is None:
+            return np.zeros(xy.shape[:-1])
+        return top_heights(self.mesh_w, xy.reshape(-1, 2)).reshape(xy.shape[:-1])
+
+
+def retarget(
+    human: HumanMotion,
+    smap: SkeletonMap,
+    terrain_mesh: trimesh.Trimesh | None = None,
+    options: RetargetOptions = RetargetOptions(),
+    progress: bool = True,
+) -> RetargetResult:
+    t_start = time.perf_counter()
+    check_joints(smap, human.joint_names, human.source)
+    validate_robot_bodies(smap, g1.body_names())
+    lm = smap.landmarks
+    h = resample_human(human, options.fps_out)
+    names = h.joint_names
+
+    # 1. scale and heading, shared by motion and terrain
+    raw_ground = Ground(terrain_mesh)
+    ankles_raw = np.stack([h.joint(lm["left_ankle"]), h.joint(lm["right_ankle"])], 1)
+    ankle_height_raw = float(np.percentile(ankles_raw[..., 2] - raw_ground(ankles_raw[..., :2]), 5))
+    height = options.human_height_m or estimate_height_m(h, smap, ankle_height_raw)
+    scale = g1.G1_HEIGHT_M / height
+    yaw = 0.0 if options.heading_deg is None else np.deg2rad(options.heading_deg) - heading_rad(h, smap)
+    if options.terrain_scale == "scaled":
+        transform = world_transform(scale, yaw)
+        pos_w = apply_transform(h.pos_w, transform)
+    else:  # terrain stays at real scale: scale the body about the ground point under the root
+        transform = world_transform(1.0, yaw)
+        root = h.joint(lm["root"])
+        centre = np.column_stack([root[:, :2], median_filter(raw_ground(root[:, :2]), size=int(options.fps_out) | 1)])
+        pos_w = apply_transform(centre[:, None] + scale * (h.pos_w - centre[:, None]), transform)
+    mesh_w = None if terrain_mesh is None else terrain_mesh.copy().apply_transform(transform)
+    ground = Ground(mesh_w)
+
+    # 2. foot contacts of the scaled human
+    ankle_w = np.stack([mean_joint(pos_w, names, (lm[f"{s}_ankle"],)) for s, _, _ in FEET], 1)
+    ankle_ground = ground(ankle_w[..., :2])
+    ankle_height = float(np.percentile(ankle_w[..., 2] - ankle_ground, 5))
+    contact = np.stack(
+        [contact_mod.foot_contact_labels(ankle_w[:, i], ankle_ground[:, i], ankle_height, h.fps, options.contact) for i in range(2)], 1
+    )
+
+    # 3. body targets
+    frames = build_frames(smap, names, pos_w, contact)
+    n, nb = h.num_frames, len(smap.bodies)
+    tpos = np.zeros((n, nb, 3))
+    trot = np.tile(np.eye(3), (n, nb, 1, 1))
+    for i, b in enumerate(smap.bodies):
+        tpos[:, i] = mean_joint(pos_w, names, b.human)
+        if b.frame != "none":
+            trot[:, i] = frames[b.frame]
+        tpos[:, i] += np.einsum("tij,j->ti", trot[:, i], np.array(b.offset_m))
+    spec = g1.base_spec()
+    hulls = [] if mesh_w is None else convex_pieces(mesh_w, options.convex)
+    terrain_geoms = add_terrain(spec, hulls, floor_z_m=0.0)
+    model = ik_model(spec, options.collision_geoms, terrain_geoms)
+    robot_ankle = _robot_ankle_height_m(model)
+    human_tpos = tpos.copy()
+    for side_i, (side, body, _) in enumerate(FEET):
+        idx = [i for i, b in enumerate(smap.bodies) if b.robot == body]
+        if not idx:
+            continue
+        i = idx[0]
+        tpos[:, i, 2] += robot_ankle - ankle_height
+        human_tpos[:, i] = tpos[:, i]
+        if options.lock_feet:
+            _lock_foot(tpos[:, i], trot[:, i], contact[:, side_i], ground, robot_ankle)
+    targets = BodyTargets(
+        bodies=tuple(b.robot for b in smap.bodies),
+        pos_w=tpos,
+        rot_w=trot,
+        pos_weight=np.array([b.pos_weight for b in smap.bodies]),
+        rot_weight=np.array([b.rot_weight for b in smap.bodies]),
+    )
+
+    # 4. IK
+    t_ik = time.perf_counter()
+    solver = Solver(model, targets, options.collision_geoms, terrain_geoms, options.ik, h.fps)
+    qpos = solver.solve(progress=progress)
+    ik_s = time.perf_counter() - t_ik
+    kin = g1.kinematic_model()
+    qpos_kin = _to_kinematic_qpos(qpos, model, kin)
+    motion = motion_from_qpos(qpos_kin, h.fps, contact=contact, terrain_transform_w=transform, model=kin, source=human.source)
+    report = quality_report(
+        motion, model, qpos, targets.bodies, human_tpos, contact, options.collision_geoms, terrain_geoms
+    )
+    total_s = time.perf_counter() - t_start
+    report.update(
+        {
+            "source": human.source,
+            "skeleton": smap.name,
+            "input_frames": human.num_frames,
+            "input_fps": human.fps,
+            "output_frames": n,
+            "output_fps": h.fps,
+            "human_height_m": round(height, 4),
+            "scale": round(scale, 5),
+            "terrain_scale": options.terrain_scale,
+            "terrain_hulls": len(hulls),
+            "ik_seconds": round(ik_s, 3),
+            "ik_frames_per_s": round(n / ik_s, 1),
+            "stage_seconds": round(total_s, 3),
+        }
+    )
+    return RetargetResult(motion, report)
+
+
+def _lock_foot(pos: np.ndarray, rot: np.ndarray, contact: np.ndarray, ground: Ground, robot_ankle_m: float) -> None:
+    """Within each contact run: mean position, standing on the ground, flat, mean heading. In place."""
+    for start, stop in contact_mod.contact_segments(contact):
+        xy = pos[start:stop, :2].mean(axis=0)
+        z = float(ground(xy[None])[0]) + robot_ankle_m
+        fwd = rot[start:stop, :, 0].mean(axis=0)
+        fwd[2] = 0.0
+        pos[start:stop] = [xy[0], xy[1], z]
+        rot[start:stop] = frame_from_forward(fwd[None])[0]
+
+
+def _to_kinematic_qpos(qpos: np.ndarray, model: mujoco.MjModel, kin: mujoco.MjModel) -> np.ndarray:
+    """Map qpos of the IK model (robot + terrain) onto the plain robot model by joint name."""
+    out = np.tile(kin.qpos0, (qpos.shape[0], 1))
+    for j in range(kin.njnt):
+        name = kin.joint(j).name
+        width = 7 if kin.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE else 1
+        src = model.joint(name).qposadr[0]
+        dst = kin.jnt_qposadr[j]
+        out[:, dst : dst + width] = qpos[:, src : src + width]
+    return out

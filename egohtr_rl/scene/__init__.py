@@ -1,0 +1,1 @@
+"""Terrain from scene meshes: loading, convex pieces, heights and the MjSpec geoms."""

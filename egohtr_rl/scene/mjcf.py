@@ -1,0 +1,67 @@
+"""Add terrain to a G1 MjSpec as static world geoms with explicit contact pairs (CPU MuJoCo and MJX)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import trimesh
+
+# Robot collision geoms that may touch the terrain (g1_mjx.xml names).
+DEFAULT_CONTACT_GEOMS = (
+    "left_foot1_collision", "left_foot2_collision", "left_foot3_collision",
+    "right_foot1_collision", "right_foot2_collision", "right_foot3_collision",
+    "left_hand_collision", "right_hand_collision",
+    "left_shin_collision", "right_shin_collision",
+    "left_linkage_brace_collision", "right_linkage_brace_collision",
+    "pelvis_collision", "torso_collision",
+)  # fmt: skip
+FLOOR_GEOM = "floor"
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    robot_geoms: tuple[str, ...] = DEFAULT_CONTACT_GEOMS
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    condim: int = 3
+    solref: tuple[float, float] = (0.008, 1.0)
+
+
+def add_terrain(
+    spec: mujoco.MjSpec,
+    hulls: list[trimesh.Trimesh],
+    floor_z_m: float | None = 0.0,
+    contact: ContactOptions = ContactOptions(),
+    prefix: str = "terrain",
+) -> list[str]:
+    """Adds a floor plane (unless ``floor_z_m`` is None) and one mesh geom per hull; returns their names."""
+    names = []
+    if floor_z_m is not None:
+        spec.worldbody.add_geom(
+            name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, floor_z_m],
+            contype=0, conaffinity=0, rgba=[0.35, 0.4, 0.45, 1],
+        )  # fmt: skip
+        names.append(FLOOR_GEOM)
+    for i, hull in enumerate(hulls):
+        mesh_name = f"{prefix}_hull_{i:03d}"
+        spec.add_mesh(name=mesh_name, uservert=np.asarray(hull.vertices, np.float64).ravel().tolist())
+        spec.worldbody.add_geom(
+            name=mesh_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name,
+            contype=0, conaffinity=0, rgba=[0.6, 0.5, 0.4, 1],
+        )  # fmt: skip
+        names.append(mesh_name)
+    for terrain_geom in names:
+        for robot_geom in contact.robot_geoms:
+            spec.add_pair(
+                name=f"{robot_geom}__{terrain_geom}", geomname1=robot_geom, geomname2=terrain_geom,
+                condim=contact.condim, friction=_pair_friction(contact.friction),
+                solref=list(contact.solref),
+            )  # fmt: skip
+    return names
+
+
+def _pair_friction(friction: tuple[float, float, float]) -> list[float]:
+    """(sliding, torsional, rolling) -> a pair's 5 values (tangent1, tangent2, spin, roll1, roll2)."""
+    slide, spin, roll = friction
+    return [slide, slide, spin, roll, roll]
