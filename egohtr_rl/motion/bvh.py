@@ -72,8 +72,7 @@ def parse_bvh(path: str | Path) -> tuple[BvhSkeleton, float, np.ndarray]:
             take()  # {
             take()  # OFFSET
             end_sites[stack[-1]] = np.array([float(take()) for _ in range(3)])
-            take()  # }
-            stack.append(-2)
+            take()  # } of the end site
         elif tok == "}":
             if not stack:
                 raise InputError(path, "HIERARCHY", "unbalanced '}'")
@@ -159,7 +158,9 @@ def load_bvh(path: str | Path, unit: str = "auto", up: str = "auto") -> HumanMot
     pts = np.vstack([rest, *ends]) if ends else rest
     extent = pts.max(axis=0) - pts.min(axis=0)
     if up == "auto":
-        up = detect_up(extent, src)
+        heads = [j for j, n in enumerate(skel.names) if "head" in n.lower()]
+        # a rest pose may be a T-pose, wider than tall: prefer the root -> head direction
+        up = detect_up(rest[heads[0]] - rest[0] if heads else extent, src)
     up_m = up_matrix(up, src)
     height_units = float(extent["xyz".index(up)])
     if unit == "auto":

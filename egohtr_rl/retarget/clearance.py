@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
-from mink.limits.limit import Constraint, Limit
+from egohtr_rl.retarget._mink import mink
+
+compute_contact_normal_jacobian = mink.limits.collision_avoidance_limit.compute_contact_normal_jacobian
+Constraint, Limit = mink.Constraint, mink.Limit
 
 
 class TerrainClearanceLimit(Limit):

@@ -2,31 +2,17 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from egohtr_rl.retarget._mink import mink
 from egohtr_rl.retarget.clearance import TerrainClearanceLimit
 from egohtr_rl.robot import g1
 
 
-def _import_mink():
-    """Import mink without qpsolvers' JAX-backed solver probes (~1.7 s of start-up); daqp is used here."""
-    blocked = [m for m in ("jax", "jaxopt") if m not in sys.modules]
-    for m in blocked:
-        sys.modules[m] = None  # `import jax` raises ImportError, which qpsolvers' probes skip
-    try:
-        import mink
-    finally:
-        for m in blocked:
-            del sys.modules[m]
-    return mink
-
-
-mink = _import_mink()
 
 ROBOT_COLLISION_BIT = 2  # IK-only collision flags: robot geoms collide with terrain geoms, nothing else
 
@@ -38,7 +24,7 @@ class IkOptions:
     posture_cost: float = 0.02
     damping: float = 1e-3
     max_joint_speed_rad_s: float = 25.0
-    min_terrain_distance_m: float = 0.005
+    min_terrain_distance_m: float = 0.001
     terrain_detection_distance_m: float = 0.1
     collision_gain: float = 0.6
     max_penetration_m: float = 0.002  # deeper after a frame's iterations: iterate more
@@ -147,7 +133,7 @@ class Solver:
         self._set_targets(0)
         self._iterate(self.options.init_iterations, self.dt_s, self.limits_init)
         k = self.options.iterations_per_frame
-        for t in tqdm(range(n), desc="retarget", unit="frame", disable=not progress, leave=False):
+        for t in tqdm(range(n), desc="retarget", unit="frame", disable=None if progress else True, leave=False):
             if t > 0:
                 self._set_targets(t)
                 self._iterate(k, self.dt_s / k, self.limits)

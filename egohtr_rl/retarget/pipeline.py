@@ -48,12 +48,17 @@ class RetargetResult:
 
 
 def _robot_ankle_height_m(model: mujoco.MjModel) -> float:
-    """Ankle-roll body origin above the sole site when the foot is flat."""
+    """Ankle-roll body origin above the lowest point of the foot's collision geoms, foot flat."""
     data = mujoco.MjData(model)
     data.qpos[:] = g1.default_qpos(model)
     mujoco.mj_kinematics(model, data)
-    foot, site = FEET[0][1], FEET[0][2]
-    return float(data.body(foot).xpos[2] - data.site(site).xpos[2])
+    foot = model.body(FEET[0][1]).id
+    lowest = min(
+        data.geom_xpos[g][2] - model.geom_size[g][0]  # capsule: centre-line height minus radius
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == foot and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+    )
+    return float(data.body(foot).xpos[2] - lowest)
 
 
 class Ground:
@@ -69,14 +74,29 @@ class Ground:
         return top_heights(self.mesh_w, xy.reshape(-1, 2)).reshape(xy.shape[:-1])
 
 
-def retarget(
+@dataclass(frozen=True)
+class Problem:
+    """Everything the IK needs for one clip, in the output world (robot scale, z-up)."""
+
+    human: HumanMotion  # resampled to the output rate, not yet scaled
+    targets: BodyTargets  # with feet locked on the terrain
+    human_target_pos_w: np.ndarray  # the same targets before foot locking (for the report)
+    model: mujoco.MjModel  # G1 + terrain geoms
+    terrain_geoms: list[str]
+    contact: np.ndarray  # (T, 2) bool
+    transform: np.ndarray  # 4x4, terrain mesh -> output world
+    height_m: float
+    scale: float
+    num_hulls: int
+
+
+def prepare(
     human: HumanMotion,
     smap: SkeletonMap,
     terrain_mesh: trimesh.Trimesh | None = None,
     options: RetargetOptions = RetargetOptions(),
-    progress: bool = True,
-) -> RetargetResult:
-    t_start = time.perf_counter()
+) -> Problem:
+    """Scale, contacts, orientation frames and body targets; the IK model with the terrain."""
     check_joints(smap, human.joint_names, human.source)
     validate_robot_bodies(smap, g1.body_names())
     lm = smap.landmarks
@@ -119,7 +139,7 @@ def retarget(
         if b.frame != "none":
             trot[:, i] = frames[b.frame]
         tpos[:, i] += np.einsum("tij,j->ti", trot[:, i], np.array(b.offset_m))
-    spec = g1.base_spec()
+    spec = g1.base_spec(visual=False)
     hulls = [] if mesh_w is None else convex_pieces(mesh_w, options.convex)
     terrain_geoms = add_terrain(spec, hulls, floor_z_m=0.0)
     model = ik_model(spec, options.collision_geoms, terrain_geoms)
@@ -141,17 +161,28 @@ def retarget(
         pos_weight=np.array([b.pos_weight for b in smap.bodies]),
         rot_weight=np.array([b.rot_weight for b in smap.bodies]),
     )
+    return Problem(h, targets, human_tpos, model, terrain_geoms, contact, transform, height, scale, len(hulls))
 
-    # 4. IK
+
+def retarget(
+    human: HumanMotion,
+    smap: SkeletonMap,
+    terrain_mesh: trimesh.Trimesh | None = None,
+    options: RetargetOptions = RetargetOptions(),
+    progress: bool = True,
+) -> RetargetResult:
+    t_start = time.perf_counter()
+    pb = prepare(human, smap, terrain_mesh, options)
+    h, n = pb.human, pb.human.num_frames
     t_ik = time.perf_counter()
-    solver = Solver(model, targets, options.collision_geoms, terrain_geoms, options.ik, h.fps)
+    solver = Solver(pb.model, pb.targets, options.collision_geoms, pb.terrain_geoms, options.ik, h.fps)
     qpos = solver.solve(progress=progress)
     ik_s = time.perf_counter() - t_ik
     kin = g1.kinematic_model()
-    qpos_kin = _to_kinematic_qpos(qpos, model, kin)
-    motion = motion_from_qpos(qpos_kin, h.fps, contact=contact, terrain_transform_w=transform, model=kin, source=human.source)
+    qpos_kin = to_kinematic_qpos(qpos, pb.model, kin)
+    motion = motion_from_qpos(qpos_kin, h.fps, contact=pb.contact, terrain_transform_w=pb.transform, model=kin, source=human.source)
     report = quality_report(
-        motion, model, qpos, targets.bodies, human_tpos, contact, options.collision_geoms, terrain_geoms
+        motion, pb.model, qpos, pb.targets.bodies, pb.human_target_pos_w, pb.contact, options.collision_geoms, pb.terrain_geoms
     )
     total_s = time.perf_counter() - t_start
     report.update(
@@ -162,10 +193,10 @@ def retarget(
             "input_fps": human.fps,
             "output_frames": n,
             "output_fps": h.fps,
-            "human_height_m": round(height, 4),
-            "scale": round(scale, 5),
+            "human_height_m": round(pb.height_m, 4),
+            "scale": round(pb.scale, 5),
             "terrain_scale": options.terrain_scale,
-            "terrain_hulls": len(hulls),
+            "terrain_hulls": pb.num_hulls,
             "ik_seconds": round(ik_s, 3),
             "ik_frames_per_s": round(n / ik_s, 1),
             "stage_seconds": round(total_s, 3),
@@ -185,7 +216,7 @@ def _lock_foot(pos: np.ndarray, rot: np.ndarray, contact: np.ndarray, ground: Gr
         rot[start:stop] = frame_from_forward(fwd[None])[0]
 
 
-def _to_kinematic_qpos(qpos: np.ndarray, model: mujoco.MjModel, kin: mujoco.MjModel) -> np.ndarray:
+def to_kinematic_qpos(qpos: np.ndarray, model: mujoco.MjModel, kin: mujoco.MjModel) -> np.ndarray:
     """Map qpos of the IK model (robot + terrain) onto the plain robot model by joint name."""
     out = np.tile(kin.qpos0, (qpos.shape[0], 1))
     for j in range(kin.njnt):

@@ -71,15 +71,25 @@ class G1Gains:
     action_scale: np.ndarray
 
 
-def base_spec() -> mujoco.MjSpec:
-    """Menagerie's g1_mjx.xml (primitive colliders, contacts off) as a fresh spec."""
-    return mujoco.MjSpec.from_file(str(g1_mjx_xml()))
+def base_spec(visual: bool = True) -> mujoco.MjSpec:
+    """Menagerie's g1_mjx.xml (primitive colliders, contacts off) as a fresh spec.
+
+    ``visual=False`` drops the visual meshes (kinematics and collisions are unchanged), which
+    cuts compile time from ~1 s to a few ms.
+    """
+    spec = mujoco.MjSpec.from_file(str(g1_mjx_xml()))
+    if not visual:
+        for geom in [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]:
+            spec.delete(geom)
+        for mesh in list(spec.meshes):
+            spec.delete(mesh)
+    return spec
 
 
 @functools.cache
 def kinematic_model() -> mujoco.MjModel:
-    """The plain Menagerie G1 (no terrain); for names, FK and joint limits."""
-    return base_spec().compile()
+    """The plain Menagerie G1 without visual meshes (no terrain); for names, FK and joint limits."""
+    return base_spec(visual=False).compile()
 
 
 def actuated_joint_names(model: mujoco.MjModel | None = None) -> tuple[str, ...]:

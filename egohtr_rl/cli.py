@@ -1,0 +1,159 @@
+"""The ``egohtr-rl`` command: one subcommand per stage."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from egohtr_rl.errors import InputError
+
+EXIT_USER_ERROR = 2
+
+
+def _add_retarget(sub) -> None:
+    p = sub.add_parser("retarget", help="human motion (BVH, SMPL-X npz, joint-position npy) -> G1 motion npz")
+    p.add_argument("input", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels)")
+    p.add_argument("--skeleton", default="auto", help="shipped map name or a map .toml (default: detect)")
+    p.add_argument("--fps", type=float, default=None, help="input frame rate, if the file does not carry one")
+    p.add_argument("--out-fps", type=float, default=50.0, help="output frame rate (default 50)")
+    p.add_argument("--unit", default="auto", help="auto, m, cm, mm, inch or cmu")
+    p.add_argument("--up", default="auto", choices=["auto", "z", "y"])
+    p.add_argument("--terrain", type=Path, default=None, help="scene mesh in the motion's world frame")
+    p.add_argument("--terrain-scale", default="scaled", choices=["scaled", "real"],
+                   help="scale the terrain with the human (default, as in the paper) or keep it at real size")  # fmt: skip
+    p.add_argument("--heading-deg", type=float, default=None, help="initial facing direction; default keeps the input's")
+    p.add_argument("--human-height", type=float, default=None, help="subject height in m (default: from bone lengths)")
+    p.add_argument("--fill-nan", action="store_true", help="interpolate non-finite frames instead of rejecting them")
+    p.add_argument("--smplx-model", default=None, help="directory of the licensed SMPL-X model files")
+    p.add_argument("--csv", type=Path, default=None, help="also write a LAFAN1-G1 CSV (Unitree SDK joint order)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_retarget)
+
+
+def _add_view(sub) -> None:
+    p = sub.add_parser("view", help="render a G1 motion npz to MP4 offscreen")
+    p.add_argument("motion", type=Path)
+    p.add_argument("--video", type=Path, required=True)
+    p.add_argument("--terrain", type=Path, default=None, help="the mesh given to retarget (its transform is in the npz)")
+    p.add_argument("--width", type=int, default=480)
+    p.add_argument("--height", type=int, default=360)
+    p.add_argument("--video-fps", type=float, default=25.0)
+    p.set_defaults(func=cmd_view)
+
+
+def _pick_skeleton(name: str, input_path: Path):
+    from egohtr_rl.motion.load import detect_format
+    from egohtr_rl.motion.skeleton_map import load_skeleton_map, shipped_maps
+
+    if name != "auto":
+        return load_skeleton_map(name)
+    fmt = detect_format(input_path)
+    if fmt == "smplx":
+        return load_skeleton_map("smplx")
+    if fmt == "bvh":
+        from egohtr_rl.motion.bvh import parse_bvh
+
+        names = set(parse_bvh(input_path)[0].names)
+    else:
+        import numpy as np
+
+        shape = np.load(input_path, mmap_mode="r").shape
+        for m in map(load_skeleton_map, shipped_maps()):
+            if m.source is not None and len(shape) == 3 and shape[1] == len(m.source.joint_names):
+                return m
+        raise InputError(input_path, "skeleton", f"no shipped map has {shape[1] if len(shape) == 3 else '?'} joints; pass --skeleton MAP.toml")
+    for m in map(load_skeleton_map, shipped_maps()):
+        if m.source is None and m.name != "smplx" and m.required_joints() <= names:
+            return m
+    raise InputError(input_path, "skeleton", "no shipped map matches the joint names; pass --skeleton MAP.toml")
+
+
+def cmd_retarget(args) -> int:
+    from egohtr_rl.atomic import write_json
+    from egohtr_rl.motion.load import LoadOptions, load_human
+    from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
+    from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
+    from egohtr_rl.scene.mesh import load_mesh
+
+    t0 = time.perf_counter()
+    if args.out.suffix != ".npz":
+        raise InputError(args.out, "--out", "expected a .npz path")
+    smap = _pick_skeleton(args.skeleton, args.input)
+    human = load_human(
+        args.input,
+        smap,
+        LoadOptions(fps=args.fps, unit=args.unit, up=args.up, fill_nan=args.fill_nan, smplx_model=args.smplx_model),
+    )
+    mesh = None if args.terrain is None else load_mesh(args.terrain)
+    options = RetargetOptions(
+        fps_out=args.out_fps, human_height_m=args.human_height, terrain_scale=args.terrain_scale, heading_deg=args.heading_deg
+    )
+    result = retarget(human, smap, mesh, options, progress=not args.quiet)
+    write_npz(args.out, result.motion)
+    if args.csv:
+        write_lafan_csv(args.csv, result.motion)
+    report = dict(result.report)
+    wall = time.perf_counter() - t0
+    input_frames_30fps = human.duration_s * 30.0 + 1
+    report.update(
+        {
+            "terrain": None if args.terrain is None else str(args.terrain),
+            "command_seconds": round(wall, 3),
+            "input_frames_per_s_at_30fps": round(input_frames_30fps / wall, 1),
+        }
+    )
+    report_path = args.out.with_suffix(".report.json")
+    write_json(report_path, report)
+    if not args.quiet:
+        _print_retarget_summary(args.out, report_path, report)
+    return 0
+
+
+def _print_retarget_summary(out: Path, report_path: Path, r: dict) -> None:
+    print(f"wrote {out} ({r['output_frames']} frames at {r['output_fps']:g} fps) and {report_path}")
+    print(
+        f"  body error mean {r['body_error_mm']['mean']} mm | foothold median {r['foothold_error_mm']['median']} mm"
+        f" | skating mean {r['foot_skating_mm_per_frame']['mean']} mm/frame | penetration max {r['max_penetration_mm']} mm"
+        f" | joint-limit violations {r['joint_limit_violations']}"
+    )
+    print(f"  scale {r['scale']} (human {r['human_height_m']} m) | {r['input_frames_per_s_at_30fps']} input frames/s (30 fps)")
+
+
+def cmd_view(args) -> int:
+    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.render import render_video
+    from egohtr_rl.scene.mesh import load_mesh
+
+    motion = read_npz(args.motion)
+    mesh = None if args.terrain is None else load_mesh(args.terrain, transform=motion.terrain_transform_w)
+    path = render_video(motion, args.video, mesh, width=args.width, height=args.height, video_fps=args.video_fps)
+    print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_retarget(sub)
+    _add_view(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as err:
+        print(f"egohtr-rl {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Open any supported human-motion file, detecting the format from the extension and contents."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.motion.bvh import load_bvh
+from egohtr_rl.motion.joint_positions import load_joint_positions
+from egohtr_rl.motion.skeleton_map import SkeletonMap
+from egohtr_rl.motion.smplx_npz import FPS_KEYS, SmplxKeys, load_smplx_npz
+from egohtr_rl.motion.types import HumanMotion
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    fps: float | None = None
+    unit: str = "auto"
+    up: str = "auto"
+    fill_nan: bool = False
+    smplx_model: str | None = None
+    smplx_keys: SmplxKeys = SmplxKeys()
+
+
+def detect_format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix == ".bvh":
+        return "bvh"
+    if suffix == ".npy":
+        return "joint_positions"
+    if suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                keys = set(data.files)
+        except (OSError, ValueError) as err:
+            raise InputError(path, None, f"cannot read npz: {err}") from None
+        if "joint_pos" in keys and "body_pos_w" in keys:
+            return "robot_npz"
+        if keys & {"poses", "pose_body", *FPS_KEYS}:
+            return "smplx"
+        raise InputError(path, None, f"unknown npz contents {sorted(keys)}: expected SMPL-X keys (poses, trans, ...)")
+    raise InputError(path, None, f"unsupported input '{suffix}': expected .bvh, .npy (joint positions) or .npz (SMPL-X)")
+
+
+def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadOptions()) -> HumanMotion:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "file not found")
+    fmt = detect_format(path)
+    if fmt == "bvh":
+        motion = load_bvh(path, unit=options.unit, up=options.up)
+        return motion if options.fps is None else HumanMotion(options.fps, motion.joint_names, motion.pos_w, motion.quat_w, motion.source)
+    if fmt == "joint_positions":
+        return load_joint_positions(path, smap, fps=options.fps, unit=options.unit, up=options.up, fill_nan=options.fill_nan)
+    if fmt == "smplx":
+        return load_smplx_npz(path, options.smplx_model, options.smplx_keys, fps=options.fps, fill_nan=options.fill_nan)
+    raise InputError(path, None, "this is already a G1 motion (joint_pos, body_pos_w); nothing to retarget")

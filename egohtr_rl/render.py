@@ -1,0 +1,67 @@
+"""Offscreen MP4 of the G1 playing a RobotMotion on its terrain (MuJoCo renderer, EGL by default)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+from egohtr_rl.atomic import atomic_path
+from egohtr_rl.motion.types import RobotMotion
+
+
+def _scene_model(terrain_mesh_w: trimesh.Trimesh | None):
+    import mujoco
+
+    from egohtr_rl.robot import g1
+    from egohtr_rl.scene.convex import convex_pieces
+    from egohtr_rl.scene.mjcf import add_terrain
+
+    spec = g1.base_spec()
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+    hulls = [] if terrain_mesh_w is None else convex_pieces(terrain_mesh_w)
+    add_terrain(spec, hulls, floor_z_m=0.0)
+    spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+    return spec.compile(), mujoco
+
+
+def render_video(
+    motion: RobotMotion,
+    out_path: str | Path,
+    terrain_mesh_w: trimesh.Trimesh | None = None,
+    width: int = 480,
+    height: int = 360,
+    video_fps: float = 25.0,
+    progress: bool = True,
+) -> Path:
+    """Writes ``out_path`` (MP4 at ``video_fps`` or the motion's fps if lower), camera following the pelvis.
+
+    Shadows and reflections are off: software EGL renders ~4x faster without them.
+    """
+    import imageio.v2 as imageio
+
+    from egohtr_rl.robot.fk import qpos_from_motion
+
+    model, mujoco = _scene_model(terrain_mesh_w)
+    data = mujoco.MjData(model)
+    qpos = qpos_from_motion(motion, model)
+    camera = mujoco.MjvCamera()
+    camera.distance, camera.elevation, camera.azimuth = 3.0, -20.0, 135.0
+    stride = max(1, int(round(motion.fps / video_fps)))
+    frames = range(0, len(qpos), stride)
+    out_path = Path(out_path)
+    with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
+        writer = imageio.get_writer(tmp, format="FFMPEG", fps=motion.fps / stride, codec="libx264", macro_block_size=8)
+        for t in tqdm(frames, desc="render", unit="frame", disable=None if progress else True, leave=False):
+            data.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(model, data)
+            camera.lookat[:] = np.asarray(motion.root_pos_w[t]) * [1, 1, 0] + [0, 0, 0.6]
+            renderer.update_scene(data, camera)
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                renderer.scene.flags[flag] = False
+            writer.append_data(renderer.render())
+        writer.close()
+    return out_path

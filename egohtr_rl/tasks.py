@@ -1,0 +1,48 @@
+"""Task files (``tasks/*.toml``): which motion, which terrain. One expert = one task."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from egohtr_rl.errors import InputError
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    path: str
+    motion_source: Path | None
+    skeleton: str
+    reference: Path
+    terrain_mesh: Path | None
+    terrain_scale: str
+
+
+def load_task(path: str | Path) -> TaskSpec:
+    """Paths in the file are relative to the repository root (the task directory's parent)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "task file not found")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(path, None, f"not valid TOML: {err}") from None
+    root = path.resolve().parent.parent
+    motion = raw.get("motion", {})
+    terrain = raw.get("terrain", {})
+    if "reference" not in motion:
+        raise InputError(path, "motion.reference", "required: the G1 reference motion npz")
+    scale = terrain.get("scale", "scaled")
+    if scale not in ("scaled", "real"):
+        raise InputError(path, "terrain.scale", f"expected 'scaled' or 'real', got '{scale}'")
+    return TaskSpec(
+        name=str(raw.get("name", path.stem)),
+        path=str(path),
+        motion_source=root / motion["source"] if "source" in motion else None,
+        skeleton=str(motion.get("skeleton", "auto")),
+        reference=root / motion["reference"],
+        terrain_mesh=root / terrain["mesh"] if "mesh" in terrain else None,
+        terrain_scale=scale,
+    )

@@ -1,0 +1,29 @@
+"""Shared fixtures: shipped demo paths and small constructed inputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "assets" / "demo"
+SHARED_BVH = REPO.parent / "shared" / "data" / "cmu_01_01.bvh"
+
+
+@pytest.fixture(scope="session")
+def demo_human_path() -> Path:
+    return DEMO / "climb_box_up_human.npy"
+
+
+@pytest.fixture(scope="session")
+def demo_boxes_path() -> Path:
+    return DEMO / "climb_boxes.obj"
+
+
+def write_bvh(path: Path, hierarchy: str, frames: np.ndarray, frame_time: float = 1 / 30) -> Path:
+    lines = ["HIERARCHY", hierarchy.strip(), "MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time:.7f}"]
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in frames]
+    path.write_text("\n".join(lines) + "\n")
+    return path
