@@ -135,11 +135,44 @@ def cmd_view(args) -> int:
     return 0
 
 
+def _add_metrics(sub) -> None:
+    p = sub.add_parser("metrics", help="MPJPE, PA-/W-/WA-MPJPE, RTE, jitter, foot skating of PRED against GT")
+    p.add_argument("pred", type=Path, help="prediction: any human motion file or a G1 motion npz")
+    p.add_argument("gt", type=Path, help="ground truth: any human motion file or a G1 motion npz")
+    p.add_argument("--joints", type=Path, default=None, help="TOML joint map ([joints] pred = \"gt\", optional [roles])")
+    p.add_argument("--skeleton", default="auto", help="skeleton map for human inputs (also pairs G1 bodies with human joints)")
+    p.add_argument("--out", type=Path, default=None, help="report JSON; a .segments.csv and a .png go beside it")
+    p.add_argument("--lag-search", type=float, default=0.0, metavar="S", help="search a time offset up to S seconds")
+    p.add_argument("--last-segment", choices=["keep", "merge"], default="keep", help="keep (WHAM) or merge (TRAM)")
+    p.add_argument("--segment-frames", type=int, default=100)
+    p.set_defaults(func=cmd_metrics)
+
+
+def cmd_metrics(args) -> int:
+    from egohtr_rl.metrics.motion_metrics import MetricOptions
+    from egohtr_rl.metrics.report import evaluate, format_table, load_joint_map, robot_vs_human, sequence_from_file, write_outputs
+
+    pred = sequence_from_file(args.pred, args.skeleton)
+    gt = sequence_from_file(args.gt, args.skeleton)
+    joint_map, roles = load_joint_map(args.joints) if args.joints else (None, {})
+    if joint_map is None and args.skeleton != "auto":
+        pred, gt, joint_map, roles = robot_vs_human(pred, gt, args.skeleton, args.pred, args.gt)
+    options = MetricOptions(segment_frames=args.segment_frames, last_segment=args.last_segment)
+    result = evaluate(pred, gt, joint_map, roles, options, max_lag_s=args.lag_search)
+    print(f"{args.pred} vs {args.gt}: {result['summary']['frames']} frames, {result['summary']['joints']} joints")
+    print(format_table(result["summary"]))
+    if args.out:
+        for path in write_outputs(result, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_retarget(sub)
     _add_view(sub)
+    _add_metrics(sub)
     return parser
 
 

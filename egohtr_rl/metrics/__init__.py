@@ -1,0 +1,1 @@
+"""Motion-accuracy metrics as WHAM / TRAM evaluate reconstructions: MPJPE, PA-, W-, WA-MPJPE, RTE, jitter, skating."""
