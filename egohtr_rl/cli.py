@@ -167,12 +167,66 @@ def cmd_metrics(args) -> int:
     return 0
 
 
+def _add_scene(sub) -> None:
+    p = sub.add_parser("scene", help="scene mesh -> cropped convex terrain (coacd), heightmap, MJCF, report")
+    p.add_argument("mesh", type=Path, help="OBJ (with MTL), PLY, STL or GLB, metres, z-up")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--motion", type=Path, default=None, help="G1 motion npz: crop to its footprint, use its terrain transform")
+    p.add_argument("--transform", type=Path, default=None, help="4x4 scene->world alignment (.npy or .txt), applied first")
+    p.add_argument("--rebuild", action="store_true", help="ignore the cache")
+    p.add_argument("--max-hulls", type=int, default=32)
+    p.add_argument("--max-hull-vertices", type=int, default=64)
+    p.add_argument("--threshold", type=float, default=0.05, help="coacd concavity threshold")
+    p.add_argument("--resolution", type=float, default=0.02, help="heightmap cell size, m")
+    p.set_defaults(func=cmd_scene)
+
+
+def cmd_scene(args) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.scene.build import SceneOptions, build_cached, footprint_from_motion, save_terrain
+    from egohtr_rl.scene.convex import ConvexOptions
+    from egohtr_rl.scene.mesh import load_transform
+    from egohtr_rl.scene.preview import write_preview
+
+    t0 = time.perf_counter()
+    transform = np.eye(4) if args.transform is None else load_transform(args.transform)
+    motion = None
+    if args.motion is not None:
+        motion = read_npz(args.motion)
+        transform = motion.terrain_transform_w @ transform
+    options = SceneOptions(
+        convex=ConvexOptions(threshold=args.threshold, max_hulls=args.max_hulls, max_hull_vertices=args.max_hull_vertices),
+        heightmap_resolution_m=args.resolution,
+    )
+    footprint = None if motion is None else footprint_from_motion(motion)
+    with tqdm(total=4, desc="scene", disable=None) as bar:
+        def step(name):
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+        terrain, hit, _ = build_cached(args.mesh, transform, footprint, options, rebuild=args.rebuild, progress=step)
+    save_terrain(terrain, args.out)
+    write_preview(args.out / "preview.png", terrain.heightmap, motion)
+    r = terrain.report
+    print(f"wrote {args.out} ({'cache hit' if hit else 'built'} in {time.perf_counter() - t0:.2f} s)")
+    print(
+        f"  pieces {r['pieces']} ({r['boxes']} boxes, {r['mesh_hulls']} hulls, {r['total_vertices']} vertices) | volume IoU {r['volume_iou']}"
+        f" | surface deviation mean/max {r['surface_deviation_mean_m'] * 1e3:.1f}/{r['surface_deviation_max_m'] * 1e3:.1f} mm"
+        f" | heightmap error p95 {r['heightmap_error_p95_m'] * 1e3:.1f} mm"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_retarget(sub)
     _add_view(sub)
     _add_metrics(sub)
+    _add_scene(sub)
     return parser
 
 

@@ -43,7 +43,7 @@ def coacd_pieces(mesh: trimesh.Trimesh, options: ConvexOptions, max_hulls: int) 
 
 def convex_pieces(mesh: trimesh.Trimesh, options: ConvexOptions = ConvexOptions()) -> list[trimesh.Trimesh]:
     """Convex hulls covering the mesh, at most ``options.max_hulls``."""
-    components = mesh.split(only_watertight=False)
+    components = [c for c in mesh.split(only_watertight=False) if len(c.vertices) >= 4 and c.area > 0]
     convex = [c for c in components if is_convex_piece(c)]
     rest = [c for c in components if not is_convex_piece(c)]
     pieces = [c.convex_hull for c in convex]

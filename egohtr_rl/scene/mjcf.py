@@ -28,14 +28,25 @@ class ContactOptions:
     solref: tuple[float, float] = (0.008, 1.0)
 
 
+@dataclass(frozen=True)
+class BoxGeom:
+    """A convex piece that is a box: centre (world), orientation wxyz, half sizes (m)."""
+
+    center_w: tuple[float, float, float]
+    quat_w: tuple[float, float, float, float]
+    half_size_m: tuple[float, float, float]
+
+
 def add_terrain(
     spec: mujoco.MjSpec,
     hulls: list[trimesh.Trimesh],
     floor_z_m: float | None = 0.0,
     contact: ContactOptions = ContactOptions(),
     prefix: str = "terrain",
+    boxes: tuple[BoxGeom, ...] | list[BoxGeom] = (),
 ) -> list[str]:
-    """Adds a floor plane (unless ``floor_z_m`` is None) and one mesh geom per hull; returns their names."""
+    """Adds a floor plane (unless ``floor_z_m`` is None), one box geom per box and one mesh geom per
+    hull, with explicit contact pairs to ``contact.robot_geoms``; returns the terrain geom names."""
     names = []
     if floor_z_m is not None:
         spec.worldbody.add_geom(
@@ -43,6 +54,13 @@ def add_terrain(
             contype=0, conaffinity=0, rgba=[0.35, 0.4, 0.45, 1],
         )  # fmt: skip
         names.append(FLOOR_GEOM)
+    for i, box in enumerate(boxes):
+        name = f"{prefix}_box_{i:03d}"
+        spec.worldbody.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.center_w), quat=list(box.quat_w),
+            size=list(box.half_size_m), contype=0, conaffinity=0, rgba=[0.6, 0.5, 0.4, 1],
+        )  # fmt: skip
+        names.append(name)
     for i, hull in enumerate(hulls):
         mesh_name = f"{prefix}_hull_{i:03d}"
         spec.add_mesh(name=mesh_name, uservert=np.asarray(hull.vertices, np.float64).ravel().tolist())

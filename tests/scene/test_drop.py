@@ -1,0 +1,63 @@
+"""A G1 dropped onto a terrain box lands on it, in CPU MuJoCo and in a jitted MJX step loop."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from egohtr_rl.robot import g1
+from egohtr_rl.scene.mjcf import BoxGeom, add_terrain
+
+BOX_TOP_M = 0.4
+DROP_CLEARANCE_M = 0.15
+STEPS = 200  # 1 s at 200 Hz
+
+
+@pytest.fixture(scope="module")
+def model():
+    spec = g1.training_spec()
+    box = BoxGeom((0.0, 0.0, BOX_TOP_M / 2), (1.0, 0.0, 0.0, 0.0), (0.6, 0.6, BOX_TOP_M / 2))
+    add_terrain(spec, [], floor_z_m=0.0, boxes=[box])
+    return spec.compile()
+
+
+def start_state(model):
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("default").id)
+    data.qpos[2] += BOX_TOP_M + DROP_CLEARANCE_M
+    return data
+
+
+def feet_z(model, data):
+    return np.array([data.site(s).xpos[2] for s in g1.FOOT_SITES])
+
+
+def test_cpu_mujoco_lands_on_the_box(model):
+    data = start_state(model)
+    for _ in range(STEPS):
+        mujoco.mj_step(model, data)
+    z = feet_z(model, data)
+    assert np.all(z > BOX_TOP_M - 0.02) and np.all(z < BOX_TOP_M + 0.03), z
+    assert data.qpos[2] > BOX_TOP_M + 0.5  # still standing, pelvis well above the box
+
+
+@pytest.mark.slow
+def test_mjx_jitted_loop_lands_on_the_box(model):
+    import jax
+    from mujoco import mjx
+
+    mx = mjx.put_model(model)
+    dx = mjx.put_data(model, start_state(model))
+
+    @jax.jit
+    def rollout(d):
+        return jax.lax.fori_loop(0, STEPS, lambda _, d: mjx.step(mx, d), d)
+
+    out = rollout(dx)
+    data = mujoco.MjData(model)
+    mjx.get_data_into(data, model, out)
+    mujoco.mj_kinematics(model, data)
+    z = feet_z(model, data)
+    assert np.all(np.isfinite(data.qpos))
+    assert np.all(z > BOX_TOP_M - 0.03) and np.all(z < BOX_TOP_M + 0.05), z
