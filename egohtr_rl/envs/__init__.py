@@ -1,0 +1,1 @@
+"""The MJX tracking environment: pure JAX, brax's reset/step interface."""

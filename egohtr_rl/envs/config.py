@@ -1,0 +1,102 @@
+"""Environment options: rewards, observations, terminations, reset noise, hardware variant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from egohtr_rl.envs.sampling import SamplingConfig
+
+# BeyondMimic / mjlab G1 tracking bodies (by name).
+TRACKED_BODIES = (
+    "pelvis", "left_hip_roll_link", "left_knee_link", "left_ankle_roll_link",
+    "right_hip_roll_link", "right_knee_link", "right_ankle_roll_link", "torso_link",
+    "left_shoulder_roll_link", "left_elbow_link", "left_wrist_yaw_link",
+    "right_shoulder_roll_link", "right_elbow_link", "right_wrist_yaw_link",
+)  # fmt: skip
+END_EFFECTORS = ("left_ankle_roll_link", "right_ankle_roll_link", "left_wrist_yaw_link", "right_wrist_yaw_link")
+FEET = ("left_ankle_roll_link", "right_ankle_roll_link")
+FOOT_GEOMS = (
+    ("left_foot1_collision", "left_foot2_collision", "left_foot3_collision"),
+    ("right_foot1_collision", "right_foot2_collision", "right_foot3_collision"),
+)
+ALLOWED_CONTACT_GEOMS = (*FOOT_GEOMS[0], *FOOT_GEOMS[1], "left_hand_collision", "right_hand_collision")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and sigmas (exp(-err^2 / sigma^2)); BeyondMimic values, plus the paper's additions."""
+
+    anchor_pos: float = 0.5
+    anchor_pos_sigma_m: float = 0.3
+    anchor_ori: float = 0.5
+    anchor_ori_sigma_rad: float = 0.4
+    body_pos: float = 1.0
+    body_pos_sigma_m: float = 0.3
+    body_ori: float = 1.0
+    body_ori_sigma_rad: float = 0.4
+    body_lin_vel: float = 1.0
+    body_lin_vel_sigma_m_s: float = 1.0
+    body_ang_vel: float = 1.0
+    body_ang_vel_sigma_rad_s: float = 3.14
+    feet_pos_w: float = 0.5
+    feet_pos_w_sigma_m: float = 0.2
+    hands_pos_w: float = 0.5
+    hands_pos_w_sigma_m: float = 0.3
+    contact: float = 0.5  # temporal foot-contact reward; 0 (or contact_reward = false) gives pi_0
+    contact_window_steps: int = 3
+    contact_load_fraction: float = 0.2  # of body weight: a foot carrying this much counts as loaded
+    action_rate: float = -0.1
+    joint_limit: float = -10.0
+    undesired_contacts: float = -0.1
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    anchor_height_m: float = 0.25
+    gravity_z: float = 0.8
+    end_effector_height_m: float = 0.25
+
+
+@dataclass(frozen=True)
+class ResetNoise:
+    """Uniform ranges added to the reference state at a reset (BeyondMimic)."""
+
+    pos_xy_m: float = 0.05
+    pos_z_m: float = 0.01
+    rot_rad: float = 0.1
+    yaw_rad: float = 0.2
+    joint_pos_rad: float = 0.1
+    lin_vel_m_s: float = 0.5
+    ang_vel_rad_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class HardwareConfig:
+    """Sim-to-real variant: noise and randomisation; no base linear velocity in the actor."""
+
+    enabled: bool = False
+    obs_noise_scale: float = 1.0  # multiplies the per-term noise ranges below
+    gyro_noise: float = 0.2
+    gravity_noise: float = 0.05
+    joint_pos_noise: float = 0.01
+    joint_vel_noise: float = 0.5
+    kp_scale: tuple[float, float] = (0.9, 1.1)
+    kd_scale: tuple[float, float] = (0.9, 1.1)
+    friction: tuple[float, float] = (0.4, 1.2)
+    base_mass_kg: tuple[float, float] = (-1.0, 3.0)
+    foot_push_n: float = 20.0  # random horizontal force on each foot, redrawn per episode
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    reset_noise: ResetNoise = field(default_factory=ResetNoise)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    height_scan: bool = True
+    scan_size_m: tuple[float, float] = (1.6, 1.0)
+    scan_spacing_m: float = 0.1
+    command_frames: int = 1  # future reference frames in the actor's joint command
+    contact_reward: bool = True
+    max_episode_s: float = 10.0  # episodes also end at the clip's last frame

@@ -1,0 +1,84 @@
+"""Build a TrackingEnv from a task: reference clip, terrain (cached scene build), G1 model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from egohtr_rl.envs.config import EnvConfig
+from egohtr_rl.envs.tracking import TrackingEnv
+from egohtr_rl.motion.robot_io import read_npz
+from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import qpos_from_motion
+from egohtr_rl.scene.build import Terrain, build_cached, footprint_from_motion
+from egohtr_rl.scene.heightmap import Heightmap
+from egohtr_rl.scene.mjcf import ContactOptions, add_terrain
+from egohtr_rl.tasks import TaskSpec
+
+# Robot geoms paired with the terrain in training (a subset of the retargeter's, for MJX cost).
+TRAIN_CONTACT_GEOMS = (
+    "left_foot1_collision", "left_foot2_collision", "left_foot3_collision",
+    "right_foot1_collision", "right_foot2_collision", "right_foot3_collision",
+    "left_hand_collision", "right_hand_collision", "left_shin_collision", "right_shin_collision",
+    "pelvis_collision", "torso_collision",
+)  # fmt: skip
+PENETRATION_LIMIT_M = 0.01
+FLAT_MARGIN_M = 2.0
+
+
+@dataclass(frozen=True)
+class EnvParts:
+    model: mujoco.MjModel
+    motion: RobotMotion
+    heightmap: Heightmap
+    valid_start: np.ndarray
+    terrain: Terrain | None
+
+
+def flat_heightmap(motion: RobotMotion) -> Heightmap:
+    root = motion.root_pos_w
+    lo = root[:, :2].min(0) - FLAT_MARGIN_M
+    hi = root[:, :2].max(0) + FLAT_MARGIN_M
+    n = np.ceil((hi - lo) / 0.1).astype(int) + 1
+    return Heightmap(np.zeros((n[1], n[0])), lo, 0.1)
+
+
+def valid_start_frames(model: mujoco.MjModel, motion: RobotMotion, terrain_geoms: list[str], robot_geoms) -> np.ndarray:
+    """Frames whose reference pose does not interpenetrate the terrain by more than 1 cm."""
+    data = mujoco.MjData(model)
+    qpos = qpos_from_motion(motion, model)
+    rg = [model.geom(n).id for n in robot_geoms]
+    tg = [model.geom(n).id for n in terrain_geoms]
+    fromto = np.zeros(6)
+    ok = np.ones(motion.num_frames, bool)
+    for t in range(motion.num_frames):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        ok[t] = all(mujoco.mj_geomDistance(model, data, a, b, 0.05, fromto) > -PENETRATION_LIMIT_M for a in rg for b in tg)
+    ok[-1] = False  # an episode must have at least one step
+    return ok
+
+
+def build_parts(task: TaskSpec) -> EnvParts:
+    motion = read_npz(task.reference)
+    spec = g1.training_spec()
+    contact = ContactOptions(robot_geoms=TRAIN_CONTACT_GEOMS)
+    if task.terrain_mesh is not None:
+        terrain, _, _ = build_cached(task.terrain_mesh, motion.terrain_transform_w, footprint_from_motion(motion))
+        names = add_terrain(spec, terrain.hulls, terrain.floor_z_m, contact, boxes=terrain.boxes)
+        heightmap = terrain.heightmap
+    else:
+        terrain = None
+        names = add_terrain(spec, [], 0.0, contact)
+        heightmap = flat_heightmap(motion)
+    model = spec.compile()
+    valid = valid_start_frames(model, motion, names, TRAIN_CONTACT_GEOMS)
+    return EnvParts(model, motion, heightmap, valid, terrain)
+
+
+def make_env(task: TaskSpec, config: EnvConfig = EnvConfig(), parts: EnvParts | None = None) -> TrackingEnv:
+    parts = parts or build_parts(task)
+    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, config)

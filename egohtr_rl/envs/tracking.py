@@ -1,0 +1,365 @@
+"""Motion tracking of one reference clip on its terrain, in MJX. Pure JAX; brax's Env interface.
+
+Control at 50 Hz (the reference's rate), physics at 200 Hz. ``reset_at(rng, frame)`` starts an
+episode at a reference frame; ``step`` never resets by itself: the batched wrapper in
+``egohtr_rl.envs.wrappers`` picks start frames (adaptive sampling) and resets finished episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from egohtr_rl.envs import jmath, rewards as R
+from egohtr_rl.envs.config import ALLOWED_CONTACT_GEOMS, END_EFFECTORS, FEET, FOOT_GEOMS, TRACKED_BODIES, EnvConfig
+from egohtr_rl.envs.sampling import bin_of_frames
+from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.robot import g1
+from egohtr_rl.scene.scan import ScanPattern, height_scan
+from egohtr_rl.scene.heightmap import Heightmap
+
+GRAVITY_W = jnp.array([0.0, 0.0, -1.0])
+HANDS = ("left_wrist_yaw_link", "right_wrist_yaw_link")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The clip as device arrays, tracked bodies only, MuJoCo joint order."""
+
+    joint_pos: jnp.ndarray  # (T, 29)
+    joint_vel: jnp.ndarray
+    body_pos_w: jnp.ndarray  # (T, B, 3)
+    body_quat_w: jnp.ndarray  # (T, B, 4)
+    body_lin_vel_w: jnp.ndarray
+    body_ang_vel_w: jnp.ndarray
+    contact: jnp.ndarray  # (T, 2) float
+    num_frames: int
+
+
+def reference_from_motion(motion: RobotMotion, joint_names: tuple[str, ...]) -> Reference:
+    jidx = [motion.joint_names.index(n) for n in joint_names]
+    bidx = [motion.body_index(b) for b in TRACKED_BODIES]
+    f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
+    return Reference(
+        joint_pos=f32(motion.joint_pos[:, jidx]),
+        joint_vel=f32(motion.joint_vel[:, jidx]),
+        body_pos_w=f32(motion.body_pos_w[:, bidx]),
+        body_quat_w=f32(motion.body_quat_w[:, bidx]),
+        body_lin_vel_w=f32(motion.body_lin_vel_w[:, bidx]),
+        body_ang_vel_w=f32(motion.body_ang_vel_w[:, bidx]),
+        contact=f32(motion.contact),
+        num_frames=motion.num_frames,
+    )
+
+
+class TrackingEnv(Env):
+    """One expert's environment: a G1 model with terrain geoms, a reference clip, a heightmap."""
+
+    def __init__(
+        self,
+        mj_model: mujoco.MjModel,
+        motion: RobotMotion,
+        heightmap: Heightmap,
+        valid_start: np.ndarray,
+        config: EnvConfig = EnvConfig(),
+    ):
+        self.cfg = config
+        self.mj_model = mj_model
+        self.mx = mjx.put_model(mj_model)
+        self.dt_s = g1.CONTROL_DT_S
+        self.substeps = g1.DECIMATION
+        if abs(motion.fps * self.dt_s - 1.0) > 1e-6:
+            raise ValueError(f"reference must be at {1 / self.dt_s:g} fps (the control rate), got {motion.fps}")
+        self.joint_names = g1.actuated_joint_names(mj_model)
+        self.ref = reference_from_motion(motion, self.joint_names)
+        self.body_ids = jnp.array([mj_model.body(b).id for b in TRACKED_BODIES])
+        self.anchor = TRACKED_BODIES.index(g1.ANCHOR_BODY)
+        self.feet = jnp.array([TRACKED_BODIES.index(b) for b in FEET])
+        self.hands = jnp.array([TRACKED_BODIES.index(b) for b in HANDS])
+        self.ee = jnp.array([TRACKED_BODIES.index(b) for b in END_EFFECTORS])
+        self.root_body = mj_model.body(g1.ROOT_BODY).id
+        self.qadr = jnp.array(g1.joint_qpos_indices(mj_model, self.joint_names))
+        self.vadr = jnp.array(g1.joint_dof_indices(mj_model, self.joint_names))
+        gains = g1.gains(mj_model)
+        self.default_joint_pos = jnp.asarray(g1.default_joint_pos(self.joint_names), jnp.float32)
+        self.action_scale = jnp.asarray(gains.action_scale, jnp.float32)
+        jr = np.array([mj_model.jnt_range[mj_model.joint(n).id] for n in self.joint_names])
+        mid, half = jr.mean(1), (jr[:, 1] - jr[:, 0]) / 2
+        self.soft_lower = jnp.asarray(mid - 0.9 * half, jnp.float32)  # soft limits at 90 % of the range
+        self.soft_upper = jnp.asarray(mid + 0.9 * half, jnp.float32)
+        self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
+        self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in FOOT_GEOMS]
+        self.allowed_geoms = jnp.array([mj_model.geom(n).id for n in ALLOWED_CONTACT_GEOMS])
+        self.heights = jnp.asarray(heightmap.heights_m, jnp.float32)
+        self.hm_origin = jnp.asarray(heightmap.origin_w, jnp.float32)
+        self.hm_res = float(heightmap.resolution_m)
+        self.scan = ScanPattern(config.scan_size_m, config.scan_spacing_m)
+        self.scan_offsets = jnp.asarray(self.scan.offsets_b(), jnp.float32)
+        self.valid_start = jnp.asarray(valid_start)
+        self.frame_bins = jnp.asarray(bin_of_frames(motion.num_frames, motion.fps, config.sampling.bin_s))
+        self.num_bins = int(self.frame_bins.max()) + 1
+        self.max_episode_steps = int(round(config.max_episode_s / self.dt_s))
+        self._obs_sizes = None
+
+    # ------------------------------------------------------------------ brax interface
+
+    @property
+    def action_size(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def observation_size(self):
+        if self._obs_sizes is None:
+            obs = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)).obs)
+            self._obs_sizes = {k: v.shape for k, v in obs.items()}
+        return self._obs_sizes
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def reset(self, rng: jax.Array) -> State:
+        """An episode from a uniformly drawn valid frame (the wrapper uses ``reset_at`` instead)."""
+        k1, k2 = jax.random.split(rng)
+        p = self.valid_start / self.valid_start.sum()
+        frame = jax.random.choice(k1, self.ref.num_frames, p=p)
+        return self.reset_at(k2, frame)
+
+    # ------------------------------------------------------------------ reset
+
+    def reset_at(self, rng: jax.Array, frame: jax.Array) -> State:
+        n = self.cfg.reset_noise
+        keys = jax.random.split(rng, 8)
+        frame = jnp.asarray(frame, jnp.int32)
+        root = TRACKED_BODIES.index(g1.ROOT_BODY)
+        pos = self.ref.body_pos_w[frame, root]
+        quat = self.ref.body_quat_w[frame, root]
+        pos = pos + jax.random.uniform(keys[0], (3,), minval=-1, maxval=1) * jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m])
+        rpy = jax.random.uniform(keys[1], (3,), minval=-1, maxval=1) * jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad])
+        quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
+        joints = self.ref.joint_pos[frame] + jax.random.uniform(keys[2], (29,), minval=-1, maxval=1) * n.joint_pos_rad
+        joints = jnp.clip(joints, self.soft_lower, self.soft_upper)
+        lin = self.ref.body_lin_vel_w[frame, root] + jax.random.uniform(keys[3], (3,), minval=-1, maxval=1) * n.lin_vel_m_s
+        ang_w = self.ref.body_ang_vel_w[frame, root] + jax.random.uniform(keys[4], (3,), minval=-1, maxval=1) * n.ang_vel_rad_s
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.qadr].set(joints)
+        qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
+        qvel = qvel.at[0:3].set(lin).at[3:6].set(jmath.quat_rotate_inv(quat, ang_w)).at[self.vadr].set(self.ref.joint_vel[frame])
+        data = mjx.make_data(self.mx).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
+        data = mjx.forward(self.mx, data)
+        info = {
+            "rng": keys[5],
+            "frame": frame,
+            "start_frame": frame,
+            "steps": jnp.zeros((), jnp.float32),
+            "last_action": jnp.zeros(29),
+            "load_history": jnp.zeros((self.cfg.rewards.contact_window_steps, 2)),
+            "truncation": jnp.zeros(()),
+            "terminated": jnp.zeros(()),
+            "nonfinite": jnp.zeros(()),
+        }
+        obs = self._observe(data, info, keys[6])
+        metrics = {k: jnp.zeros(()) for k in self.metric_names()}
+        return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, state: State, action: jax.Array) -> State:
+        info = dict(state.info)
+        rng, k_obs = jax.random.split(info["rng"])
+        ctrl = self.default_joint_pos + self.action_scale * action
+        data0 = state.pipeline_state.replace(ctrl=ctrl)
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.mx, d), data0)
+        frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
+        loads = self._foot_loads(data)
+        loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
+        history = jnp.concatenate([info["load_history"][1:], loaded[None]], axis=0)
+        terms, quantities = self._reward_terms(data, frame, action, info["last_action"], history)
+        reward = sum(self._weight(k) * v for k, v in terms.items()) * self.dt_s
+        terminated = self._terminated(quantities)
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        terminated = jnp.where(finite, terminated, True)
+        reward = jnp.where(finite & jnp.isfinite(reward), reward, 0.0)
+        steps = info["steps"] + 1
+        truncated = ((frame >= self.ref.num_frames - 1) | (steps >= self.max_episode_steps)) & ~terminated
+        # a non-finite state never leaves the env: keep the last finite one (the wrapper resets it)
+        data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.pipeline_state)
+        info.update(
+            rng=rng, frame=frame, steps=steps, last_action=action, load_history=history,
+            truncation=truncated.astype(jnp.float32), terminated=terminated.astype(jnp.float32),
+            nonfinite=(~finite).astype(jnp.float32),
+        )  # fmt: skip
+        obs = self._observe(data, info, k_obs)
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        metrics.update(
+            body_pos_error_m=quantities["body_pos_err_m"],
+            contact_agreement=quantities["contact_agreement"],
+            terminated=terminated.astype(jnp.float32),
+            nonfinite=(~finite).astype(jnp.float32),
+        )
+        done = (terminated | truncated).astype(jnp.float32)
+        return State(data, obs, reward, done, metrics, info)
+
+    def metric_names(self) -> list[str]:
+        names = [f"reward/{k}" for k in self._term_names()]
+        return names + ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
+
+    def _term_names(self) -> list[str]:
+        names = ["anchor_pos", "anchor_ori", "body_pos", "body_ori", "body_lin_vel", "body_ang_vel", "feet_pos_w", "hands_pos_w"]
+        if self.cfg.contact_reward and self.cfg.rewards.contact != 0:
+            names.append("contact")
+        return names + ["action_rate", "joint_limit", "undesired_contacts"]
+
+    def _weight(self, name: str) -> float:
+        return float(getattr(self.cfg.rewards, name))
+
+    # ------------------------------------------------------------------ quantities
+
+    def _body_states(self, data):
+        pos = data.xpos[self.body_ids]
+        quat = data.xquat[self.body_ids]
+        ang = data.cvel[self.body_ids, :3]
+        com = data.subtree_com[self.root_body]
+        lin = data.cvel[self.body_ids, 3:] + jnp.cross(ang, pos - com)
+        return pos, quat, lin, ang
+
+    def _relative_targets(self, pos, quat, frame):
+        """Reference bodies re-anchored at the robot's anchor (its xy, the reference's height) and yaw."""
+        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
+        a = self.anchor
+        delta = jmath.yaw_quat(jmath.quat_mul(quat[a], jmath.quat_conj(ref_quat[a])))
+        base = jnp.array([pos[a, 0], pos[a, 1], ref_pos[a, 2]])
+        t_pos = base + jmath.quat_rotate(jnp.broadcast_to(delta, ref_quat.shape), ref_pos - ref_pos[a])
+        t_quat = jmath.quat_mul(jnp.broadcast_to(delta, ref_quat.shape), ref_quat)
+        return t_pos, t_quat
+
+    def _foot_loads(self, data) -> jnp.ndarray:
+        """Vertical load (N) on each foot: summed normal forces of its active contacts."""
+        c = data._impl.contact
+        force = data._impl.efc_force
+        adr = c.efc_address
+        # pyramidal cone with condim 3: the normal force is the sum of the 4 edge forces
+        normal = sum(jnp.where(adr >= 0, force[jnp.clip(adr + i, 0, force.shape[0] - 1)], 0.0) for i in range(4))
+        normal = jnp.where(c.dist < 0.0, normal, 0.0)
+        out = []
+        for geoms in self.foot_geom_sets:
+            mine = jnp.isin(c.geom[:, 0], geoms) | jnp.isin(c.geom[:, 1], geoms)
+            out.append(jnp.sum(jnp.where(mine, normal, 0.0)))
+        return jnp.stack(out)
+
+    def _undesired_contacts(self, data) -> jnp.ndarray:
+        c = data._impl.contact
+        allowed = jnp.isin(c.geom[:, 0], self.allowed_geoms) | jnp.isin(c.geom[:, 1], self.allowed_geoms)
+        return jnp.sum((c.dist < 0.0) & ~allowed)
+
+    def _reward_terms(self, data, frame, action, last_action, history):
+        cfg = self.cfg.rewards
+        pos, quat, lin, ang = self._body_states(data)
+        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
+        a = self.anchor
+        t_pos, t_quat = self._relative_targets(pos, quat, frame)
+        body_ori_err = jmath.quat_error_angle(quat, t_quat)
+        anchor_err = jmath.quat_error_angle(quat[a], ref_quat[a])
+        ref_contact = self.ref.contact[frame]
+        loaded_fraction = history.mean(axis=0)
+        terms = {
+            "anchor_pos": R.reward_anchor_pos(pos[a], ref_pos[a], cfg.anchor_pos_sigma_m),
+            "anchor_ori": R.reward_anchor_ori(anchor_err, cfg.anchor_ori_sigma_rad),
+            "body_pos": R.reward_body_pos(pos, t_pos, cfg.body_pos_sigma_m),
+            "body_ori": R.reward_body_ori(body_ori_err, cfg.body_ori_sigma_rad),
+            "body_lin_vel": R.reward_body_vel(lin, self.ref.body_lin_vel_w[frame], cfg.body_lin_vel_sigma_m_s),
+            "body_ang_vel": R.reward_body_vel(ang, self.ref.body_ang_vel_w[frame], cfg.body_ang_vel_sigma_rad_s),
+            "feet_pos_w": R.reward_body_pos(pos[self.feet], ref_pos[self.feet], cfg.feet_pos_w_sigma_m),
+            "hands_pos_w": R.reward_body_pos(pos[self.hands], ref_pos[self.hands], cfg.hands_pos_w_sigma_m),
+        }
+        if "contact" in self._term_names():
+            terms["contact"] = R.reward_contact(ref_contact, loaded_fraction)
+        terms["action_rate"] = R.penalty_action_rate(action, last_action)
+        terms["joint_limit"] = R.penalty_joint_limit(data.qpos[self.qadr], self.soft_lower, self.soft_upper)
+        terms["undesired_contacts"] = R.penalty_undesired_contacts(self._undesired_contacts(data))
+        agreement = jnp.mean(ref_contact * loaded_fraction + (1 - ref_contact) * (1 - loaded_fraction))
+        quantities = {
+            "pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat,
+            "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),
+            "contact_agreement": agreement,
+        }  # fmt: skip
+        return terms, quantities
+
+    def _terminated(self, q) -> jnp.ndarray:
+        t = self.cfg.terminations
+        a = self.anchor
+        anchor_h = jnp.abs(q["pos"][a, 2] - q["ref_pos"][a, 2]) > t.anchor_height_m
+        g_robot = jmath.quat_rotate_inv(q["quat"][a], GRAVITY_W)[2]
+        g_ref = jmath.quat_rotate_inv(q["ref_quat"][a], GRAVITY_W)[2]
+        gravity = jnp.abs(g_robot - g_ref) > t.gravity_z
+        ee = jnp.any(jnp.abs(q["pos"][self.ee, 2] - q["ref_pos"][self.ee, 2]) > t.end_effector_height_m)
+        return anchor_h | gravity | ee
+
+    # ------------------------------------------------------------------ observations
+
+    def _observe(self, data, info, rng) -> dict:
+        frame = info["frame"]
+        pos, quat, lin, ang = self._body_states(data)
+        a = self.anchor
+        root_quat = data.qpos[3:7]
+        base_ang_b = data.qvel[3:6]
+        base_lin_b = jmath.quat_rotate_inv(root_quat, data.qvel[0:3])
+        gravity_b = jmath.quat_rotate_inv(root_quat, GRAVITY_W)
+        joint_pos = data.qpos[self.qadr] - self.default_joint_pos
+        joint_vel = data.qvel[self.vadr]
+        cmd_frames = jnp.minimum(frame + 1 + jnp.arange(self.cfg.command_frames), self.ref.num_frames - 1)
+        command = jnp.concatenate([self.ref.joint_pos[cmd_frames].ravel(), self.ref.joint_vel[cmd_frames].ravel()])
+        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
+        anchor_pos_b = jmath.quat_rotate_inv(quat[a], ref_pos[a] - pos[a])
+        anchor_rot = jmath.quat_to_mat(jmath.quat_mul(jmath.quat_conj(quat[a]), ref_quat[a]))[:, :2].ravel()
+        parts = {
+            "base_ang_vel_b": base_ang_b,
+            "projected_gravity_b": gravity_b,
+            "joint_pos_rel": joint_pos,
+            "joint_vel": joint_vel,
+            "last_action": info["last_action"],
+            "command": command,
+            "anchor_pos_b": anchor_pos_b,
+            "anchor_rot_b": anchor_rot,
+        }
+        if self.cfg.height_scan:
+            parts["height_scan"] = height_scan(
+                self.heights, self.hm_origin, self.hm_res, data.qpos[0:3], jmath.yaw(root_quat), self.scan_offsets
+            )
+        clean = jnp.concatenate([v.ravel() for v in parts.values()])
+        hw = self.cfg.hardware
+        if hw.enabled:
+            noise = {
+                "base_ang_vel_b": hw.gyro_noise, "projected_gravity_b": hw.gravity_noise,
+                "joint_pos_rel": hw.joint_pos_noise, "joint_vel": hw.joint_vel_noise,
+            }  # fmt: skip
+            keys = jax.random.split(rng, len(noise))
+            noisy = dict(parts)
+            for (k, s), key in zip(noise.items(), keys):
+                noisy[k] = parts[k] + hw.obs_noise_scale * s * jax.random.uniform(key, parts[k].shape, minval=-1, maxval=1)
+            actor = jnp.concatenate([v.ravel() for v in noisy.values()])
+        else:
+            actor = jnp.concatenate([clean, base_lin_b])
+        body_pos_b = jmath.quat_rotate_inv(jnp.broadcast_to(quat[a], quat.shape), pos - pos[a])
+        body_rot_b = jmath.quat_to_mat(jmath.quat_mul(jnp.broadcast_to(jmath.quat_conj(quat[a]), quat.shape), quat))[..., :2]
+        loads = self._foot_loads(data) / self.body_weight_n
+        privileged = jnp.concatenate([clean, base_lin_b, body_pos_b.ravel(), body_rot_b.ravel(), lin.ravel(), ang.ravel(), loads])
+        return {"state": actor, "privileged_state": privileged}
+
+    def observation_names(self) -> list[tuple[str, int]]:
+        """Actor observation terms and sizes, in order (for export)."""
+        sizes = [
+            ("base_ang_vel_b", 3), ("projected_gravity_b", 3), ("joint_pos_rel", 29), ("joint_vel", 29),
+            ("last_action", 29), ("command", 58 * self.cfg.command_frames), ("anchor_pos_b", 3), ("anchor_rot_b", 6),
+        ]  # fmt: skip
+        if self.cfg.height_scan:
+            sizes.append(("height_scan", self.scan.num_points))
+        if not self.cfg.hardware.enabled:
+            sizes.append(("base_lin_vel_b", 3))
+        return sizes

@@ -1,0 +1,1 @@
+"""Training a per-clip expert with brax's PPO, evaluation and run directories."""
