@@ -220,6 +220,54 @@ def cmd_scene(args) -> int:
     return 0
 
 
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train the task's expert (MJX + brax PPO); resumes an existing run directory")
+    p.add_argument("task", type=Path, help="task file (tasks/*.toml)")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<task name>)")
+    p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
+    p.add_argument("--steps", type=int, default=None, help="total env steps (overrides ppo.num_timesteps)")
+    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+    p.set_defaults(func=cmd_train)
+
+
+def cmd_train(args) -> int:
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.presets import SMOKE, merge, parse_set
+    from egohtr_rl.train.run import train
+
+    try:
+        overrides = merge(SMOKE if args.smoke else {}, parse_set(args.set))
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None
+    ppo = overrides.setdefault("ppo", {})
+    if args.steps is not None:
+        ppo["num_timesteps"] = args.steps
+    if args.num_envs is not None:
+        ppo["num_envs"] = args.num_envs
+    cfg = load_run_config(args.task, overrides)
+    run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
+    final = train(cfg, run_dir)
+    print(f"run {run_dir}: " + ", ".join(f"{k} {v:.3g}" for k, v in final.items() if isinstance(v, float)))
+    return 0
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate a run's latest checkpoint; optionally render its rollout")
+    p.add_argument("run", type=Path, help="run directory")
+    p.add_argument("--video", type=Path, default=None)
+    p.add_argument("--envs", type=int, default=256)
+    p.set_defaults(func=cmd_eval)
+
+
+def cmd_eval(args) -> int:
+    from egohtr_rl.train.evaluate_run import evaluate_run
+
+    result = evaluate_run(args.run, args.envs, args.video)
+    print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -227,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_view(sub)
     _add_metrics(sub)
     _add_scene(sub)
+    _add_train(sub)
+    _add_eval(sub)
     return parser
 
 

@@ -65,3 +65,28 @@ def render_video(
             writer.append_data(renderer.render())
         writer.close()
     return out_path
+
+
+def render_qpos(model, qpos: np.ndarray, fps: float, out_path: str | Path, width: int = 480, height: int = 360, video_fps: float = 25.0) -> Path:
+    """MP4 of a qpos trajectory of ``model`` (e.g. a policy rollout), camera following the root."""
+    import imageio.v2 as imageio
+    import mujoco
+
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    camera = mujoco.MjvCamera()
+    camera.distance, camera.elevation, camera.azimuth = 3.0, -20.0, 135.0
+    stride = max(1, int(round(fps / video_fps)))
+    with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
+        writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
+        for t in range(0, len(qpos), stride):
+            data.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(model, data)
+            camera.lookat[:] = np.asarray(qpos[t, :3]) * [1, 1, 0] + [0, 0, 0.6]
+            renderer.update_scene(data, camera)
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                renderer.scene.flags[flag] = False
+            writer.append_data(renderer.render())
+        writer.close()
+    return Path(out_path)

@@ -25,7 +25,7 @@ from egohtr_rl.train.config import RunConfig, to_dict
 from egohtr_rl.train.evaluate import make_eval_fn
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
-CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm",
+CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm",
               "contact_agreement_pct", "mean_episode_fraction", "episode_reward")  # fmt: skip
 
 
@@ -141,10 +141,16 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
         if state["eval_fn"] is None:
             state["eval_fn"] = make_eval_fn(env, make_policy, p.eval_envs)
         result = jax.device_get(state["eval_fn"](params, jax.random.fold_in(rng, total)))
-        wall = time.perf_counter() - state["t0"]
+        now = time.perf_counter()
+        wall = now - state["t0"]
         sps = (total - offset) / wall if total > offset else 0.0
+        last_step, last_t = state["last"] or (total, now)
+        interval = (total - last_step) / (now - last_t) if total > last_step else 0.0  # excludes compile time
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
-        row.update(env_steps=total, wall_s=round(wall, 2), steps_per_s=round(sps, 1), episode_reward=state["episode_reward"])
+        row.update(
+            env_steps=total, wall_s=round(wall, 2), steps_per_s=round(sps, 1), interval_steps_per_s=round(interval, 1),
+            episode_reward=state["episode_reward"],
+        )  # fmt: skip
         _append_metrics(run_dir, row)
         if writer is not None:
             for k, v in row.items():
@@ -152,6 +158,7 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
         save_checkpoint(run_dir, total, params, {"metrics": row})
         np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_first_env"]))
         state["final"] = row
+        state["last"] = (total, time.perf_counter())  # the eval above is not counted in the next interval
         bar.n = total
         bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{sps:,.0f}", **{k.split('/')[1]: f"{v:.2f}" for k, v in state["terms"].items()})
         bar.refresh()
