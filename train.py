@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
-"""Main job entry point.
+"""Main job: train the G1 expert of a task (default: the shipped demo, climbing onto two boxes).
 
-Training (MJX + brax PPO) is not built yet (issue: "train a per-clip G1 expert"). Until it is,
-this runs the stage it will start from on the shipped demo task: retarget the human clip onto
-the G1 within its robot-scaled terrain and write the reference motion, its quality report and
-(with --video) an MP4.
+    python train.py                      # demo task; on a machine without a GPU, a CPU smoke run
+    python train.py --task tasks/X.toml [--out runs/X] [--smoke] [--steps N] [--set ppo.num_envs=4096]
+
+Same as `egohtr-rl train TASK`. A run directory resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 from egohtr_rl.cli import main as cli_main
-from egohtr_rl.tasks import load_task
 
 DEMO_TASK = Path(__file__).resolve().parent / "tasks" / "climb_box_up.toml"
 
@@ -22,24 +21,28 @@ DEMO_TASK = Path(__file__).resolve().parent / "tasks" / "climb_box_up.toml"
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", type=Path, default=DEMO_TASK)
-    parser.add_argument("--out", type=Path, default=Path("out"))
-    parser.add_argument("--video", action="store_true", help="also render the retargeted clip to MP4")
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--smoke", action="store_true")
+    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--set", action="append", default=[])
     args = parser.parse_args()
-    print("egohtr-rl: training is not implemented yet; running the retargeting demo of the task instead.")
-    task = load_task(args.task)
-    if task.motion_source is None:
-        print(f"{task.path}: task has no motion.source to retarget", file=sys.stderr)
-        return 2
-    out = args.out / f"{task.name}_g1.npz"
-    argv = ["retarget", str(task.motion_source), "--skeleton", task.skeleton, "--out", str(out),
-            "--terrain-scale", task.terrain_scale]  # fmt: skip
-    if task.terrain_mesh is not None:
-        argv += ["--terrain", str(task.terrain_mesh)]
-    rc = cli_main(argv)
-    if rc == 0 and args.video:
-        view = ["view", str(out), "--video", str(out.with_suffix(".mp4"))]
-        rc = cli_main(view + (["--terrain", str(task.terrain_mesh)] if task.terrain_mesh else []))
-    return rc
+    argv = ["train", str(args.task)]
+    smoke = args.smoke
+    if not smoke:
+        import jax
+
+        if jax.default_backend() == "cpu":
+            print("train.py: no GPU found; running the CPU smoke configuration (full training needs a GPU)")
+            smoke = True
+    if smoke:
+        argv.append("--smoke")
+    if args.out:
+        argv += ["--out", str(args.out)]
+    if args.steps:
+        argv += ["--steps", str(args.steps)]
+    for item in args.set:
+        argv += ["--set", item]
+    return cli_main(argv)
 
 
 if __name__ == "__main__":

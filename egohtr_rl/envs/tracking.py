@@ -196,7 +196,8 @@ class TrackingEnv(Env):
             nonfinite=(~finite).astype(jnp.float32),
         )  # fmt: skip
         obs = self._observe(data, info, k_obs)
-        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        obs = jax.tree_util.tree_map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), obs)  # never feed NaN to the policy
+        metrics = {f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()}
         metrics.update(
             body_pos_error_m=quantities["body_pos_err_m"],
             contact_agreement=quantities["contact_agreement"],

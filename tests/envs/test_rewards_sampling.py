@@ -1,0 +1,75 @@
+"""Reward terms against hand-computed values, the contact reward, and the start-frame distribution."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from egohtr_rl.envs import rewards as R
+from egohtr_rl.envs.sampling import SamplingConfig, bin_of_frames, bin_probabilities, sample_frames, update_failures
+
+
+def test_exp_rewards_match_hand_values():
+    assert float(R.reward_anchor_pos(jnp.array([0.1, 0.0, 0.0]), jnp.zeros(3), 0.3)) == pytest.approx(np.exp(-0.01 / 0.09))
+    assert float(R.reward_anchor_ori(jnp.array(0.2), 0.4)) == pytest.approx(np.exp(-0.04 / 0.16))
+    body = jnp.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    assert float(R.reward_body_pos(body, jnp.zeros((2, 3)), 0.3)) == pytest.approx(np.exp(-(0.09 / 2) / 0.09))
+    assert float(R.reward_body_ori(jnp.array([0.4, 0.0]), 0.4)) == pytest.approx(np.exp(-0.08 / 0.16))
+    assert float(R.reward_body_vel(jnp.ones((2, 3)), jnp.zeros((2, 3)), 1.0)) == pytest.approx(np.exp(-3.0))
+    assert float(R.penalty_action_rate(jnp.array([1.0, 2.0]), jnp.array([0.0, 0.0]))) == pytest.approx(5.0)
+    assert float(R.penalty_joint_limit(jnp.array([-2.0, 0.5, 3.0]), jnp.array([-1.0] * 3), jnp.array([1.0] * 3))) == pytest.approx(3.0)
+
+
+def test_contact_reward_hovering_vs_loaded():
+    ref = jnp.array([1.0, 0.0])  # left foot should be on the ground, right in swing
+    loaded_correct = jnp.array([1.0, 0.0])
+    hovering = jnp.array([0.0, 0.0])  # left foot over its target without load
+    both_loaded = jnp.array([1.0, 1.0])
+    assert float(R.reward_contact(ref, loaded_correct)) == 1.0
+    assert float(R.reward_contact(ref, hovering)) == 0.5
+    assert float(R.reward_contact(ref, both_loaded)) == 0.5
+    assert float(R.reward_contact(ref, jnp.array([0.0, 1.0]))) == 0.0
+    # a partial window: loaded for 2 of 3 steps
+    assert float(R.reward_contact(jnp.array([1.0, 1.0]), jnp.array([2 / 3, 2 / 3]))) == pytest.approx(2 / 3)
+
+
+def test_bins_floor_and_validity():
+    assert bin_of_frames(120, 50.0, 1.0).tolist() == [0] * 50 + [1] * 50 + [2] * 20
+    valid = jnp.array([True, True, False, True])
+    p = bin_probabilities(jnp.zeros(4), valid, 0.1)
+    np.testing.assert_allclose(np.asarray(p), [1 / 3, 1 / 3, 0, 1 / 3], atol=1e-6)  # no failures: uniform on valid
+    p = bin_probabilities(jnp.array([0.0, 3.0, 5.0, 1.0]), valid, 0.2)
+    # invalid bin 2 ignored; p = 0.8 * [0, .75, 0, .25] + 0.2 / 3 on valid bins
+    np.testing.assert_allclose(np.asarray(p), [0.2 / 3, 0.6 + 0.2 / 3, 0.0, 0.2 + 0.2 / 3], atol=1e-6)
+
+
+def test_floor_weight_does_not_depend_on_batch_size():
+    cfg = SamplingConfig(smoothing=1.0, kernel=(1.0,))
+    valid = jnp.ones(4, bool)
+    for n in (8, 800):
+        bins = jnp.zeros(n, jnp.int32)  # every failure in bin 0
+        failures = update_failures(jnp.zeros(4), bins, jnp.ones(n, bool), cfg)
+        p = np.asarray(bin_probabilities(failures, valid, 0.1))
+        np.testing.assert_allclose(p, [0.9 + 0.025, 0.025, 0.025, 0.025], atol=1e-6)
+
+
+def test_failure_update_spreads_backwards_and_smooths():
+    cfg = SamplingConfig(smoothing=0.5, kernel=(0.5, 0.3, 0.2))
+    f = update_failures(jnp.ones(4), jnp.array([3, 3]), jnp.array([True, False]), cfg)
+    np.testing.assert_allclose(np.asarray(f), 0.5 * np.ones(4) + 0.5 * np.array([0.0, 0.2, 0.3, 0.5]), atol=1e-6)
+
+
+def test_sampled_frames_follow_the_distribution_and_skip_invalid_frames():
+    fps, n_frames = 50.0, 200
+    bins = bin_of_frames(n_frames, fps, 1.0)
+    start = jnp.array([np.flatnonzero(bins == b)[0] for b in range(4)])
+    length = jnp.array([(bins == b).sum() for b in range(4)])
+    valid = np.ones(n_frames, bool)
+    valid[100:110] = False  # an interpenetrating stretch at the start of bin 2
+    probs = jnp.array([0.1, 0.2, 0.3, 0.4])
+    frames = np.asarray(sample_frames(jax.random.PRNGKey(0), probs, start, length, jnp.asarray(valid), 20000))
+    hist = np.bincount(bins[frames], minlength=4) / len(frames)
+    np.testing.assert_allclose(hist, [0.1, 0.2, 0.3, 0.4], atol=0.015)
+    assert valid[frames].all()

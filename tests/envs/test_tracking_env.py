@@ -1,0 +1,87 @@
+"""The MJX tracking env on the demo task: observations, terminations, non-finite states, contacts."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from egohtr_rl.envs.config import EnvConfig
+from egohtr_rl.envs.setup import build_parts, valid_start_frames
+from egohtr_rl.envs.tracking import TrackingEnv
+from egohtr_rl.tasks import load_task
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def parts():
+    return build_parts(load_task(REPO / "tasks" / "climb_box_up.toml"))
+
+
+@pytest.fixture(scope="module")
+def env(parts):
+    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig())
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+    return jax.jit(env.reset_at), jax.jit(env.step)
+
+
+def test_observation_layout(env, fns):
+    reset_at, _ = fns
+    s = reset_at(jax.random.PRNGKey(0), 10)
+    sizes = env.observation_names()
+    assert s.obs["state"].shape == (sum(n for _, n in sizes),)
+    assert dict(sizes)["height_scan"] == 17 * 11
+    assert s.obs["privileged_state"].shape[0] > s.obs["state"].shape[0]
+    # standing on the floor at frame 10: the scan sees the pelvis ~0.75 m above the ground ahead
+    scan = np.asarray(s.obs["state"])[-3 - 187 : -3]
+    assert 0.5 < np.median(scan) < 1.0
+
+
+def test_tracking_the_reference_does_not_terminate_and_feet_carry_load(env, fns):
+    reset_at, step = fns
+    s = reset_at(jax.random.PRNGKey(1), 10)
+    for _ in range(10):
+        s = step(s, jnp.zeros(29))
+    assert float(s.info["terminated"]) == 0.0 and float(s.metrics["nonfinite"]) == 0.0
+    loads = np.asarray(env._foot_loads(s.pipeline_state))
+    assert loads.sum() > 0.3 * env.body_weight_n  # standing: the feet carry the robot
+
+
+def test_anchor_height_termination(env, fns):
+    reset_at, step = fns
+    s = reset_at(jax.random.PRNGKey(2), 10)
+    d = s.pipeline_state
+    s = s.replace(pipeline_state=d.replace(qpos=d.qpos.at[2].add(0.6)))  # lifted far above the reference
+    s = step(s, jnp.zeros(29))
+    assert float(s.info["terminated"]) == 1.0 and float(s.done) == 1.0
+
+
+def test_non_finite_state_is_caught(env, fns):
+    reset_at, step = fns
+    s = reset_at(jax.random.PRNGKey(3), 10)
+    d = s.pipeline_state
+    s = s.replace(pipeline_state=d.replace(qvel=d.qvel.at[0].set(jnp.nan)))
+    s2 = step(s, jnp.zeros(29))
+    assert float(s2.metrics["nonfinite"]) == 1.0 and float(s2.done) == 1.0 and float(s2.reward) == 0.0
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree_util.tree_leaves(s2.obs))
+
+
+def test_interpenetration_filter(parts):
+    from dataclasses import replace
+
+    m = parts.motion
+    sunk = m.body_pos_w.copy()
+    sunk[5:8] -= [0.0, 0.0, 0.3]  # push three frames 30 cm into the floor
+    moved = replace(m, body_pos_w=sunk)
+    from egohtr_rl.envs.setup import TRAIN_CONTACT_GEOMS
+
+    names = [parts.model.geom(i).name for i in range(parts.model.ngeom) if parts.model.geom(i).name.startswith(("floor", "terrain"))]
+    valid = valid_start_frames(parts.model, moved, names, TRAIN_CONTACT_GEOMS)
+    assert not valid[5:8].any() and valid[:5].all() and not valid[-1]
