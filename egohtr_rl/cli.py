@@ -268,6 +268,22 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def _add_export(sub) -> None:
+    p = sub.add_parser("export", help="a run's policy as ONNX for the G1, checked at export")
+    p.add_argument("run", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="default: RUN/policy.onnx")
+    p.add_argument("--dynamic-batch", action="store_true")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_export(args) -> int:
+    from egohtr_rl.export.export_run import export_run
+
+    report = export_run(args.run, args.out or args.run / "policy.onnx", args.dynamic_batch)
+    print(json.dumps(report, indent=1))
+    return 0 if report["parity_ok"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -277,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scene(sub)
     _add_train(sub)
     _add_eval(sub)
+    _add_export(sub)
     return parser
 
 
