@@ -284,6 +284,71 @@ def cmd_export(args) -> int:
     return 0 if report["parity_ok"] else 1
 
 
+def _add_ablate(sub) -> None:
+    p = sub.add_parser("ablate", help="sweeps: root-position noise, contact reward")
+    kinds = p.add_subparsers(dest="ablation", required=True)
+    for name, helptext in (("root-noise", "train on references with root-position noise"), ("contact-reward", "pi_0 (tracking only) vs pi_1 (+ contact reward)")):
+        q = kinds.add_parser(name, help=helptext)
+        q.add_argument("--task", type=Path, required=True)
+        q.add_argument("--seeds", type=int, default=5)
+        q.add_argument("--out", type=Path, default=None)
+        q.add_argument("--steps", type=int, default=None, help="env steps per run (default: the task's ppo.num_timesteps)")
+        q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+        q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
+        q.add_argument("--runs-per-device", type=int, default=1, help="pack several small runs onto one GPU")
+        q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
+        if name == "root-noise":
+            q.add_argument("--sigmas", default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
+            q.add_argument("--noise", choices=["iid", "drift"], default="iid")
+            q.add_argument("--corr-time", type=float, default=1.0, help="drift correlation time, s")
+        q.set_defaults(func=cmd_ablate)
+    p.set_defaults(func=cmd_ablate)
+
+
+def cmd_ablate(args) -> int:
+    from egohtr_rl.ablate.results import run_result, write_results
+    from egohtr_rl.ablate.sweep import RunSpec, run_local, run_ray
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.presets import SMOKE, merge, parse_set
+
+    try:
+        overrides = merge(SMOKE if args.smoke else {}, parse_set(args.set))
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None
+    cfg = load_run_config(args.task, overrides)
+    steps = args.steps or cfg.ppo.num_timesteps
+    out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"
+    if args.ablation == "root-noise":
+        try:
+            sigmas = [float(s) for s in args.sigmas.split(",")]
+        except ValueError:
+            raise InputError(None, "--sigmas", f"expected comma-separated numbers, got {args.sigmas!r}") from None
+        runs = [
+            RunSpec(f"sigma={s:g}", seed, str(args.task), overrides, s, args.noise, args.corr_time)
+            for s in sigmas for seed in range(args.seeds)
+        ]  # fmt: skip
+        title = f"root noise ({args.noise})"
+    else:
+        runs = [
+            RunSpec(arm, seed, str(args.task), merge(overrides, {"env": {"contact_reward": on}}))
+            for arm, on in (("pi0 tracking only", False), ("pi1 + contact reward", True)) for seed in range(args.seeds)
+        ]  # fmt: skip
+        title = "contact reward"
+    out.mkdir(parents=True, exist_ok=True)
+    if args.ray_address:
+        dirs = run_ray(runs, out, steps, args.ray_address)
+    else:
+        dirs = run_local(runs, out, steps, args.runs_per_device)
+    import jax
+
+    device = jax.devices()[0].device_kind
+    results = [run_result(d, r) for d, r in zip(dirs, runs)]
+    for path in write_results(out, results, title, device):
+        print(f"wrote {path}")
+    print((out / "results.md").read_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -294,6 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_eval(sub)
     _add_export(sub)
+    _add_ablate(sub)
     return parser
 
 

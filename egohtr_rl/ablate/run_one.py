@@ -1,0 +1,56 @@
+"""One sweep run in its own process: noisy reference (if any), training, evaluation on the clean clip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from egohtr_rl.ablate.sweep import RunSpec
+from egohtr_rl.atomic import write_json
+
+
+def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
+    import jax
+
+    from egohtr_rl.ablate.noise import noisy_reference
+    from egohtr_rl.envs.setup import make_env
+    from egohtr_rl.motion.robot_io import read_npz, write_npz
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.evaluate import make_eval_fn
+    from egohtr_rl.train.evaluate_run import make_inference
+    from egohtr_rl.train.presets import merge
+    from egohtr_rl.train.run import latest_checkpoint, load_checkpoint, train
+
+    overrides = merge(spec.overrides, {"ppo": {"num_timesteps": num_timesteps, "seed": spec.seed}})
+    cfg = load_run_config(spec.task, overrides)
+    clean_task = cfg.task
+    if spec.noise_sigma_m > 0:
+        noisy_path = run_dir / "reference_noisy.npz"
+        if not noisy_path.is_file():
+            motion = noisy_reference(read_npz(clean_task.reference), spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=1000 + spec.seed)
+            write_npz(noisy_path, motion)
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(clean_task, reference=noisy_path))
+    final = train(cfg, run_dir, progress=False)
+    if spec.noise_sigma_m > 0:  # does the policy still do the real motion on the real terrain?
+        clean_cfg = dataclasses.replace(cfg, task=clean_task)
+        env = make_env(clean_task, cfg.env)
+        params = load_checkpoint(latest_checkpoint(run_dir))["params"]
+        result = jax.device_get(make_eval_fn(env, make_inference(clean_cfg, env), cfg.ppo.eval_envs)(params, jax.random.PRNGKey(7)))
+        final["success_rate_clean"] = float(result["success_rate"])
+    else:
+        final["success_rate_clean"] = final.get("success_rate")
+    write_json(run_dir / "eval.json", final)
+    return run_dir
+
+
+def main() -> int:
+    run_dir, steps = Path(sys.argv[1]), int(sys.argv[2])
+    spec = RunSpec(**json.loads((run_dir / "spec.json").read_text()))
+    run_spec(run_dir, steps, spec)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Ablations: noise statistics, Max SR / Conv, sweep resume and device assignment, a CPU smoke sweep."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from egohtr_rl.ablate.curves import conv_steps, max_sr, summarize
+from egohtr_rl.ablate.noise import drift_offsets, iid_offsets, noisy_reference
+from egohtr_rl.ablate.sweep import RunSpec, assign, is_finished, run_local
+
+
+def autocorr(x: np.ndarray, lag: int) -> float:
+    x = x - x.mean()
+    return float(np.dot(x[:-lag], x[lag:]) / np.dot(x, x))
+
+
+def test_iid_noise_statistics():
+    off = iid_offsets(200_000, 0.05, np.random.default_rng(0))
+    np.testing.assert_allclose(off.mean(0), 0.0, atol=1e-3)
+    np.testing.assert_allclose(off.std(0), 0.05, rtol=0.01)
+    assert abs(autocorr(off[:, 0], 1)) < 0.01
+
+
+def test_drift_noise_statistics():
+    fps, tau = 50.0, 0.5
+    off = drift_offsets(400_000, 0.1, tau, fps, np.random.default_rng(1))
+    np.testing.assert_allclose(off.mean(0), 0.0, atol=0.01)
+    np.testing.assert_allclose(off.std(0), 0.1, rtol=0.03)
+    for lag in (1, 10, 25):
+        assert autocorr(off[:, 1], lag) == pytest.approx(np.exp(-lag / (fps * tau)), abs=0.02)
+
+
+def test_noisy_reference_moves_every_body_together():
+    from egohtr_rl.motion.robot_io import read_npz
+    from tests.conftest import DEMO
+
+    m = read_npz(DEMO / "climb_box_up_g1.npz")
+    n = noisy_reference(m, 0.05, "iid", seed=3)
+    delta = n.body_pos_w - m.body_pos_w
+    np.testing.assert_allclose(delta, np.broadcast_to(delta[:, :1], delta.shape), atol=1e-12)
+    assert 0.03 < delta[:, 0].std() < 0.07
+    np.testing.assert_array_equal(n.joint_pos, m.joint_pos)
+    assert noisy_reference(m, 0.0) is m
+
+
+def test_max_sr_and_conv_on_synthetic_curves():
+    steps = np.arange(1, 11) * 1e7
+    sr = np.array([0.0, 0.1, 0.3, 0.6, 0.4, 0.7, 0.8, 0.9, 0.85, 0.9])
+    assert max_sr(sr) == 0.9
+    # window of 3: means 0.13, 0.33, 0.43, 0.57 at index 5 (0.6, 0.4, 0.7)
+    assert conv_steps(steps, sr, window=3) == 6e7
+    assert conv_steps(steps, sr, window=1) == 4e7
+    never = np.array([0.0, 0.2, 0.45, 0.3])
+    assert conv_steps(steps[:4], never) is None
+    s = summarize([4e7, None, 6e7])
+    assert s == {"mean": 5e7, "std": 1e7, "n": 2, "of": 3}
+    assert summarize([None, None])["mean"] is None
+
+
+def test_assignment_one_run_per_device_with_eight_fake_devices():
+    runs = [RunSpec(f"sigma={s}", seed, "t.toml") for s in (0, 0.05) for seed in range(8)]
+    queues = assign(runs, [str(i) for i in range(8)])
+    assert len(queues) == 8 and all(len(q) == 2 for q in queues)
+    packed = assign(runs, ["0", "1"], runs_per_device=4)
+    assert len(packed) == 8  # 4 slots on each of 2 devices
+
+
+def test_finished_runs_are_skipped(tmp_path, monkeypatch):
+    spec = RunSpec("sigma=0", 0, "t.toml")
+    run_dir = tmp_path / spec.name
+    run_dir.mkdir()
+    (run_dir / "eval.json").write_text(json.dumps({"env_steps": 100}))
+    assert is_finished(run_dir, 100) and not is_finished(run_dir, 200)
+    spawned = []
+    monkeypatch.setattr("egohtr_rl.ablate.sweep._spawn", lambda *a: spawned.append(a))
+    run_local([spec], tmp_path, 100, devices=["cpu"])
+    assert spawned == []  # nothing retrained
+
+
+@pytest.mark.slow
+def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path):
+    from egohtr_rl.cli import main
+    from tests.conftest import REPO
+
+    out = tmp_path / "sweep"
+    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0,0.1", "--seeds", "1", "--out", str(out)]
+    assert main(argv) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert [r["arm"] for r in results["runs"]] == ["sigma=0", "sigma=0.1"]
+    for r in results["runs"]:
+        assert r["env_steps"] == 2048 and 0.0 <= r["max_sr"] <= 1.0 and r["final_sr_clean"] is not None
+    for name in ("results.csv", "results.md", "sr_curves.png", "sr_vs_sigma.png"):
+        assert (out / name).is_file()
+    assert (out / "sigma_0.1__seed0" / "reference_noisy.npz").is_file()
+    mtime = (out / "sigma_0__seed0" / "eval.json").stat().st_mtime
+    assert main(argv) == 0  # resumed sweep: both runs finished, nothing retrained
+    assert (out / "sigma_0__seed0" / "eval.json").stat().st_mtime == mtime
