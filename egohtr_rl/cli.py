@@ -349,6 +349,22 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def _add_play(sub) -> None:
+    p = sub.add_parser("play", help="drive plain MuJoCo from a policy.onnx file alone (sim-to-sim)")
+    p.add_argument("policy", type=Path)
+    p.add_argument("--task", type=Path, required=True)
+    p.add_argument("--video", type=Path, default=None)
+    p.set_defaults(func=cmd_play)
+
+
+def cmd_play(args) -> int:
+    from egohtr_rl.export.sim2sim import play
+
+    result = play(args.policy, args.task, args.video)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -360,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval(sub)
     _add_export(sub)
     _add_ablate(sub)
+    _add_play(sub)
     return parser
 
 

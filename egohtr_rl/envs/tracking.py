@@ -77,6 +77,9 @@ class TrackingEnv(Env):
         if abs(motion.fps * self.dt_s - 1.0) > 1e-6:
             raise ValueError(f"reference must be at {1 / self.dt_s:g} fps (the control rate), got {motion.fps}")
         self.joint_names = g1.actuated_joint_names(mj_model)
+        targets = [mj_model.joint(mj_model.actuator_trnid[i, 0]).name for i in range(mj_model.nu)]
+        if targets != list(self.joint_names):
+            raise ValueError(f"actuators must drive the joints in MuJoCo order; got {targets}")
         self.ref = reference_from_motion(motion, self.joint_names)
         self.body_ids = jnp.array([mj_model.body(b).id for b in TRACKED_BODIES])
         self.anchor = TRACKED_BODIES.index(g1.ANCHOR_BODY)

@@ -104,8 +104,14 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> di
         t = time.perf_counter()
         session.run(None, feed)
         latency.append(time.perf_counter() - t)
+    from egohtr_rl.export.sim2sim import play
+
+    sim = play(out_path, Path(cfg.task.path))
     report = {
         "onnx": str(out_path),
+        "sim2sim_success": sim["success"],
+        "sim2sim_body_error_mm": sim["body_error_mm"],
+        "sim2sim_frames": f"{sim['frames']}/{sim['of']}",
         "checkpoint_step": int(ckpt["step"]),
         "observation_size": int(obs.shape[1]),
         "parity_max_abs": parity,

@@ -85,3 +85,37 @@ def test_interpenetration_filter(parts):
     names = [parts.model.geom(i).name for i in range(parts.model.ngeom) if parts.model.geom(i).name.startswith(("floor", "terrain"))]
     valid = valid_start_frames(parts.model, moved, names, TRAIN_CONTACT_GEOMS)
     assert not valid[5:8].any() and valid[:5].all() and not valid[-1]
+
+
+def test_numpy_observer_matches_the_jax_env(env, fns, tmp_path):
+    """`egohtr-rl play` rebuilds observations from the ONNX metadata alone: same numbers as the env."""
+    from mujoco import mjx
+
+    from egohtr_rl.export.export_run import metadata
+    from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, PolicyWeights, build_model
+    from egohtr_rl.export.sim2sim import Observer, load_onnx_policy
+    from egohtr_rl.train.config import load_run_config
+
+    cfg = load_run_config(REPO / "tasks" / "climb_box_up.toml")
+    n = env.observation_size["state"][0]
+    w = PolicyWeights(np.zeros(n, np.float32), np.ones(n, np.float32), (np.zeros((n, 29), np.float32),), (np.zeros(29, np.float32),))
+    reference = {k: np.asarray(getattr(env.ref, k)) for k in REFERENCE_OUTPUTS}
+    path = tmp_path / "p.onnx"
+    path.write_bytes(build_model(w, reference, metadata(cfg, env)).SerializeToString())
+    policy = load_onnx_policy(path)
+    reset_at, step = fns
+    s = reset_at(jax.random.PRNGKey(5), 40)
+    s = step(s, jnp.full(29, 0.1))
+    data = mujoco.MjData(env.mj_model)
+    mjx.get_data_into(data, env.mj_model, s.pipeline_state)  # body poses as the step left them (as mj_step does)
+    from egohtr_rl.scene.scan import ScanPattern
+
+    observer = Observer(env.mj_model, policy, parts_heightmap(env), ScanPattern(cfg.env.scan_size_m, cfg.env.scan_spacing_m))
+    ours = observer(data, int(s.info["frame"]), np.asarray(s.info["last_action"]))
+    np.testing.assert_allclose(ours, np.asarray(s.obs["state"]), atol=2e-4)
+
+
+def parts_heightmap(env):
+    from egohtr_rl.scene.heightmap import Heightmap
+
+    return Heightmap(np.asarray(env.heights, np.float64), np.asarray(env.hm_origin, np.float64), env.hm_res)

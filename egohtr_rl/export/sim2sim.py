@@ -1,0 +1,173 @@
+"""Drive plain MuJoCo (CPU, not MJX) from a policy.onnx file alone: observations are rebuilt from
+the file's metadata, the reference comes out of the graph. Used at export (sim-to-sim check) and by
+``egohtr-rl play``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.motion.rotations import matrix_from_quat, quat_conj, quat_mul
+from egohtr_rl.scene.heightmap import Heightmap, sample_np
+from egohtr_rl.scene.scan import ScanPattern
+
+GRAVITY_W = np.array([0.0, 0.0, -1.0])
+
+
+def _rotate_inv(q, v):
+    return matrix_from_quat(q).T @ v
+
+
+def _yaw(q) -> float:
+    w, x, y, z = q
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+@dataclass
+class OnnxPolicy:
+    session: object
+    meta: dict[str, str]
+    reference: dict[str, np.ndarray]  # (T, ...) every output but actions
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.meta["motion_frames"])
+
+    def floats(self, key: str) -> np.ndarray:
+        return np.array([float(v) for v in self.meta[key].split(",")])
+
+    def names(self, key: str) -> list[str]:
+        return self.meta[key].split(",")
+
+    def obs_layout(self) -> list[tuple[str, int]]:
+        return [(n.split(":")[0], int(n.split(":")[1])) for n in self.meta["observation_names"].split(",")]
+
+    def act(self, obs: np.ndarray, t: int) -> np.ndarray:
+        return self.session.run(["actions"], {"obs": obs[None].astype(np.float32), "time_step": np.array([[t]], np.float32)})[0][0]
+
+
+def load_onnx_policy(path: Path) -> OnnxPolicy:
+    import onnx
+    import onnxruntime as ort
+
+    if not Path(path).is_file():
+        raise InputError(path, None, "ONNX file not found")
+    model = onnx.load(str(path))
+    meta = {p.key: p.value for p in model.metadata_props}
+    for key in ("joint_names", "observation_names", "default_joint_pos", "action_scale", "body_names", "motion_frames"):
+        if key not in meta:
+            raise InputError(path, f"metadata.{key}", "missing: not an egohtr-rl policy file")
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    n_obs = session.get_inputs()[0].shape[1]
+    names = [o.name for o in session.get_outputs()][1:]
+    frames = int(meta["motion_frames"])
+    ref = {n: [] for n in names}
+    for t in range(frames):
+        out = session.run(names, {"obs": np.zeros((1, n_obs), np.float32), "time_step": np.array([[t]], np.float32)})
+        for n, v in zip(names, out):
+            ref[n].append(v[0])
+    return OnnxPolicy(session, meta, {n: np.stack(v) for n, v in ref.items()})
+
+
+class Observer:
+    """The actor observation of ``TrackingEnv._observe`` (no noise), computed from MjData in NumPy."""
+
+    def __init__(self, model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None):
+        self.model = model
+        self.policy = policy
+        joints = policy.names("joint_names")
+        self.qadr = np.array([model.joint(n).qposadr[0] for n in joints])
+        self.vadr = np.array([model.joint(n).dofadr[0] for n in joints])
+        bodies = policy.names("body_names")
+        self.anchor_ref = bodies.index(policy.meta["anchor_body_name"])
+        self.anchor_id = model.body(policy.meta["anchor_body_name"]).id
+        self.default = policy.floats("default_joint_pos")
+        by_joint = {model.joint(model.actuator_trnid[i, 0]).name: i for i in range(model.nu)}
+        self.act_ids = np.array([by_joint[n] for n in joints])
+        self.heightmap = heightmap
+        self.scan_offsets = None if scan is None else scan.offsets_b()
+
+    def __call__(self, data: mujoco.MjData, t: int, last_action: np.ndarray) -> np.ndarray:
+        ref = self.policy.reference
+        last = self.policy.num_frames - 1
+        root_quat = data.qpos[3:7]
+        parts = {
+            "base_ang_vel_b": data.qvel[3:6],
+            "projected_gravity_b": _rotate_inv(root_quat, GRAVITY_W),
+            "joint_pos_rel": data.qpos[self.qadr] - self.default,
+            "joint_vel": data.qvel[self.vadr],
+            "last_action": last_action,
+        }
+        n_cmd = dict(self.policy.obs_layout())["command"] // 58
+        frames = np.minimum(t + 1 + np.arange(n_cmd), last)
+        parts["command"] = np.concatenate([ref["joint_pos"][frames].ravel(), ref["joint_vel"][frames].ravel()])
+        a_pos, a_quat = data.xpos[self.anchor_id], data.xquat[self.anchor_id]
+        r_pos, r_quat = ref["body_pos_w"][t, self.anchor_ref], ref["body_quat_w"][t, self.anchor_ref]
+        parts["anchor_pos_b"] = _rotate_inv(a_quat, r_pos - a_pos)
+        parts["anchor_rot_b"] = matrix_from_quat(quat_mul(quat_conj(a_quat), r_quat))[:, :2].ravel()
+        if self.scan_offsets is not None:
+            yaw = _yaw(root_quat)
+            c, s = np.cos(yaw), np.sin(yaw)
+            xy = data.qpos[:2] + self.scan_offsets @ np.array([[c, s], [-s, c]])
+            parts["height_scan"] = data.qpos[2] - sample_np(self.heightmap, xy)
+        parts["base_lin_vel_b"] = _rotate_inv(root_quat, data.qvel[0:3])
+        return np.concatenate([parts[name] for name, _ in self.policy.obs_layout()])
+
+
+def rollout(model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None, substeps: int = 4, max_anchor_err_m: float = 0.25):
+    """From the clip's first frame to its end; returns (success, body error mm, qpos trajectory)."""
+    data = mujoco.MjData(model)
+    ref = policy.reference
+    mujoco.mj_resetData(model, data)
+    observer = Observer(model, policy, heightmap, scan)
+    data.qpos[0:3] = ref["body_pos_w"][0, 0]
+    data.qpos[3:7] = ref["body_quat_w"][0, 0]
+    data.qpos[observer.qadr] = ref["joint_pos"][0]
+    data.qvel[0:3] = ref["body_lin_vel_w"][0, 0]
+    data.qvel[3:6] = _rotate_inv(ref["body_quat_w"][0, 0], ref["body_ang_vel_w"][0, 0])
+    data.qvel[observer.vadr] = ref["joint_vel"][0]
+    mujoco.mj_forward(model, data)
+    body_ids = np.array([model.body(b).id for b in policy.names("body_names")])
+    scale, default = policy.floats("action_scale"), policy.floats("default_joint_pos")
+    action = np.zeros(len(default))
+    errors, traj = [], [data.qpos.copy()]
+    for t in range(policy.num_frames - 1):
+        obs = observer(data, t, action)
+        action = policy.act(obs, t)
+        data.ctrl[observer.act_ids] = default + scale * action
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        traj.append(data.qpos.copy())
+        err = np.linalg.norm(data.xpos[body_ids] - ref["body_pos_w"][t + 1], axis=-1)
+        errors.append(err.mean())
+        anchor_err = abs(data.xpos[observer.anchor_id][2] - ref["body_pos_w"][t + 1, observer.anchor_ref][2])
+        if not np.all(np.isfinite(data.qpos)) or anchor_err > max_anchor_err_m:
+            return False, float(np.mean(errors) * 1e3), np.array(traj)
+    return True, float(np.mean(errors) * 1e3), np.array(traj)
+
+
+def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
+    """Sim-to-sim rollout of ``policy_path`` on the task's terrain; optional MP4."""
+    from egohtr_rl.envs.setup import build_parts
+    from egohtr_rl.render import render_qpos
+    from egohtr_rl.tasks import load_task
+
+    policy = load_onnx_policy(policy_path)
+    parts = build_parts(load_task(task_path))
+    scan = None
+    if "height_scan" in policy.meta:
+        size, spacing = policy.meta["height_scan"].split(" m at ")[0].split("grid ")[1], policy.meta["height_scan"].split(" m at ")[1].split(" m")[0]
+        sx, sy = (float(v) for v in size.split("x"))
+        scan = ScanPattern((sx, sy), float(spacing))
+    dt = float(policy.meta["control_dt"])
+    substeps = int(round(dt / parts.model.opt.timestep))
+    ok, err_mm, traj = rollout(parts.model, policy, parts.heightmap, scan, substeps)
+    out = {"success": ok, "body_error_mm": err_mm, "frames": len(traj), "of": policy.num_frames}
+    if video is not None:
+        render_qpos(parts.model, traj, 1.0 / dt, video)
+        out["video"] = str(video)
+    return out
