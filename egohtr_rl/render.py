@@ -41,33 +41,15 @@ def render_video(
 
     Shadows and reflections are off: software EGL renders ~4x faster without them.
     """
-    import imageio.v2 as imageio
-
     from egohtr_rl.robot.fk import qpos_from_motion
 
-    model, mujoco = _scene_model(terrain_mesh_w)
-    data = mujoco.MjData(model)
-    qpos = qpos_from_motion(motion, model)
-    camera = mujoco.MjvCamera()
-    camera.distance, camera.elevation, camera.azimuth = 3.0, -20.0, 135.0
-    stride = max(1, int(round(motion.fps / video_fps)))
-    frames = range(0, len(qpos), stride)
-    out_path = Path(out_path)
-    with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
-        writer = imageio.get_writer(tmp, format="FFMPEG", fps=motion.fps / stride, codec="libx264", macro_block_size=8)
-        for t in tqdm(frames, desc="render", unit="frame", disable=None if progress else True, leave=False):
-            data.qpos[:] = qpos[t]
-            mujoco.mj_kinematics(model, data)
-            camera.lookat[:] = np.asarray(motion.root_pos_w[t]) * [1, 1, 0] + [0, 0, 0.6]
-            renderer.update_scene(data, camera)
-            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
-                renderer.scene.flags[flag] = False
-            writer.append_data(renderer.render())
-        writer.close()
-    return out_path
+    model, _ = _scene_model(terrain_mesh_w)
+    return render_qpos(model, qpos_from_motion(motion, model), motion.fps, out_path, width, height, video_fps, progress)
 
 
-def render_qpos(model, qpos: np.ndarray, fps: float, out_path: str | Path, width: int = 480, height: int = 360, video_fps: float = 25.0) -> Path:
+def render_qpos(
+    model, qpos: np.ndarray, fps: float, out_path: str | Path, width: int = 480, height: int = 360, video_fps: float = 25.0, progress: bool = True
+) -> Path:
     """MP4 of a qpos trajectory of ``model`` (e.g. a policy rollout), camera following the root."""
     import imageio.v2 as imageio
     import mujoco
@@ -80,7 +62,7 @@ def render_qpos(model, qpos: np.ndarray, fps: float, out_path: str | Path, width
     stride = max(1, int(round(fps / video_fps)))
     with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
-        for t in range(0, len(qpos), stride):
+        for t in tqdm(range(0, len(qpos), stride), desc="render", unit="frame", disable=None if progress else True, leave=False):
             data.qpos[:] = qpos[t]
             mujoco.mj_kinematics(model, data)
             camera.lookat[:] = np.asarray(qpos[t, :3]) * [1, 1, 0] + [0, 0, 0.6]

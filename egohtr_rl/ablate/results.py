@@ -86,9 +86,7 @@ def write_results(out_dir: Path, results: list[dict], title: str, device: str) -
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_path(out_dir / "sr_curves.png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    _save(fig, out_dir / "sr_curves.png")
     paths = [out_dir / n for n in ("results.json", "results.csv", "results.md", "sr_curves.png")]
     if len({a["sigma_m"] for a in arms}) > 1:
         fig, ax = plt.subplots(figsize=(5, 3.5))
@@ -103,8 +101,15 @@ def write_results(out_dir: Path, results: list[dict], title: str, device: str) -
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()
-        with atomic_path(out_dir / "sr_vs_sigma.png") as tmp:
-            fig.savefig(tmp, dpi=110)
-        plt.close(fig)
+        _save(fig, out_dir / "sr_vs_sigma.png")
         paths.append(out_dir / "sr_vs_sigma.png")
     return paths
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
