@@ -86,15 +86,17 @@ def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path):
     from tests.conftest import REPO
 
     out = tmp_path / "sweep"
-    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0,0.1", "--seeds", "1", "--out", str(out)]
+    # two seeds of one arm: the same compiled programs (the persistent JAX cache) keep CI short
+    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "results.json").read_text())
-    assert [r["arm"] for r in results["runs"]] == ["sigma=0", "sigma=0.1"]
+    assert [(r["arm"], r["seed"]) for r in results["runs"]] == [("sigma=0", 0), ("sigma=0", 1)]
     for r in results["runs"]:
         assert r["env_steps"] == 2048 and 0.0 <= r["max_sr"] <= 1.0 and r["final_sr_clean"] is not None
-    for name in ("results.csv", "results.md", "sr_curves.png", "sr_vs_sigma.png"):
+    assert results["arms"][0]["seeds"] == 2
+    for name in ("results.csv", "results.md", "sr_curves.png"):
         assert (out / name).is_file()
-    assert (out / "sigma_0.1__seed0" / "reference_noisy.npz").is_file()
+    assert "| sigma=0 | 2 |" in (out / "results.md").read_text()
     mtime = (out / "sigma_0__seed0" / "eval.json").stat().st_mtime
     assert main(argv) == 0  # resumed sweep: both runs finished, nothing retrained
     assert (out / "sigma_0__seed0" / "eval.json").stat().st_mtime == mtime

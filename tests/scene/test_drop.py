@@ -61,3 +61,19 @@ def test_mjx_jitted_loop_lands_on_the_box(model):
     z = feet_z(model, data)
     assert np.all(np.isfinite(data.qpos))
     assert np.all(z > BOX_TOP_M - 0.03) and np.all(z < BOX_TOP_M + 0.05), z
+
+
+@pytest.mark.parametrize("name", ["stepping_stones", "beam"])
+def test_generated_terrains_compile_with_the_g1_for_mujoco_and_mjx(name):
+    from mujoco import mjx
+
+    from egohtr_rl.scene import procedural
+    from egohtr_rl.scene.build import SceneOptions, build_terrain
+
+    terrain = build_terrain(getattr(procedural, name)(), None, SceneOptions(report_samples=5_000))
+    spec = g1.training_spec()
+    names = add_terrain(spec, terrain.hulls, terrain.floor_z_m, boxes=terrain.boxes)
+    model = spec.compile()
+    assert model.npair == len(names) * 14 and all(model.geom(n).id >= 0 for n in names)
+    mx = mjx.put_model(model)
+    assert mx.ngeom == model.ngeom
