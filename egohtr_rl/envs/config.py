@@ -72,7 +72,10 @@ class ResetNoise:
 
 @dataclass(frozen=True)
 class HardwareConfig:
-    """Sim-to-real variant: noise and randomisation; no base linear velocity in the actor."""
+    """Sim-to-real variant: observation noise, per-episode randomisation, no base linear velocity in
+    the actor. Gains are randomised exactly by rewriting the PD target and adding a damping force
+    (the model's position actuators are shared by all envs); added base mass acts as its weight on the
+    pelvis; contact friction is per model and not randomised yet."""
 
     enabled: bool = False
     obs_noise_scale: float = 1.0  # multiplies the per-term noise ranges below
@@ -82,7 +85,6 @@ class HardwareConfig:
     joint_vel_noise: float = 0.5
     kp_scale: tuple[float, float] = (0.9, 1.1)
     kd_scale: tuple[float, float] = (0.9, 1.1)
-    friction: tuple[float, float] = (0.4, 1.2)
     base_mass_kg: tuple[float, float] = (-1.0, 3.0)
     foot_push_n: float = 20.0  # random horizontal force on each foot, redrawn per episode
 

@@ -92,6 +92,8 @@ class TrackingEnv(Env):
         gains = g1.gains(mj_model)
         self.default_joint_pos = jnp.asarray(g1.default_joint_pos(self.joint_names), jnp.float32)
         self.action_scale = jnp.asarray(gains.action_scale, jnp.float32)
+        self.kd = jnp.asarray(gains.damping, jnp.float32)
+        self.foot_body_ids = [mj_model.body(b).id for b in FEET]
         jr = np.array([mj_model.jnt_range[mj_model.joint(n).id] for n in self.joint_names])
         mid, half = jr.mean(1), (jr[:, 1] - jr[:, 0]) / 2
         self.soft_lower = jnp.asarray(mid - 0.9 * half, jnp.float32)  # soft limits at 90 % of the range
@@ -157,6 +159,7 @@ class TrackingEnv(Env):
         data = mjx.make_data(self.mx).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
         data = mjx.forward(self.mx, data)
         info = {
+            "dr": self._draw_randomisation(keys[7]),
             "rng": keys[5],
             "frame": frame,
             "start_frame": frame,
@@ -176,9 +179,9 @@ class TrackingEnv(Env):
     def step(self, state: State, action: jax.Array) -> State:
         info = dict(state.info)
         rng, k_obs = jax.random.split(info["rng"])
-        ctrl = self.default_joint_pos + self.action_scale * action
-        data0 = state.pipeline_state.replace(ctrl=ctrl)
-        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.mx, d), data0)
+        target = self.default_joint_pos + self.action_scale * action
+        data0 = state.pipeline_state.replace(xfrc_applied=self._applied_wrenches(info["dr"]))
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.mx, self._actuate(d, target, info["dr"])), data0)
         frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         loads = self._foot_loads(data)
         loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
@@ -222,6 +225,39 @@ class TrackingEnv(Env):
 
     def _weight(self, name: str) -> float:
         return float(getattr(self.cfg.rewards, name))
+
+    # ------------------------------------------------------------------ hardware randomisation
+
+    def _draw_randomisation(self, rng) -> dict:
+        hw = self.cfg.hardware
+        k = jax.random.split(rng, 4)
+        if not hw.enabled:
+            return {"kp": jnp.ones(29), "kd": jnp.ones(29), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2))}
+        return {
+            "kp": jax.random.uniform(k[0], (29,), minval=hw.kp_scale[0], maxval=hw.kp_scale[1]),
+            "kd": jax.random.uniform(k[1], (29,), minval=hw.kd_scale[0], maxval=hw.kd_scale[1]),
+            "mass_kg": jax.random.uniform(k[2], (), minval=hw.base_mass_kg[0], maxval=hw.base_mass_kg[1]),
+            "push_n": jax.random.uniform(k[3], (2, 2), minval=-hw.foot_push_n, maxval=hw.foot_push_n),
+        }
+
+    def _actuate(self, data, target, dr):
+        """Position control with gains scaled by ``dr``: Kp' = s Kp is exactly the target
+        q + s (target - q) for the model's Kp; Kd' = s Kd adds -(s - 1) Kd qdot as a joint force."""
+        if not self.cfg.hardware.enabled:
+            return data.replace(ctrl=target)
+        q = data.qpos[self.qadr]
+        qd = data.qvel[self.vadr]
+        ctrl = q + dr["kp"] * (target - q)
+        extra = jnp.zeros(self.mj_model.nv).at[self.vadr].set(-(dr["kd"] - 1.0) * self.kd * qd)
+        return data.replace(ctrl=ctrl, qfrc_applied=extra)
+
+    def _applied_wrenches(self, dr):
+        """Added base mass as its weight on the pelvis; a constant horizontal push on each foot."""
+        xfrc = jnp.zeros((self.mj_model.nbody, 6))
+        xfrc = xfrc.at[self.root_body, 2].set(-9.81 * dr["mass_kg"])
+        for i, foot in enumerate(self.foot_body_ids):
+            xfrc = xfrc.at[foot, 0:2].set(dr["push_n"][i])
+        return xfrc
 
     # ------------------------------------------------------------------ quantities
 

@@ -66,7 +66,7 @@ class AdaptiveStartWrapper(Wrapper):
         pipeline_state = jax.tree_util.tree_map(pick, fresh.pipeline_state, nstate.pipeline_state)
         obs = jax.tree_util.tree_map(pick, fresh.obs, nstate.obs)
         info = dict(nstate.info)
-        for key in ("rng", "frame", "start_frame", "steps", "last_action", "load_history"):
+        for key in ("dr", "rng", "frame", "start_frame", "steps", "last_action", "load_history"):
             info[key] = pick(fresh.info[key], nstate.info[key])
         # episode bookkeeping as brax's EpisodeWrapper does it
         prev_done = kept["episode_done"]

@@ -119,3 +119,20 @@ def parts_heightmap(env):
     from egohtr_rl.scene.heightmap import Heightmap
 
     return Heightmap(np.asarray(env.heights, np.float64), np.asarray(env.hm_origin, np.float64), env.hm_res)
+
+
+def test_hardware_variant_randomises_and_hides_base_velocity(parts):
+    from egohtr_rl.envs.config import HardwareConfig
+
+    hw = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True)))
+    names = dict(hw.observation_names())
+    assert "base_lin_vel_b" not in names
+    s = jax.jit(hw.reset_at)(jax.random.PRNGKey(4), 10)
+    dr = s.info["dr"]
+    assert 0.9 <= float(dr["kp"].min()) and float(dr["kp"].max()) <= 1.1 and float(jnp.abs(dr["kp"] - 1).max()) > 0
+    # the gain emulation: Kp' (target - q) == Kp (ctrl' - q) with ctrl' = q + s (target - q)
+    d = hw._actuate(s.pipeline_state, jnp.full(29, 0.3), dr)
+    q = s.pipeline_state.qpos[hw.qadr]
+    np.testing.assert_allclose(np.asarray(d.ctrl - q), np.asarray(dr["kp"] * (0.3 - q)), atol=1e-6)
+    s2 = jax.jit(hw.step)(s, jnp.zeros(29))
+    assert s2.obs["state"].shape == (sum(names.values()),) and float(s2.metrics["nonfinite"]) == 0.0
