@@ -67,7 +67,7 @@ class AdaptiveStartWrapper(Wrapper):
         obs = jax.tree_util.tree_map(pick, fresh.obs, nstate.obs)
         info = dict(nstate.info)
         for key in ("dr", "rng", "frame", "start_frame", "steps", "last_action", "load_history"):
-            info[key] = pick(fresh.info[key], nstate.info[key])
+            info[key] = jax.tree_util.tree_map(pick, fresh.info[key], nstate.info[key])
         # episode bookkeeping as brax's EpisodeWrapper does it
         prev_done = kept["episode_done"]
         em = {k: v * (1 - prev_done) for k, v in kept["episode_metrics"].items()}
