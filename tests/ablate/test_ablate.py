@@ -87,7 +87,7 @@ def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path):
 
     out = tmp_path / "sweep"
     # two seeds of one arm: the same compiled programs (the persistent JAX cache) keep CI short
-    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2", "--out", str(out)]
+    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2", "--runs-per-device", "2", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "results.json").read_text())
     assert [(r["arm"], r["seed"]) for r in results["runs"]] == [("sigma=0", 0), ("sigma=0", 1)]
