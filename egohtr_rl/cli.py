@@ -45,36 +45,9 @@ def _add_view(sub) -> None:
     p.set_defaults(func=cmd_view)
 
 
-def _pick_skeleton(name: str, input_path: Path):
-    from egohtr_rl.motion.load import detect_format
-    from egohtr_rl.motion.skeleton_map import load_skeleton_map, shipped_maps
-
-    if name != "auto":
-        return load_skeleton_map(name)
-    fmt = detect_format(input_path)
-    if fmt == "smplx":
-        return load_skeleton_map("smplx")
-    if fmt == "bvh":
-        from egohtr_rl.motion.bvh import parse_bvh
-
-        names = set(parse_bvh(input_path)[0].names)
-    else:
-        import numpy as np
-
-        shape = np.load(input_path, mmap_mode="r").shape
-        for m in map(load_skeleton_map, shipped_maps()):
-            if m.source is not None and len(shape) == 3 and shape[1] == len(m.source.joint_names):
-                return m
-        raise InputError(input_path, "skeleton", f"no shipped map has {shape[1] if len(shape) == 3 else '?'} joints; pass --skeleton MAP.toml")
-    for m in map(load_skeleton_map, shipped_maps()):
-        if m.source is None and m.name != "smplx" and m.required_joints() <= names:
-            return m
-    raise InputError(input_path, "skeleton", "no shipped map matches the joint names; pass --skeleton MAP.toml")
-
-
 def cmd_retarget(args) -> int:
     from egohtr_rl.atomic import write_json
-    from egohtr_rl.motion.load import LoadOptions, load_human
+    from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
     from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
     from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
     from egohtr_rl.scene.mesh import load_mesh
@@ -82,7 +55,7 @@ def cmd_retarget(args) -> int:
     t0 = time.perf_counter()
     if args.out.suffix != ".npz":
         raise InputError(args.out, "--out", "expected a .npz path")
-    smap = _pick_skeleton(args.skeleton, args.input)
+    smap = pick_skeleton_map(args.skeleton, args.input)
     human = load_human(
         args.input,
         smap,

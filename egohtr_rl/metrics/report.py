@@ -33,18 +33,15 @@ class Sequence:
 
 
 def sequence_from_file(path: Path, skeleton: str = "auto", unit: str = "auto", up: str = "auto", smplx_model=None) -> Sequence:
-    from egohtr_rl.motion.load import LoadOptions, detect_format, load_human
+    from egohtr_rl.motion.load import LoadOptions, detect_format, load_human, pick_skeleton_map
     from egohtr_rl.motion.robot_io import read_npz
-    from egohtr_rl.motion.skeleton_map import load_skeleton_map
 
     if not path.is_file():
         raise InputError(path, None, "file not found")
     if path.suffix == ".npz" and detect_format(path) == "robot_npz":
         m = read_npz(path)
         return Sequence(m.body_names, m.body_pos_w, m.fps, str(path))
-    from egohtr_rl.cli import _pick_skeleton
-
-    smap = load_skeleton_map(skeleton) if skeleton != "auto" else _pick_skeleton("auto", path)
+    smap = pick_skeleton_map(skeleton, path)
     h = load_human(path, smap, LoadOptions(unit=unit, up=up, smplx_model=smplx_model))
     return Sequence(h.joint_names, h.pos_w, h.fps, str(path))
 

@@ -58,3 +58,32 @@ def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadO
     if fmt == "smplx":
         return load_smplx_npz(path, options.smplx_model, options.smplx_keys, fps=options.fps, fill_nan=options.fill_nan)
     raise InputError(path, None, "this is already a G1 motion (joint_pos, body_pos_w); nothing to retarget")
+
+
+def pick_skeleton_map(name: str, input_path: Path) -> SkeletonMap:
+    """A map by name or file, or (``auto``) the shipped map that fits the file's joints."""
+    from egohtr_rl.motion.bvh import parse_bvh
+    from egohtr_rl.motion.skeleton_map import load_skeleton_map, shipped_maps
+
+    if name != "auto":
+        return load_skeleton_map(name)
+    if not Path(input_path).is_file():
+        raise InputError(input_path, None, "file not found")
+    fmt = detect_format(input_path)
+    if fmt == "smplx":
+        return load_skeleton_map("smplx")
+    if fmt == "bvh":
+        names = set(parse_bvh(input_path)[0].names)
+    else:
+        try:
+            shape = np.load(input_path, mmap_mode="r").shape
+        except (OSError, ValueError) as err:
+            raise InputError(input_path, None, f"cannot read array: {err}") from None
+        for m in map(load_skeleton_map, shipped_maps()):
+            if m.source is not None and len(shape) == 3 and shape[1] == len(m.source.joint_names):
+                return m
+        raise InputError(input_path, "skeleton", f"no shipped map has {shape[1] if len(shape) == 3 else '?'} joints; pass --skeleton MAP.toml")
+    for m in map(load_skeleton_map, shipped_maps()):
+        if m.source is None and m.name != "smplx" and m.required_joints() <= names:
+            return m
+    raise InputError(input_path, "skeleton", "no shipped map matches the joint names; pass --skeleton MAP.toml")
