@@ -15,7 +15,7 @@ from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.scene.build import Terrain, build_cached, footprint_from_motion
 from egohtr_rl.scene.heightmap import Heightmap
-from egohtr_rl.scene.mjcf import ContactOptions, add_terrain
+from egohtr_rl.scene.mjcf import ContactOptions, add_terrain, min_terrain_distance_m
 from egohtr_rl.tasks import TaskSpec
 
 # Robot geoms paired with the terrain in training (a subset of the retargeter's, for MJX cost).
@@ -48,16 +48,7 @@ def flat_heightmap(motion: RobotMotion) -> Heightmap:
 
 def valid_start_frames(model: mujoco.MjModel, motion: RobotMotion, terrain_geoms: list[str], robot_geoms) -> np.ndarray:
     """Frames whose reference pose does not interpenetrate the terrain by more than 1 cm."""
-    data = mujoco.MjData(model)
-    qpos = qpos_from_motion(motion, model)
-    rg = [model.geom(n).id for n in robot_geoms]
-    tg = [model.geom(n).id for n in terrain_geoms]
-    fromto = np.zeros(6)
-    ok = np.ones(motion.num_frames, bool)
-    for t in range(motion.num_frames):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        ok[t] = all(mujoco.mj_geomDistance(model, data, a, b, 0.05, fromto) > -PENETRATION_LIMIT_M for a in rg for b in tg)
+    ok = min_terrain_distance_m(model, qpos_from_motion(motion, model), robot_geoms, terrain_geoms) > -PENETRATION_LIMIT_M
     ok[-1] = False  # an episode must have at least one step
     return ok
 

@@ -7,6 +7,7 @@ import numpy as np
 
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
+from egohtr_rl.scene.mjcf import min_terrain_distance_m
 
 JOINT_LIMIT_TOLERANCE_RAD = 1e-4
 PENETRATION_QUERY_DISTANCE_M = 0.05
@@ -16,20 +17,9 @@ def max_penetration_m(
     model: mujoco.MjModel, qpos: np.ndarray, robot_geoms: tuple[str, ...], terrain_geoms: list[str]
 ) -> tuple[float, int]:
     """Deepest robot-terrain penetration over the clip (m, >= 0) and the frame where it happens."""
-    data = mujoco.MjData(model)
-    rg = [model.geom(n).id for n in robot_geoms]
-    tg = [model.geom(n).id for n in terrain_geoms]
-    fromto = np.zeros(6)
-    worst, worst_t = 0.0, 0
-    for t in range(qpos.shape[0]):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        for a in rg:
-            for b in tg:
-                d = mujoco.mj_geomDistance(model, data, a, b, PENETRATION_QUERY_DISTANCE_M, fromto)
-                if -d > worst:
-                    worst, worst_t = -d, t
-    return worst, worst_t
+    dist = min_terrain_distance_m(model, qpos, robot_geoms, terrain_geoms, PENETRATION_QUERY_DISTANCE_M)
+    worst_t = int(np.argmin(dist))
+    return (max(0.0, -float(dist[worst_t])), worst_t if dist[worst_t] < 0 else 0)
 
 
 def joint_limit_violations(motion: RobotMotion, model: mujoco.MjModel) -> int:

@@ -83,3 +83,20 @@ def _pair_friction(friction: tuple[float, float, float]) -> list[float]:
     """(sliding, torsional, rolling) -> a pair's 5 values (tangent1, tangent2, spin, roll1, roll2)."""
     slide, spin, roll = friction
     return [slide, slide, spin, roll, roll]
+
+
+def min_terrain_distance_m(
+    model: mujoco.MjModel, qpos: np.ndarray, robot_geoms, terrain_geoms, query_m: float = 0.05
+) -> np.ndarray:
+    """(T,) smallest signed distance between any robot and terrain geom at each qpos frame (m);
+    negative = interpenetration; capped at ``query_m``."""
+    data = mujoco.MjData(model)
+    rg = [model.geom(n).id for n in robot_geoms]
+    tg = [model.geom(n).id for n in terrain_geoms]
+    fromto = np.zeros(6)
+    out = np.full(qpos.shape[0], query_m)
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        out[t] = min((mujoco.mj_geomDistance(model, data, a, b, query_m, fromto) for a in rg for b in tg), default=query_m)
+    return out
