@@ -116,3 +116,5 @@ def test_metadata_parses_back_to_the_run_config():
     assert obs == env.observation_names() and sum(s for _, s in obs) == env.observation_size["state"][0]
     assert meta["anchor_body_name"] == "torso_link" and float(meta["control_dt"]) == 0.02
     assert meta["task"] == "climb_box_up" and "height_scan" in meta
+    assert [float(v) for v in meta["height_scan_size_m"].split(",")] == list(cfg.env.scan_size_m)
+    assert float(meta["height_scan_spacing_m"]) == cfg.env.scan_spacing_m

@@ -43,6 +43,8 @@ def metadata(cfg, env) -> dict[str, str]:
         "package": f"egohtr-rl {__version__}",
     }
     if cfg.env.height_scan:
+        meta["height_scan_size_m"] = _csv(env.scan.size_m)
+        meta["height_scan_spacing_m"] = f"{env.scan.spacing_m:g}"
         meta["height_scan"] = (
             f"grid {env.scan.size_m[0]:g}x{env.scan.size_m[1]:g} m at {env.scan.spacing_m:g} m, {env.scan.num_points} points, "
             "yaw-aligned at the pelvis (x forward, y left), x-major order, value = pelvis z - terrain height"

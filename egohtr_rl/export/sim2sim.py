@@ -159,10 +159,11 @@ def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
     policy = load_onnx_policy(policy_path)
     parts = build_parts(load_task(task_path))
     scan = None
-    if "height_scan" in policy.meta:
-        size, spacing = policy.meta["height_scan"].split(" m at ")[0].split("grid ")[1], policy.meta["height_scan"].split(" m at ")[1].split(" m")[0]
-        sx, sy = (float(v) for v in size.split("x"))
-        scan = ScanPattern((sx, sy), float(spacing))
+    if "height_scan_size_m" in policy.meta:
+        sx, sy = policy.floats("height_scan_size_m")
+        scan = ScanPattern((float(sx), float(sy)), float(policy.meta["height_scan_spacing_m"]))
+    elif "height_scan" in dict(policy.obs_layout()):
+        raise InputError(policy_path, "metadata.height_scan_size_m", "the policy observes a height scan but the file does not describe it; re-export it")
     dt = float(policy.meta["control_dt"])
     substeps = int(round(dt / parts.model.opt.timestep))
     ok, err_mm, traj = rollout(parts.model, policy, parts.heightmap, scan, substeps)
