@@ -98,15 +98,21 @@ def run_local(runs: list[RunSpec], out_dir: Path, num_timesteps: int, runs_per_d
     return [out_dir / r.name for r in runs]
 
 
+def child_env(env: dict, device: str, runs_per_device: int = 1) -> dict:
+    """The environment of a run pinned to ``device``; packed runs split its memory instead of each taking 75 %."""
+    env = dict(env)
+    if device != "cpu":
+        env["CUDA_VISIBLE_DEVICES"] = device
+        if runs_per_device > 1:
+            env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / runs_per_device:.3f}")
+    return env
+
+
 def _spawn(spec: RunSpec, out_dir: Path, num_timesteps: int, device: str, runs_per_device: int = 1) -> subprocess.Popen:
     run_dir = out_dir / spec.name
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "spec.json").write_text(json.dumps(asdict(spec), indent=1))
-    env = dict(os.environ)
-    if device != "cpu":
-        env["CUDA_VISIBLE_DEVICES"] = device
-        if runs_per_device > 1:  # JAX takes 75 % of a GPU by default: share it instead
-            env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / runs_per_device:.3f}")
+    env = child_env(dict(os.environ), device, runs_per_device)
     cmd = [sys.executable, "-m", "egohtr_rl.ablate.run_one", str(run_dir), str(num_timesteps)]
     log = open(run_dir / "log.txt", "a")
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)

@@ -9,7 +9,7 @@ import pytest
 
 from egohtr_rl.ablate.curves import conv_steps, max_sr, summarize
 from egohtr_rl.ablate.noise import drift_offsets, iid_offsets, noisy_reference
-from egohtr_rl.ablate.sweep import RunSpec, assign, is_finished, run_local
+from egohtr_rl.ablate.sweep import RunSpec, assign, child_env, is_finished, run_local
 
 
 def autocorr(x: np.ndarray, lag: int) -> float:
@@ -66,6 +66,15 @@ def test_assignment_one_run_per_device_with_eight_fake_devices():
     assert len(queues) == 8 and all(len(q) == 2 for q in queues)
     packed = assign(runs, ["0", "1"], runs_per_device=4)
     assert len(packed) == 8  # 4 slots on each of 2 devices
+
+
+def test_child_env_pins_the_device_and_splits_memory_only_when_packed():
+    alone = child_env({"PATH": "/bin"}, "3")
+    assert alone == {"PATH": "/bin", "CUDA_VISIBLE_DEVICES": "3"}
+    packed = child_env({}, "1", runs_per_device=4)
+    assert packed["CUDA_VISIBLE_DEVICES"] == "1" and float(packed["XLA_PYTHON_CLIENT_MEM_FRACTION"]) == pytest.approx(0.225)
+    assert child_env({"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.1"}, "0", 4)["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.1"  # the user's wins
+    assert "CUDA_VISIBLE_DEVICES" not in child_env({}, "cpu", 4)
 
 
 def test_finished_runs_are_skipped(tmp_path, monkeypatch):
