@@ -75,7 +75,8 @@ class HardwareConfig:
     """Sim-to-real variant: observation noise, per-episode randomisation, no base linear velocity in
     the actor. Gains are randomised exactly by rewriting the PD target and adding a damping force
     (the model's position actuators are shared by all envs); added base mass acts as its weight on the
-    pelvis; contact friction is per model and not randomised yet."""
+    pelvis; the sliding friction of every geom and contact pair (robot-terrain contacts are explicit
+    pairs) is drawn per episode and set in that env's view of the MJX model."""
 
     enabled: bool = False
     obs_noise_scale: float = 1.0  # multiplies the per-term noise ranges below
@@ -87,6 +88,7 @@ class HardwareConfig:
     kd_scale: tuple[float, float] = (0.9, 1.1)
     base_mass_kg: tuple[float, float] = (-1.0, 3.0)
     foot_push_n: float = 20.0  # random horizontal force on each foot, redrawn per episode
+    friction: tuple[float, float] = (0.3, 1.6)  # sliding friction range (BeyondMimic's static friction range)
 
 
 @dataclass(frozen=True)

@@ -181,7 +181,8 @@ class TrackingEnv(Env):
         rng, k_obs = jax.random.split(info["rng"])
         target = self.default_joint_pos + self.action_scale * action
         data0 = state.pipeline_state.replace(xfrc_applied=self._applied_wrenches(info["dr"]))
-        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.mx, self._actuate(d, target, info["dr"])), data0)
+        mx = self._sim_model(info["dr"])
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(mx, self._actuate(d, target, info["dr"])), data0)
         frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         loads = self._foot_loads(data)
         loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
@@ -230,15 +231,26 @@ class TrackingEnv(Env):
 
     def _draw_randomisation(self, rng) -> dict:
         hw = self.cfg.hardware
-        k = jax.random.split(rng, 4)
+        k = jax.random.split(rng, 5)
         if not hw.enabled:
-            return {"kp": jnp.ones(29), "kd": jnp.ones(29), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2))}
+            return {"kp": jnp.ones(29), "kd": jnp.ones(29), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2)), "friction": jnp.ones(())}
         return {
             "kp": jax.random.uniform(k[0], (29,), minval=hw.kp_scale[0], maxval=hw.kp_scale[1]),
             "kd": jax.random.uniform(k[1], (29,), minval=hw.kd_scale[0], maxval=hw.kd_scale[1]),
             "mass_kg": jax.random.uniform(k[2], (), minval=hw.base_mass_kg[0], maxval=hw.base_mass_kg[1]),
             "push_n": jax.random.uniform(k[3], (2, 2), minval=-hw.foot_push_n, maxval=hw.foot_push_n),
+            "friction": jax.random.uniform(k[4], (), minval=hw.friction[0], maxval=hw.friction[1]),
         }
+
+    def _sim_model(self, dr):
+        """The MJX model one env steps: the shared one, or (hardware variant) with its drawn sliding
+        friction in every geom and every explicit contact pair (robot-terrain contacts are pairs)."""
+        if not self.cfg.hardware.enabled:
+            return self.mx
+        mu = dr["friction"]
+        return self.mx.replace(
+            geom_friction=self.mx.geom_friction.at[:, 0].set(mu), pair_friction=self.mx.pair_friction.at[:, 0:2].set(mu)
+        )
 
     def _actuate(self, data, target, dr):
         """Position control with gains scaled by ``dr``: Kp' = s Kp is exactly the target

@@ -121,6 +121,11 @@ def parts_heightmap(env):
     return Heightmap(np.asarray(env.heights, np.float64), np.asarray(env.hm_origin, np.float64), env.hm_res)
 
 
+def parts_env_default_model_is_shared(parts) -> bool:
+    env = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig())
+    return env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
+
+
 def test_hardware_variant_randomises_and_hides_base_velocity(parts):
     from egohtr_rl.envs.config import HardwareConfig
 
@@ -134,5 +139,14 @@ def test_hardware_variant_randomises_and_hides_base_velocity(parts):
     d = hw._actuate(s.pipeline_state, jnp.full(29, 0.3), dr)
     q = s.pipeline_state.qpos[hw.qadr]
     np.testing.assert_allclose(np.asarray(d.ctrl - q), np.asarray(dr["kp"] * (0.3 - q)), atol=1e-6)
+    # friction: every geom's sliding coefficient is the episode's draw; torsional/rolling unchanged
+    assert 0.3 <= float(dr["friction"]) <= 1.6
+    mx = hw._sim_model(dr)
+    np.testing.assert_allclose(np.asarray(mx.geom_friction[:, 0]), float(dr["friction"]))
+    np.testing.assert_array_equal(np.asarray(mx.geom_friction[:, 1:]), np.asarray(hw.mx.geom_friction[:, 1:]))
+    assert hw.mx.pair_friction.shape[0] > 0  # the robot-terrain pairs
+    np.testing.assert_allclose(np.asarray(mx.pair_friction[:, 0:2]), float(dr["friction"]))
+    np.testing.assert_array_equal(np.asarray(mx.pair_friction[:, 2:]), np.asarray(hw.mx.pair_friction[:, 2:]))
+    assert parts_env_default_model_is_shared(parts)
     s2 = jax.jit(hw.step)(s, jnp.zeros(29))
     assert s2.obs["state"].shape == (sum(names.values()),) and float(s2.metrics["nonfinite"]) == 0.0
