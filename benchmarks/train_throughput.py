@@ -22,7 +22,7 @@ from egohtr_rl.train.config import load_run_config
 from egohtr_rl.train.run import read_metrics, train
 
 REPO = Path(__file__).resolve().parent.parent
-TASKS = {"flat": REPO / "tasks/flat_cmu_01_01.toml", "demo terrain": REPO / "tasks/climb_box_up.toml"}
+TASKS = {"flat": REPO / "tasks/flat_cmu_01_01.toml", "demo": REPO / "tasks/climb_box_up.toml"}
 
 
 def peak_memory_gb() -> float:
@@ -60,14 +60,16 @@ def full_ppo(task: Path, num_envs: int, steps: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
+    parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=list(TASKS), help="flat ground and/or the demo terrain")
+    parser.add_argument("--envs", type=int, nargs="*", default=[1024, 4096, 8192, 16384], help="env-only batch sizes (none: skip)")
     parser.add_argument("--ppo-envs", type=int, default=8192)
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
     parser.add_argument("--skip-ppo", action="store_true")
     args = parser.parse_args()
     dev = jax.devices()[0]
     print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}")
-    for name, task in TASKS.items():
+    for name in args.tasks:
+        task = TASKS[name]
         cfg = load_run_config(task)
         env = make_env(cfg.task, cfg.env)
         for n in args.envs:
