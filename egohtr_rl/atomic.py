@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
 import os
 import tempfile
@@ -29,6 +30,14 @@ def write_json(path: str | Path, obj) -> None:
         f.write("\n")
 
 
+def write_csv(path: str | Path, fieldnames, rows, extrasaction: str = "raise") -> None:
+    """A CSV with a header row, written whole; missing keys are left empty."""
+    with atomic_open(path, "w") as f:
+        w = csv.DictWriter(f, fieldnames=list(fieldnames), extrasaction=extrasaction)
+        w.writeheader()
+        w.writerows(rows)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same suffix) for writers that need a file name."""
@@ -44,3 +53,4 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 from pathlib import Path
 
@@ -11,7 +9,8 @@ import numpy as np
 
 from egohtr_rl.ablate.curves import conv_steps, max_sr, summarize
 from egohtr_rl.ablate.sweep import RunSpec
-from egohtr_rl.atomic import atomic_open, atomic_path, write_json
+from egohtr_rl.atomic import atomic_open, write_csv, write_json
+from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.run import read_metrics
 
 
@@ -57,20 +56,12 @@ def markdown_table(arms: list[dict], title: str) -> str:
 
 
 def write_results(out_dir: Path, results: list[dict], title: str, device: str) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     arms = aggregate(results)
     write_json(out_dir / "results.json", {"device": device, "runs": results, "arms": arms})
-    buf = io.StringIO()
     fields = ["arm", "seed", "sigma_m", "noise", "max_sr", "conv_steps", "final_sr", "final_sr_clean", "env_steps"]
-    w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
-    w.writeheader()
-    w.writerows(results)
-    with atomic_open(out_dir / "results.csv", "w") as f:
-        f.write(buf.getvalue())
+    write_csv(out_dir / "results.csv", fields, results, extrasaction="ignore")
     table = markdown_table(arms, title)
     with atomic_open(out_dir / "results.md", "w") as f:
         f.write(table + f"\nDevice: {device}\n")
@@ -85,8 +76,7 @@ def write_results(out_dir: Path, results: list[dict], title: str, device: str) -
     ax.set_ylabel("success rate (%)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    _save(fig, out_dir / "sr_curves.png")
+    save_figure(fig, out_dir / "sr_curves.png")
     paths = [out_dir / n for n in ("results.json", "results.csv", "results.md", "sr_curves.png")]
     if len({a["sigma_m"] for a in arms}) > 1:
         fig, ax = plt.subplots(figsize=(5, 3.5))
@@ -100,16 +90,7 @@ def write_results(out_dir: Path, results: list[dict], title: str, device: str) -
         ax.set_ylim(-2, 102)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        _save(fig, out_dir / "sr_vs_sigma.png")
+        save_figure(fig, out_dir / "sr_vs_sigma.png")
         paths.append(out_dir / "sr_vs_sigma.png")
     return paths
 
-
-def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.atomic import atomic_open, atomic_path, write_json
+from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.errors import InputError
 from egohtr_rl.metrics.motion_metrics import JointSet, MetricOptions, apply_lag, compute_metrics, estimate_lag_frames
 from egohtr_rl.motion.resample import lerp_frames, sample_times
@@ -122,19 +121,11 @@ def format_table(summary: dict) -> str:
 
 def write_outputs(result: dict, out_json: Path) -> list[Path]:
     """``out_json``, ``<stem>.segments.csv`` and ``<stem>.png`` beside it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     write_json(out_json, {"summary": result["summary"], "segments": result["segments"]})
     csv_path = out_json.with_suffix(".segments.csv")
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["start", "stop", "w_mpjpe_mm", "wa_mpjpe_mm"])
-    w.writeheader()
-    w.writerows(result["segments"])
-    with atomic_open(csv_path, "w") as f:
-        f.write(buf.getvalue())
+    write_csv(csv_path, ["start", "stop", "w_mpjpe_mm", "wa_mpjpe_mm"], result["segments"])
     png = out_json.with_suffix(".png")
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for key, series in result["per_frame_mm"].items():
@@ -143,10 +134,7 @@ def write_outputs(result: dict, out_json: Path) -> list[Path]:
     ax.set_ylabel("error (mm)")
     ax.legend()
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(png) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, png)
     return [out_json, csv_path, png]
 
 

@@ -6,15 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.atomic import atomic_path
+from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.scene.heightmap import Heightmap
 
 
 def write_preview(path: Path, hm: Heightmap, motion=None) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from egohtr_rl.robot import g1
 
@@ -33,8 +30,4 @@ def write_preview(path: Path, hm: Heightmap, motion=None) -> Path:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

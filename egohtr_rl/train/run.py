@@ -18,7 +18,8 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from egohtr_rl.atomic import atomic_open, atomic_path, write_json
+from egohtr_rl.atomic import atomic_open, write_csv, write_json
+from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import wrap_for_training
 from egohtr_rl.train.config import RunConfig, to_dict
@@ -66,10 +67,7 @@ def write_curve(run_dir: Path) -> Path | None:
     rows = read_metrics(run_dir)
     if not rows:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     steps = np.array([float(r["env_steps"]) for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
@@ -84,12 +82,7 @@ def write_curve(run_dir: Path) -> Path | None:
         a.set_xlabel("env steps")
         a.grid(alpha=0.3)
     fig.suptitle(run_dir.name)
-    fig.tight_layout()
-    path = run_dir / "curve.png"
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, run_dir / "curve.png")
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
@@ -101,11 +94,7 @@ def read_metrics(run_dir: Path) -> list[dict]:
 
 
 def _append_metrics(run_dir: Path, row: dict) -> None:
-    rows = read_metrics(run_dir) + [{k: row.get(k, "") for k in CSV_FIELDS}]
-    with atomic_open(run_dir / "metrics.csv", "w") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(run_dir / "metrics.csv", CSV_FIELDS, read_metrics(run_dir) + [row], extrasaction="ignore")
 
 
 def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dict:
