@@ -26,6 +26,13 @@ def bin_of_frames(num_frames: int, fps: float, bin_s: float) -> np.ndarray:
     return (np.arange(num_frames) / fps // bin_s).astype(np.int32)
 
 
+def bin_bounds(frame_bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first frame, number of frames) of each bin, from the bin of every frame (contiguous bins)."""
+    bins = np.asarray(frame_bins)
+    ids = np.arange(int(bins.max()) + 1)
+    return np.array([np.flatnonzero(bins == b)[0] for b in ids]), np.array([(bins == b).sum() for b in ids])
+
+
 def bin_probabilities(failures: jnp.ndarray, valid_bins: jnp.ndarray, floor: float) -> jnp.ndarray:
     """failures (B,) >= 0, valid_bins (B,) bool -> probabilities (B,)."""
     f = jnp.where(valid_bins, failures, 0.0)

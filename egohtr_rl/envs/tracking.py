@@ -318,8 +318,7 @@ class TrackingEnv(Env):
         t_pos, t_quat = self._relative_targets(pos, quat, frame)
         body_ori_err = jmath.quat_error_angle(quat, t_quat)
         anchor_err = jmath.quat_error_angle(quat[a], ref_quat[a])
-        ref_contact = self.ref.contact[frame]
-        loaded_fraction = history.mean(axis=0)
+        agreement = R.reward_contact(self.ref.contact[frame], history.mean(axis=0))  # logged even for pi_0
         terms = {
             "anchor_pos": R.reward_anchor_pos(pos[a], ref_pos[a], cfg.anchor_pos_sigma_m),
             "anchor_ori": R.reward_anchor_ori(anchor_err, cfg.anchor_ori_sigma_rad),
@@ -331,11 +330,10 @@ class TrackingEnv(Env):
             "hands_pos_w": R.reward_body_pos(pos[self.hands], ref_pos[self.hands], cfg.hands_pos_w_sigma_m),
         }
         if "contact" in self._term_names():
-            terms["contact"] = R.reward_contact(ref_contact, loaded_fraction)
+            terms["contact"] = agreement
         terms["action_rate"] = R.penalty_action_rate(action, last_action)
         terms["joint_limit"] = R.penalty_joint_limit(data.qpos[self.qadr], self.soft_lower, self.soft_upper)
         terms["undesired_contacts"] = R.penalty_undesired_contacts(self._undesired_contacts(data))
-        agreement = jnp.mean(ref_contact * loaded_fraction + (1 - ref_contact) * (1 - loaded_fraction))
         quantities = {
             "pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat,
             "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import State, Wrapper
 
-from egohtr_rl.envs.sampling import bin_probabilities, sample_frames, update_failures
+from egohtr_rl.envs.sampling import bin_bounds, bin_probabilities, sample_frames, update_failures
 from egohtr_rl.envs.tracking import TrackingEnv
 
 KEEP_KEYS = ("bin_failures", "wrapper_rng", "episode_metrics", "episode_done")
@@ -24,10 +24,10 @@ class AdaptiveStartWrapper(Wrapper):
         self.tenv = env
         bins = np.asarray(env.frame_bins)
         valid = np.asarray(env.valid_start)
-        nb = env.num_bins
-        self.bin_start = jnp.asarray([int(np.flatnonzero(bins == b)[0]) for b in range(nb)], jnp.int32)
-        self.bin_len = jnp.asarray([int((bins == b).sum()) for b in range(nb)], jnp.int32)
-        self.valid_bins = jnp.asarray([bool(valid[bins == b].any()) for b in range(nb)])
+        start, length = bin_bounds(bins)
+        self.bin_start = jnp.asarray(start, jnp.int32)
+        self.bin_len = jnp.asarray(length, jnp.int32)
+        self.valid_bins = jnp.asarray([bool(valid[bins == b].any()) for b in range(env.num_bins)])
 
     def _sample(self, rng, failures, n):
         probs = bin_probabilities(failures, self.valid_bins, self.tenv.cfg.sampling.uniform_floor)

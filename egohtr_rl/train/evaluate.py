@@ -7,13 +7,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from egohtr_rl.envs.sampling import bin_bounds
 from egohtr_rl.envs.tracking import TrackingEnv
 
 
 def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int):
     """A jitted ``eval(params, rng) -> dict``; half the envs start at frame 0, half at the bin starts."""
-    bins = np.asarray(env.frame_bins)
-    bin_start = np.array([np.flatnonzero(bins == b)[0] for b in range(env.num_bins)])
+    bin_start, _ = bin_bounds(env.frame_bins)
     half = max(num_envs // 2, 1)
     starts = np.concatenate([np.zeros(half, int), bin_start[np.arange(num_envs - half) % env.num_bins]])
     starts = jnp.asarray(starts, jnp.int32)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.envs import rewards as R
-from egohtr_rl.envs.sampling import SamplingConfig, bin_of_frames, bin_probabilities, sample_frames, update_failures
+from egohtr_rl.envs.sampling import SamplingConfig, bin_bounds, bin_of_frames, bin_probabilities, sample_frames, update_failures
 
 
 def test_exp_rewards_match_hand_values():
@@ -37,6 +37,8 @@ def test_contact_reward_hovering_vs_loaded():
 
 def test_bins_floor_and_validity():
     assert bin_of_frames(120, 50.0, 1.0).tolist() == [0] * 50 + [1] * 50 + [2] * 20
+    start, length = bin_bounds(bin_of_frames(120, 50.0, 1.0))
+    assert start.tolist() == [0, 50, 100] and length.tolist() == [50, 50, 20]
     valid = jnp.array([True, True, False, True])
     p = bin_probabilities(jnp.zeros(4), valid, 0.1)
     np.testing.assert_allclose(np.asarray(p), [1 / 3, 1 / 3, 0, 1 / 3], atol=1e-6)  # no failures: uniform on valid
