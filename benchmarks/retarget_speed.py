@@ -22,7 +22,6 @@ from egohtr_rl.motion.skeleton_map import load_skeleton_map
 from egohtr_rl.retarget._mink import mink
 from egohtr_rl.retarget.ik import Solver
 from egohtr_rl.retarget.pipeline import RetargetOptions, prepare, retarget
-from egohtr_rl.robot import g1
 from egohtr_rl.scene.mesh import load_mesh
 
 REPO = Path(__file__).resolve().parent.parent

@@ -14,7 +14,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper

@@ -204,15 +204,21 @@ def _add_train(sub) -> None:
     p.set_defaults(func=cmd_train)
 
 
-def cmd_train(args) -> int:
-    from egohtr_rl.train.config import load_run_config
+def _overrides(args) -> dict:
+    """Task-option overrides of a train/ablate command: the smoke preset, then each ``--set``."""
     from egohtr_rl.train.presets import SMOKE, merge, parse_set
-    from egohtr_rl.train.run import train
 
     try:
-        overrides = merge(SMOKE if args.smoke else {}, parse_set(args.set))
+        return merge(SMOKE if args.smoke else {}, parse_set(args.set))
     except ValueError as err:
         raise InputError(None, "--set", str(err)) from None
+
+
+def cmd_train(args) -> int:
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.run import train
+
+    overrides = _overrides(args)
     ppo = overrides.setdefault("ppo", {})
     if args.steps is not None:
         ppo["num_timesteps"] = args.steps
@@ -282,12 +288,9 @@ def cmd_ablate(args) -> int:
     from egohtr_rl.ablate.results import run_result, write_results
     from egohtr_rl.ablate.sweep import RunSpec, run_local, run_ray
     from egohtr_rl.train.config import load_run_config
-    from egohtr_rl.train.presets import SMOKE, merge, parse_set
+    from egohtr_rl.train.presets import merge
 
-    try:
-        overrides = merge(SMOKE if args.smoke else {}, parse_set(args.set))
-    except ValueError as err:
-        raise InputError(None, "--set", str(err)) from None
+    overrides = _overrides(args)
     cfg = load_run_config(args.task, overrides)
     steps = args.steps or cfg.ppo.num_timesteps
     out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"

@@ -177,7 +177,7 @@ def build_terrain(mesh: trimesh.Trimesh, footprint: Footprint | None = None, opt
     step("crop")
     cropped, xy_bounds = crop(mesh, footprint, options.crop)
     floor_z = float(cropped.bounds[0, 2])
-    solid = solidify(cropped, floor_z - 0.05) if not cropped.is_watertight else cropped
+    solid = solidify(cropped, floor_z - 0.05)
     step("convex decomposition")
     pieces = convex_pieces(solid, options.convex)
     boxes, hulls = [], []

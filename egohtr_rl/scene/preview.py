@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.scene.heightmap import Heightmap
 

@@ -24,12 +24,8 @@ def load_run(run_dir: Path):
     if ckpt_path is None:
         raise InputError(run_dir, "checkpoints", "no checkpoint in this run directory (train it first)")
     raw = json.loads(cfg_path.read_text())
-    cfg = load_run_config(raw["task"]["path"], {"env": _tuples(raw["env"]), "ppo": _tuples(raw["ppo"])})
+    cfg = load_run_config(raw["task"]["path"], {"env": raw["env"], "ppo": raw["ppo"]})
     return cfg, load_checkpoint(ckpt_path)
-
-
-def _tuples(d):
-    return {k: (_tuples(v) if isinstance(v, dict) else v) for k, v in d.items()}
 
 
 def make_inference(cfg, env):
