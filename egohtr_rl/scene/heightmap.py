@@ -53,15 +53,21 @@ def bake(mesh: trimesh.Trimesh, bounds_xy: np.ndarray, resolution_m: float, floo
     return Heightmap(out.reshape(ny, nx), lo.copy(), float(resolution_m))
 
 
-def sample_np(hm: Heightmap, xy: np.ndarray) -> np.ndarray:
-    """Bilinear heights at (..., 2) world points; clamped to the grid edge outside it."""
-    ny, nx = hm.shape
-    u = np.clip((xy[..., 0] - hm.origin_w[0]) / hm.resolution_m, 0, nx - 1)
-    v = np.clip((xy[..., 1] - hm.origin_w[1]) / hm.resolution_m, 0, ny - 1)
-    x0 = np.minimum(np.floor(u).astype(int), nx - 2)
-    y0 = np.minimum(np.floor(v).astype(int), ny - 2)
+def bilinear(heights_m, origin_w, resolution_m: float, xy_w, xp=np):
+    """Bilinear heights at (..., 2) world points of the grid ``heights_m[iy, ix]`` at ``origin_w + (ix, iy)
+    * resolution_m``, clamped to the grid edge outside it. ``xp`` is numpy or jax.numpy (pure either way)."""
+    ny, nx = heights_m.shape
+    u = xp.clip((xy_w[..., 0] - origin_w[0]) / resolution_m, 0.0, nx - 1.0)
+    v = xp.clip((xy_w[..., 1] - origin_w[1]) / resolution_m, 0.0, ny - 1.0)
+    x0 = xp.minimum(xp.floor(u).astype(xp.int32), nx - 2)
+    y0 = xp.minimum(xp.floor(v).astype(xp.int32), ny - 2)
     fx, fy = u - x0, v - y0
-    h = hm.heights_m
+    h = heights_m
     return (
         h[y0, x0] * (1 - fx) * (1 - fy) + h[y0, x0 + 1] * fx * (1 - fy) + h[y0 + 1, x0] * (1 - fx) * fy + h[y0 + 1, x0 + 1] * fx * fy
     )
+
+
+def sample_np(hm: Heightmap, xy: np.ndarray) -> np.ndarray:
+    """Bilinear heights of ``hm`` at (..., 2) world points (NumPy)."""
+    return bilinear(hm.heights_m, hm.origin_w, hm.resolution_m, xy)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from egohtr_rl.scene.heightmap import bilinear
+
 
 @dataclass(frozen=True)
 class ScanPattern:
@@ -30,18 +32,8 @@ class ScanPattern:
 
 
 def sample_bilinear(heights_m: jnp.ndarray, origin_w: jnp.ndarray, resolution_m: float, xy_w: jnp.ndarray) -> jnp.ndarray:
-    """Heights at world points (..., 2); same convention and clamping as ``heightmap.sample_np``."""
-    ny, nx = heights_m.shape
-    u = jnp.clip((xy_w[..., 0] - origin_w[0]) / resolution_m, 0.0, nx - 1.0)
-    v = jnp.clip((xy_w[..., 1] - origin_w[1]) / resolution_m, 0.0, ny - 1.0)
-    x0 = jnp.minimum(jnp.floor(u).astype(jnp.int32), nx - 2)
-    y0 = jnp.minimum(jnp.floor(v).astype(jnp.int32), ny - 2)
-    fx, fy = u - x0, v - y0
-    h00 = heights_m[y0, x0]
-    h10 = heights_m[y0, x0 + 1]
-    h01 = heights_m[y0 + 1, x0]
-    h11 = heights_m[y0 + 1, x0 + 1]
-    return h00 * (1 - fx) * (1 - fy) + h10 * fx * (1 - fy) + h01 * (1 - fx) * fy + h11 * fx * fy
+    """Heights at world points (..., 2) in JAX: ``heightmap.bilinear`` on jax.numpy."""
+    return bilinear(heights_m, origin_w, resolution_m, xy_w, xp=jnp)
 
 
 def scan_points_w(pos_w: jnp.ndarray, yaw_rad: jnp.ndarray, offsets_b: jnp.ndarray) -> jnp.ndarray:
