@@ -4,23 +4,16 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from egohtr_rl.motion import rotations
+
 
 def quat_conj(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0])
+    return rotations.quat_conj(q, xp=jnp)
 
 
 def quat_mul(a, b):
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return jnp.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    """Hamilton product a*b (wxyz), broadcasting."""
+    return rotations.quat_mul(a, b, xp=jnp)
 
 
 def quat_rotate(q, v):
