@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.atomic import write_csv, write_json
-from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.errors import InputError
 from egohtr_rl.metrics.motion_metrics import JointSet, MetricOptions, apply_lag, compute_metrics, estimate_lag_frames
 from egohtr_rl.motion.resample import lerp_frames, sample_times
+from egohtr_rl.plots import pyplot, save_figure
 
 # Role names recognised without a map, in GT naming.
 ROLE_CANDIDATES = {

@@ -18,9 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
-from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import wrap_for_training
+from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.config import RunConfig, to_dict
 from egohtr_rl.train.evaluate import make_eval_fn
 
