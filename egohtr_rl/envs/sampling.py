@@ -28,9 +28,8 @@ def bin_of_frames(num_frames: int, fps: float, bin_s: float) -> np.ndarray:
 
 def bin_bounds(frame_bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(first frame, number of frames) of each bin, from the bin of every frame (contiguous bins)."""
-    bins = np.asarray(frame_bins)
-    ids = np.arange(int(bins.max()) + 1)
-    return np.array([np.flatnonzero(bins == b)[0] for b in ids]), np.array([(bins == b).sum() for b in ids])
+    _, start, length = np.unique(np.asarray(frame_bins), return_index=True, return_counts=True)
+    return start, length
 
 
 def bin_probabilities(failures: jnp.ndarray, valid_bins: jnp.ndarray, floor: float) -> jnp.ndarray:

@@ -22,12 +22,11 @@ class AdaptiveStartWrapper(Wrapper):
     def __init__(self, env: TrackingEnv):
         super().__init__(env)
         self.tenv = env
-        bins = np.asarray(env.frame_bins)
         valid = np.asarray(env.valid_start)
-        start, length = bin_bounds(bins)
+        start, length = bin_bounds(env.frame_bins)
         self.bin_start = jnp.asarray(start, jnp.int32)
         self.bin_len = jnp.asarray(length, jnp.int32)
-        self.valid_bins = jnp.asarray([bool(valid[bins == b].any()) for b in range(env.num_bins)])
+        self.valid_bins = jnp.asarray(np.logical_or.reduceat(valid, start))  # any valid start frame per bin
 
     def _sample(self, rng, failures, n):
         probs = bin_probabilities(failures, self.valid_bins, self.tenv.cfg.sampling.uniform_floor)
