@@ -1,4 +1,5 @@
-"""A CPU smoke run through `egohtr-rl train --smoke`, killed mid-way and resumed to the same step count."""
+"""A CPU smoke run through `egohtr-rl train --smoke`, killed mid-way and resumed to the same step count
+with the optimiser state carried across; the learner's episode statistics and epoch arithmetic."""
 
 from __future__ import annotations
 
@@ -9,14 +10,18 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
+from egohtr_rl.train.learner import adam_step_counts, episode_means, episode_sums, steps_per_epoch
+from egohtr_rl.train.presets import SMOKE
+from egohtr_rl.train.run import load_checkpoint
 from tests.conftest import REPO
 
-pytestmark = pytest.mark.slow
 TOTAL_STEPS = 2048
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--out", str(run)]
@@ -41,6 +46,33 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert final["env_steps"] == TOTAL_STEPS and 0.0 <= final["success_rate"] <= 1.0
     assert (run / "curve.png").is_file() and (run / "config.json").is_file()
     assert any(p.name.startswith("events.out.tfevents") for p in run.iterdir())
+    # Adam's moments survived the kill: its update count is that of an uninterrupted run
+    ppo = SMOKE["ppo"]
+    iterations = TOTAL_STEPS // (ppo["num_envs"] * ppo["unroll_length"])
+    updates = iterations * ppo["num_updates_per_batch"] * ppo["num_minibatches"]
+    first, last = (load_checkpoint(run / "checkpoints" / f"step_{s:012d}.pkl") for s in (1024, TOTAL_STEPS))
+    assert adam_step_counts(last["learner"].optimizer_state) == [updates] * 2
+    assert adam_step_counts(first["learner"].optimizer_state) == [updates // 2] * 2
+    assert last["bin_failures"].shape == first["bin_failures"].shape and np.all(last["bin_failures"] >= 0)
+
+
+def test_episode_means_weigh_ended_episodes_only():
+    import jax.numpy as jnp
+
+    done = jnp.array([[0.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
+    metrics = {"length": jnp.array([[3.0, 4.0], [2.0, 9.0], [7.0, 7.0]]), "sum_reward": jnp.array([[1.0, 8.0], [2.0, 5.0], [0.0, 0.0]]),
+               "reward/contact": jnp.array([[0.5, 3.0], [1.0, 9.0], [4.0, 4.0]])}  # fmt: skip
+    means = episode_means({k: float(v) for k, v in episode_sums({"episode_done": done, "episode_metrics": metrics}).items()})
+    assert means == {"episode/length": 3.0, "episode/sum_reward": 5.0, "episode/reward/contact": 4.0 / 6.0}
+    assert episode_means({"episodes": 0.0, "length": 0.0, "sum_reward": 0.0}) == {}
+
+
+def test_epochs_split_the_run_between_evaluations():
+    from egohtr_rl.train.config import PPOConfig
+
+    ppo = PPOConfig(num_timesteps=1_000_000, num_envs=64, num_minibatches=4, unroll_length=10, num_evals=5)
+    assert steps_per_epoch(ppo) == 391  # ceil(1e6 / (4 evaluations * 640 steps per iteration))
+    assert steps_per_epoch(PPOConfig(num_timesteps=640, num_envs=64, unroll_length=10, num_evals=1)) == 1
 
 
 def test_run_without_checkpoint_is_a_clear_error(tmp_path):

@@ -1,4 +1,4 @@
-"""The batched wrapper brax's PPO trains through: adaptive start frames, resets, episode bookkeeping.
+"""The batched wrapper PPO trains through: adaptive start frames, resets, episode bookkeeping.
 
 Replaces brax's EpisodeWrapper + AutoResetWrapper (which would restart every env from the same
 first state): finished episodes restart at frames drawn from the adaptive bin distribution,
@@ -31,6 +31,17 @@ class AdaptiveStartWrapper(Wrapper):
     def _sample(self, rng, failures, n):
         probs = bin_probabilities(failures, self.valid_bins, self.tenv.cfg.sampling.uniform_floor)
         return sample_frames(rng, probs, self.bin_start, self.bin_len, self.tenv.valid_start, n), probs
+
+    @staticmethod
+    def failures(state: State) -> jax.Array:
+        """The smoothed per-bin failure counts the start frames are drawn from (shared by the batch)."""
+        return state.info["bin_failures"][0]
+
+    @staticmethod
+    def with_failures(state: State, failures: jax.Array) -> State:
+        """``state`` with its failure counts replaced, e.g. restored from a checkpoint."""
+        n = state.info["bin_failures"].shape[0]
+        return state.replace(info={**state.info, "bin_failures": jnp.tile(failures, (n, 1))})
 
     def reset(self, rng: jax.Array) -> State:
         n = rng.shape[0]
@@ -80,10 +91,3 @@ class AdaptiveStartWrapper(Wrapper):
         info["wrapper_rng"] = jnp.tile(rng, (n, 1))
         return nstate.replace(pipeline_state=pipeline_state, obs=obs, info=info)
 
-
-def wrap_for_training(env: TrackingEnv, episode_length=None, action_repeat=1, randomization_fn=None):
-    """brax ppo.train's ``wrap_env_fn``: episode length and resets are the env's and this wrapper's."""
-    del episode_length, action_repeat
-    if randomization_fn is not None:
-        raise ValueError("domain randomisation of the model is not supported by this wrapper yet")
-    return AdaptiveStartWrapper(env)

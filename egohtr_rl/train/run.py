@@ -1,8 +1,9 @@
 """Train one expert: brax PPO over the tracking env; a run directory that a killed run resumes from.
 
 run_dir/config.json (resolved), metrics.csv, events.* (TensorBoard), curve.png, checkpoints/, eval.json.
-brax's ``ppo.train`` keeps its optimiser state internally: a resumed run restores the policy, value
-and normaliser parameters and the step count, and restarts Adam's moments.
+A checkpoint holds the whole learner state (optimiser moments and adapted learning rate, network and
+normaliser parameters, RNG), the step count and the adaptive-start failure counts: a resumed run
+continues the same optimisation; only the envs restart from fresh reference-state starts.
 """
 
 from __future__ import annotations
@@ -14,15 +15,17 @@ import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
 from egohtr_rl.envs.setup import make_env
-from egohtr_rl.envs.wrappers import wrap_for_training
+from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.config import RunConfig, to_dict
 from egohtr_rl.train.evaluate import make_eval_fn
+from egohtr_rl.train.learner import Learner, episode_means, steps_per_epoch
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
 CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm",
@@ -42,7 +45,7 @@ def load_checkpoint(path: Path) -> dict:
 def save_checkpoint(run_dir: Path, step: int, params, extra: dict) -> Path:
     path = run_dir / "checkpoints" / f"step_{step:012d}.pkl"
     with atomic_open(path) as f:
-        pickle.dump({"step": step, "params": jax.device_get(params), **extra}, f)
+        pickle.dump({"step": step, "params": jax.device_get(params), **jax.device_get(extra)}, f)
     return path
 
 
@@ -97,98 +100,74 @@ def _append_metrics(run_dir: Path, row: dict) -> None:
 
 
 def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dict:
-    """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation."""
-    from egohtr_rl.train import _compat
+    """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
-    _compat.install()
-    from brax.training.agents.ppo import train as ppo
-
+    Evaluates and checkpoints every ``steps_per_epoch`` PPO iterations (``ppo.num_evals`` times in
+    all); a checkpoint holds the whole learner state and the adaptive-start failure counts.
+    """
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / "config.json", to_dict(cfg))
     env = env or make_env(cfg.task, cfg.env)
     p = cfg.ppo
+    batched = AdaptiveStartWrapper(env)
+    learner = Learner(batched, p, network_factory(cfg), steps_per_epoch(p))
     ckpt_path = latest_checkpoint(run_dir)
     ckpt = load_checkpoint(ckpt_path) if ckpt_path else None
-    offset = int(ckpt["step"]) if ckpt else 0
-    remaining = max(p.num_timesteps - offset, 0)
+    step = int(ckpt["step"]) if ckpt else 0
+    state = jax.device_put(ckpt["learner"]) if ckpt else learner.init(p.seed)
+    env_state = learner.reset(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs))
+    if ckpt:
+        env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
+    eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
+    eval_rng = jax.random.PRNGKey(p.seed + 1)
     writer = _tensorboard(run_dir)
-    bar = tqdm(total=p.num_timesteps, initial=offset, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
-    state = {"t0": time.perf_counter(), "last": None, "eval_fn": None, "final": {}, "episode_reward": float("nan"), "terms": {}}
-    rng = jax.random.PRNGKey(p.seed + 1)
+    bar = tqdm(total=p.num_timesteps, initial=step, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
+    t0, offset = time.perf_counter(), step
+    final = (ckpt or {}).get("metrics", {})
 
-    def progress_fn(step, metrics):
-        if "episode/sum_reward" in metrics:
-            state["episode_reward"] = float(metrics["episode/sum_reward"])
-        state["terms"] = {k: float(metrics[f"episode/{k}"]) for k in MAIN_TERMS if f"episode/{k}" in metrics}
-        for k, v in metrics.items():
-            if writer is not None and np.ndim(v) == 0:
-                writer.add_scalar(k, float(v), offset + step)
-
-    def policy_params_fn(step, make_policy, params):
-        total = offset + int(step)
-        if state["eval_fn"] is None:
-            state["eval_fn"] = make_eval_fn(env, make_policy, p.eval_envs)
-        result = jax.device_get(state["eval_fn"](params, jax.random.fold_in(rng, total)))
-        now = time.perf_counter()
-        wall = now - state["t0"]
-        sps = (total - offset) / wall if total > offset else 0.0
-        last_step, last_t = state["last"] or (total, now)
-        interval = (total - last_step) / (now - last_t) if total > last_step else 0.0  # excludes compile time
+    def evaluate_and_save(interval_sps: float, train_metrics: dict) -> dict:
+        params = learner.inference_params(state)
+        result = jax.device_get(eval_fn(params, jax.random.fold_in(eval_rng, step)))
+        wall = time.perf_counter() - t0
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
         row.update(
-            env_steps=total, wall_s=round(wall, 2), steps_per_s=round(sps, 1), interval_steps_per_s=round(interval, 1),
-            episode_reward=state["episode_reward"],
+            env_steps=step, wall_s=round(wall, 2), steps_per_s=round((step - offset) / wall, 1) if step > offset else 0.0,
+            interval_steps_per_s=round(interval_sps, 1), episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
         )  # fmt: skip
         _append_metrics(run_dir, row)
-        if writer is not None:
-            for k, v in row.items():
-                writer.add_scalar(f"eval/{k}", float(v), total)
-        save_checkpoint(run_dir, total, params, {"metrics": row})
+        _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
+        save_checkpoint(run_dir, step, params, {"learner": state, "bin_failures": batched.failures(env_state), "metrics": row})
         np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_first_env"]))
-        state["final"] = row
-        state["last"] = (total, time.perf_counter())  # the eval above is not counted in the next interval
-        bar.n = total
-        bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{sps:,.0f}", **{k.split('/')[1]: f"{v:.2f}" for k, v in state["terms"].items()})
+        terms = {k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}" for k in MAIN_TERMS if f"episode/{k}" in train_metrics}
+        bar.n = step
+        bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{interval_sps:,.0f}", **terms)
         bar.refresh()
+        return row
 
-    if remaining > 0:
-        restore = ckpt["params"] if ckpt else None
-        ppo.train(
-            environment=env,
-            num_timesteps=remaining,
-            wrap_env_fn=wrap_for_training,
-            episode_length=env.max_episode_steps,
-            num_envs=p.num_envs,
-            batch_size=p.batch_size,
-            unroll_length=p.unroll_length,
-            num_minibatches=p.num_minibatches,
-            num_updates_per_batch=p.num_updates_per_batch,
-            learning_rate=p.learning_rate,
-            learning_rate_schedule="ADAPTIVE_KL",
-            desired_kl=p.desired_kl,
-            entropy_cost=p.entropy_cost,
-            discounting=p.discounting,
-            gae_lambda=p.gae_lambda,
-            clipping_epsilon=p.clipping_epsilon,
-            max_grad_norm=p.max_grad_norm,
-            normalize_observations=True,
-            network_factory=network_factory(cfg),
-            seed=p.seed + offset,
-            num_evals=p.num_evals,
-            run_evals=False,
-            log_training_metrics=True,
-            num_eval_envs=p.num_envs,
-            progress_fn=progress_fn,
-            policy_params_fn=policy_params_fn,
-            restore_params=restore,
-        )
+    if step == 0 and p.num_evals > 1:
+        final = evaluate_and_save(0.0, {})
+    while step < p.num_timesteps:
+        t = time.perf_counter()
+        state, env_state, metrics = learner.epoch(state, env_state)
+        metrics = jax.device_get(metrics)  # waits for the epoch
+        epoch_steps = learner.steps_per_epoch * learner.env_steps_per_iteration
+        interval = epoch_steps / (time.perf_counter() - t)  # the first epoch includes compilation
+        step += epoch_steps
+        train_metrics = {f"train/{k}": float(v) for k, v in metrics["loss"].items()} | episode_means(metrics["episodes"])
+        final = evaluate_and_save(interval, train_metrics)
     bar.close()
-    final = state["final"] or (ckpt or {}).get("metrics", {})
     write_json(run_dir / "eval.json", final)
     write_curve(run_dir)
     if writer is not None:
         writer.close()
     return final
+
+
+def _log(writer, step: int, scalars: dict) -> None:
+    if writer is not None:
+        for k, v in scalars.items():
+            if np.isfinite(v):  # e.g. no episode has ended yet
+                writer.add_scalar(k, float(v), step)
 
 
 def _tensorboard(run_dir: Path):

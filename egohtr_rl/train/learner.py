@@ -1,0 +1,182 @@
+"""PPO on one device from brax's parts, with the whole learner state in the open.
+
+brax's ``ppo.train`` builds its optimiser internally and hands callbacks only the network parameters,
+so a killed run could not continue Adam's moments or the adapted learning rate. This learner is made
+of the same pieces -- brax's PPO networks and ``compute_ppo_loss``, ``acting.generate_unroll``, the
+running observation statistics and ``adaptive_kl_learning_rate`` -- and keeps everything an update
+depends on in :class:`LearnerState`, which a checkpoint saves and restores whole.
+
+One epoch = ``steps_per_epoch`` PPO iterations, each: ``unroll_length`` steps of every env, then
+``num_updates_per_batch`` passes of ``num_minibatches`` minibatch updates, then the normaliser update
+(after SGD, so the KL of the adaptive learning rate compares like with like, as brax does).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import flax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from brax.training import acting
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import losses as ppo_losses
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import optimizer as ppo_optimizer
+
+from egohtr_rl.train.config import PPOConfig
+
+EXTRA_FIELDS = ("truncation", "episode_metrics", "episode_done")
+
+
+@flax.struct.dataclass
+class LearnerState:
+    """Everything a PPO update reads: restoring it continues training where it stopped."""
+
+    optimizer_state: Any  # optax: clip_by_global_norm, then Adam with an injected (adapted) learning rate
+    params: ppo_losses.PPONetworkParams
+    normalizer_params: running_statistics.RunningStatisticsState
+    key: jax.Array
+
+
+def strip_weak_types(tree):
+    """Concrete dtypes on every leaf, so the donated epoch function is compiled once."""
+
+    def f(leaf):
+        leaf = jnp.asarray(leaf)
+        return jnp.astype(leaf, leaf.dtype)
+
+    return jax.tree_util.tree_map(f, tree)
+
+
+def adam_step_counts(optimizer_state) -> list[int]:
+    """Update counts held in the optimiser state (one per optax stage that counts)."""
+    found = optax.tree_utils.tree_get_all_with_path(optimizer_state, "count")
+    return [int(np.asarray(v)) for _, v in found]
+
+
+def episode_sums(extras: dict) -> dict:
+    """Sums over the episodes that ended in a batch: count, length, return and each metric."""
+    done = extras["episode_done"]
+    out = {"episodes": jnp.sum(done)}
+    for name, value in extras["episode_metrics"].items():
+        out[name] = jnp.sum(value * done)
+    return out
+
+
+def episode_means(sums: dict) -> dict:
+    """``episode/length``, ``episode/sum_reward`` per episode; every other term per env step."""
+    n = float(sums["episodes"])
+    if n == 0:
+        return {}
+    length = float(sums["length"])
+    out = {"episode/length": length / n, "episode/sum_reward": float(sums["sum_reward"]) / n}
+    for name, value in sums.items():
+        if name not in ("episodes", "length", "sum_reward"):
+            out[f"episode/{name}"] = float(value) / max(length, 1.0)
+    return out
+
+
+class Learner:
+    """Jitted PPO for a batched brax env (``reset(keys)``, ``step(state, actions)`` over all envs)."""
+
+    def __init__(self, env, ppo: PPOConfig, network_factory, steps_per_epoch: int):
+        self.env = env
+        self.cfg = ppo
+        self.steps_per_epoch = steps_per_epoch
+        self.env_steps_per_iteration = ppo.batch_size * ppo.num_minibatches * ppo.unroll_length
+        obs = jax.eval_shape(env.reset, jax.random.split(jax.random.PRNGKey(0), ppo.num_envs)).obs
+        self.obs_size = jax.tree_util.tree_map(lambda x: x.shape[-1:], obs)
+        self.network = network_factory(self.obs_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+        self.make_policy = ppo_networks.make_inference_fn(self.network)
+        self.optimizer = optax.chain(
+            optax.clip_by_global_norm(ppo.max_grad_norm),
+            optax.inject_hyperparams(optax.adam)(learning_rate=ppo.learning_rate),
+        )
+        loss = functools.partial(
+            ppo_losses.compute_ppo_loss,
+            ppo_network=self.network,
+            entropy_cost=ppo.entropy_cost,
+            discounting=ppo.discounting,
+            gae_lambda=ppo.gae_lambda,
+            clipping_epsilon=ppo.clipping_epsilon,
+            normalize_advantage=True,
+        )
+        self._loss_and_grad = jax.value_and_grad(loss, has_aux=True)
+        self.epoch = jax.jit(self._epoch, donate_argnums=(0, 1))
+        self.reset = jax.jit(env.reset)
+
+    def init(self, seed: int) -> LearnerState:
+        key_policy, key_value, key = jax.random.split(jax.random.PRNGKey(seed), 3)
+        params = ppo_losses.PPONetworkParams(policy=self.network.policy_network.init(key_policy), value=self.network.value_network.init(key_value))
+        obs_spec = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s, jnp.float32), self.obs_size, is_leaf=lambda x: isinstance(x, tuple))
+        state = LearnerState(
+            optimizer_state=self.optimizer.init(params),
+            params=params,
+            normalizer_params=running_statistics.init_state(obs_spec),
+            key=key,
+        )
+        return strip_weak_types(state)
+
+    @staticmethod
+    def inference_params(state: LearnerState) -> tuple:
+        """(normaliser, policy, value): what ``make_policy``, the exporter and the evaluator take."""
+        return state.normalizer_params, state.params.policy, state.params.value
+
+    def _minibatch(self, carry, data, normalizer_params):
+        optimizer_state, params, key = carry
+        key, key_loss = jax.random.split(key)
+        (_, metrics), grads = self._loss_and_grad(params, normalizer_params, data, key_loss)
+        optimizer_state, lr = ppo_optimizer.adaptive_kl_learning_rate(optimizer_state, metrics["kl_mean"], self.cfg.desired_kl)
+        updates, optimizer_state = self.optimizer.update(grads, optimizer_state)
+        metrics["learning_rate"] = lr
+        return (optimizer_state, optax.apply_updates(params, updates), key), metrics
+
+    def _sgd_pass(self, carry, _, data, normalizer_params):
+        optimizer_state, params, key = carry
+        key, key_perm, key_grad = jax.random.split(key, 3)
+
+        def to_minibatches(x):
+            x = jax.random.permutation(key_perm, x)
+            return jnp.reshape(x, (self.cfg.num_minibatches, -1) + x.shape[1:])
+
+        step = functools.partial(self._minibatch, normalizer_params=normalizer_params)
+        carry = (optimizer_state, params, key_grad)
+        (optimizer_state, params, _), metrics = jax.lax.scan(step, carry, jax.tree_util.tree_map(to_minibatches, data))
+        return (optimizer_state, params, key), metrics
+
+    def _iteration(self, carry, _):
+        state, env_state = carry
+        key, key_unroll, key_sgd = jax.random.split(state.key, 3)
+        policy = self.make_policy(self.inference_params(state))
+
+        def unroll(c, _):
+            env_state, k = c
+            k, k_next = jax.random.split(k)
+            env_state, data = acting.generate_unroll(self.env, env_state, policy, k, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS)
+            return (env_state, k_next), data
+
+        unrolls = self.cfg.batch_size * self.cfg.num_minibatches // self.cfg.num_envs
+        (env_state, _), data = jax.lax.scan(unroll, (env_state, key_unroll), (), length=unrolls)
+        # (unrolls, T, envs, ...) -> (unrolls * envs, T, ...): one row per trajectory segment
+        data = jax.tree_util.tree_map(lambda x: jnp.reshape(jnp.swapaxes(x, 1, 2), (-1,) + x.shape[1:2] + x.shape[3:]), data)
+        sgd = functools.partial(self._sgd_pass, data=data, normalizer_params=state.normalizer_params)
+        (optimizer_state, params, _), metrics = jax.lax.scan(sgd, (state.optimizer_state, state.params, key_sgd), (), length=self.cfg.num_updates_per_batch)
+        normalizer_params = running_statistics.update(state.normalizer_params, data.observation)
+        state = LearnerState(optimizer_state=optimizer_state, params=params, normalizer_params=normalizer_params, key=key)
+        out = {"loss": jax.tree_util.tree_map(jnp.mean, metrics), "episodes": episode_sums(data.extras["state_extras"])}
+        return (state, env_state), out
+
+    def _epoch(self, state: LearnerState, env_state):
+        (state, env_state), out = jax.lax.scan(self._iteration, (state, env_state), (), length=self.steps_per_epoch)
+        loss = jax.tree_util.tree_map(jnp.mean, out["loss"])
+        return state, env_state, {"loss": loss, "episodes": jax.tree_util.tree_map(jnp.sum, out["episodes"])}
+
+
+def steps_per_epoch(ppo: PPOConfig) -> int:
+    """PPO iterations between evaluations: ``num_evals - 1`` evaluations after the initial one."""
+    per_iteration = ppo.batch_size * ppo.num_minibatches * ppo.unroll_length
+    return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * per_iteration)))
