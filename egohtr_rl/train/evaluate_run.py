@@ -33,9 +33,9 @@ def make_inference(cfg, env):
     from brax.training.acme import running_statistics
     from brax.training.agents.ppo import networks as ppo_networks
 
-    from egohtr_rl.train.run import network_factory
+    from egohtr_rl.train.learner import network_factory
 
-    nets = network_factory(cfg)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+    nets = network_factory(cfg.ppo)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
     return ppo_networks.make_inference_fn(nets)
 
 

@@ -26,6 +26,7 @@ from brax.training.acme import running_statistics
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import optimizer as ppo_optimizer
+from flax import linen
 
 from egohtr_rl.train.config import PPOConfig
 
@@ -80,17 +81,31 @@ def episode_means(sums: dict) -> dict:
     return out
 
 
+def network_factory(ppo: PPOConfig):
+    """brax's PPO networks: ELU MLPs, the policy on ``state``, the value on ``privileged_state``."""
+    return functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=ppo.policy_hidden,
+        value_hidden_layer_sizes=ppo.value_hidden,
+        activation=linen.elu,
+        policy_obs_key="state",
+        value_obs_key="privileged_state",
+        init_noise_std=ppo.init_noise_std,
+        distribution_type="normal",
+    )
+
+
 class Learner:
     """Jitted PPO for a batched brax env (``reset(keys)``, ``step(state, actions)`` over all envs)."""
 
-    def __init__(self, env, ppo: PPOConfig, network_factory, steps_per_epoch: int):
+    def __init__(self, env, ppo: PPOConfig, steps_per_epoch: int):
         self.env = env
         self.cfg = ppo
         self.steps_per_epoch = steps_per_epoch
         self.env_steps_per_iteration = ppo.batch_size * ppo.num_minibatches * ppo.unroll_length
         obs = jax.eval_shape(env.reset, jax.random.split(jax.random.PRNGKey(0), ppo.num_envs)).obs
         self.obs_size = jax.tree_util.tree_map(lambda x: x.shape[-1:], obs)
-        self.network = network_factory(self.obs_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+        self.network = network_factory(ppo)(self.obs_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         self.optimizer = optax.chain(
             optax.clip_by_global_norm(ppo.max_grad_norm),

@@ -9,7 +9,6 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import csv
-import functools
 import pickle
 import time
 from pathlib import Path
@@ -47,22 +46,6 @@ def save_checkpoint(run_dir: Path, step: int, params, extra: dict) -> Path:
     with atomic_open(path) as f:
         pickle.dump({"step": step, "params": jax.device_get(params), **jax.device_get(extra)}, f)
     return path
-
-
-def network_factory(cfg: RunConfig):
-    from brax.training.agents.ppo import networks as ppo_networks
-    from flax import linen
-
-    return functools.partial(
-        ppo_networks.make_ppo_networks,
-        policy_hidden_layer_sizes=cfg.ppo.policy_hidden,
-        value_hidden_layer_sizes=cfg.ppo.value_hidden,
-        activation=linen.elu,
-        policy_obs_key="state",
-        value_obs_key="privileged_state",
-        init_noise_std=cfg.ppo.init_noise_std,
-        distribution_type="normal",
-    )
 
 
 def write_curve(run_dir: Path) -> Path | None:
@@ -110,7 +93,7 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
     env = env or make_env(cfg.task, cfg.env)
     p = cfg.ppo
     batched = AdaptiveStartWrapper(env)
-    learner = Learner(batched, p, network_factory(cfg), steps_per_epoch(p))
+    learner = Learner(batched, p, steps_per_epoch(p))
     ckpt_path = latest_checkpoint(run_dir)
     ckpt = load_checkpoint(ckpt_path) if ckpt_path else None
     step = int(ckpt["step"]) if ckpt else 0
