@@ -13,7 +13,7 @@ import pytest
 from egohtr_rl.envs.config import EnvConfig, HardwareConfig
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, numpy_policy, weights_from_brax
 from egohtr_rl.train.config import PPOConfig
-from egohtr_rl.train.learner import network_factory
+from egohtr_rl.train.learner import make_networks
 
 T_FRAMES = 7
 PRIV = 40
@@ -47,7 +47,7 @@ def test_parity_with_the_jax_policy_on_random_parameters(layout):
     env_cfg = LAYOUTS[layout]
     n = actor_size(env_cfg)
     obs_size = {"state": (n,), "privileged_state": (PRIV,)}
-    nets = network_factory(PPOConfig(policy_hidden=(64, 32), value_hidden=(16,)))(obs_size, 29, preprocess_observations_fn=running_statistics.normalize)
+    nets = make_networks(PPOConfig(policy_hidden=(64, 32), value_hidden=(16,)), obs_size, 29)
     key = jax.random.PRNGKey(0)
     rng = np.random.default_rng(1)
     normalizer = running_statistics.init_state({"state": jax.ShapeDtypeStruct((n,), jnp.float32), "privileged_state": jax.ShapeDtypeStruct((PRIV,), jnp.float32)})

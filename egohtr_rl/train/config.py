@@ -38,6 +38,11 @@ class PPOConfig:
         """Transitions per minibatch / unroll_length: one unroll per env per update."""
         return self.num_envs // self.num_minibatches
 
+    @property
+    def env_steps_per_iteration(self) -> int:
+        """Env steps collected by one PPO iteration (one update of ``num_minibatches`` minibatches)."""
+        return self.batch_size * self.num_minibatches * self.unroll_length
+
 
 @dataclass(frozen=True)
 class RunConfig:

@@ -30,13 +30,11 @@ def load_run(run_dir: Path):
 
 def make_inference(cfg, env):
     """brax's make_policy for this run's networks and the env's observation sizes."""
-    from brax.training.acme import running_statistics
     from brax.training.agents.ppo import networks as ppo_networks
 
-    from egohtr_rl.train.learner import network_factory
+    from egohtr_rl.train.learner import make_networks
 
-    nets = network_factory(cfg.ppo)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
-    return ppo_networks.make_inference_fn(nets)
+    return ppo_networks.make_inference_fn(make_networks(cfg.ppo, env.observation_size, env.action_size))
 
 
 def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None) -> dict:

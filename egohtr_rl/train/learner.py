@@ -95,6 +95,11 @@ def network_factory(ppo: PPOConfig):
     )
 
 
+def make_networks(ppo: PPOConfig, obs_size, action_size: int) -> ppo_networks.PPONetworks:
+    """The run's networks for these observation sizes, observations normalised by running statistics."""
+    return network_factory(ppo)(obs_size, action_size, preprocess_observations_fn=running_statistics.normalize)
+
+
 class Learner:
     """Jitted PPO for a batched brax env (``reset(keys)``, ``step(state, actions)`` over all envs)."""
 
@@ -102,10 +107,10 @@ class Learner:
         self.env = env
         self.cfg = ppo
         self.steps_per_epoch = steps_per_epoch
-        self.env_steps_per_iteration = ppo.batch_size * ppo.num_minibatches * ppo.unroll_length
+        self.env_steps_per_epoch = steps_per_epoch * ppo.env_steps_per_iteration
         obs = jax.eval_shape(env.reset, jax.random.split(jax.random.PRNGKey(0), ppo.num_envs)).obs
         self.obs_size = jax.tree_util.tree_map(lambda x: x.shape[-1:], obs)
-        self.network = network_factory(ppo)(self.obs_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+        self.network = make_networks(ppo, self.obs_size, env.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         self.optimizer = optax.chain(
             optax.clip_by_global_norm(ppo.max_grad_norm),
@@ -193,5 +198,4 @@ class Learner:
 
 def steps_per_epoch(ppo: PPOConfig) -> int:
     """PPO iterations between evaluations: ``num_evals - 1`` evaluations after the initial one."""
-    per_iteration = ppo.batch_size * ppo.num_minibatches * ppo.unroll_length
-    return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * per_iteration)))
+    return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * ppo.env_steps_per_iteration)))

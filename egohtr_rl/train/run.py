@@ -133,9 +133,8 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
         t = time.perf_counter()
         state, env_state, metrics = learner.epoch(state, env_state)
         metrics = jax.device_get(metrics)  # waits for the epoch
-        epoch_steps = learner.steps_per_epoch * learner.env_steps_per_iteration
-        interval = epoch_steps / (time.perf_counter() - t)  # the first epoch includes compilation
-        step += epoch_steps
+        interval = learner.env_steps_per_epoch / (time.perf_counter() - t)  # the first epoch includes compilation
+        step += learner.env_steps_per_epoch
         train_metrics = {f"train/{k}": float(v) for k, v in metrics["loss"].items()} | episode_means(metrics["episodes"])
         final = evaluate_and_save(interval, train_metrics)
     bar.close()
