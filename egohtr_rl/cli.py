@@ -201,6 +201,8 @@ def _add_train(sub) -> None:
     p.add_argument("--steps", type=int, default=None, help="total env steps (overrides ppo.num_timesteps)")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+    p.add_argument("--time-budget-min", type=float, default=None, metavar="MIN",
+                   help="start no new epoch after MIN minutes of training wall-clock, summed over resumes")
     p.set_defaults(func=cmd_train)
 
 
@@ -226,7 +228,10 @@ def cmd_train(args) -> int:
         ppo["num_envs"] = args.num_envs
     cfg = load_run_config(args.task, overrides)
     run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
-    final = train(cfg, run_dir)
+    if args.time_budget_min is not None and args.time_budget_min < 0:
+        raise InputError(None, "--time-budget-min", f"expected minutes >= 0, got {args.time_budget_min}")
+    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
+    final = train(cfg, run_dir, time_budget_s=budget_s)
     print(f"run {run_dir}: " + ", ".join(f"{k} {v:.3g}" for k, v in final.items() if isinstance(v, float)))
     return 0
 

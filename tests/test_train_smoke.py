@@ -1,5 +1,6 @@
-"""A CPU smoke run through `egohtr-rl train --smoke`, killed mid-way and resumed to the same step count
-with the optimiser state carried across; the learner's episode statistics and epoch arithmetic."""
+"""A CPU smoke run through `egohtr-rl train --smoke`, killed mid-way, stopped by a spent time budget and
+resumed to the same step count with the optimiser state and wall-clock carried across; the learner's
+episode statistics and epoch arithmetic."""
 
 from __future__ import annotations
 
@@ -36,12 +37,18 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (run / "eval.json").exists()  # killed before the end
+    # a time budget already spent starts no new epoch: the run stays at its checkpoint and says so
+    spent = subprocess.run(cmd + ["--time-budget-min", "1e-6"], env=env, capture_output=True, text=True, timeout=1500)
+    assert spent.returncode == 0 and "time budget" in spent.stderr + spent.stdout, spent.stderr[-2000:]
+    assert json.loads((run / "eval.json").read_text())["env_steps"] == 1024
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-2000:]
     steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("step_*.pkl"))
     assert steps[-1] == TOTAL_STEPS
     rows = (run / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("env_steps") and rows[-1].startswith(str(TOTAL_STEPS))
+    wall_s = [float(r.split(",")[1]) for r in rows[1:]]
+    assert wall_s == sorted(wall_s) and wall_s[-1] > wall_s[-2] > 0  # summed over the killed and resumed sessions
     final = json.loads((run / "eval.json").read_text())
     assert final["env_steps"] == TOTAL_STEPS and 0.0 <= final["success_rate"] <= 1.0
     assert (run / "curve.png").is_file() and (run / "config.json").is_file()

@@ -82,11 +82,13 @@ def _append_metrics(run_dir: Path, row: dict) -> None:
     write_csv(run_dir / "metrics.csv", CSV_FIELDS, read_metrics(run_dir) + [row], extrasaction="ignore")
 
 
-def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dict:
+def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
     Evaluates and checkpoints every ``steps_per_epoch`` PPO iterations (``ppo.num_evals`` times in
     all); a checkpoint holds the whole learner state and the adaptive-start failure counts.
+    ``wall_s`` in ``metrics.csv`` is training wall-clock summed over resumes (compilation included);
+    with ``time_budget_s`` no new epoch starts once it has passed that.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / "config.json", to_dict(cfg))
@@ -107,14 +109,18 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
     bar = tqdm(total=p.num_timesteps, initial=step, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
     t0, offset = time.perf_counter(), step
     final = (ckpt or {}).get("metrics", {})
+    wall0 = float(final.get("wall_s", 0.0))  # wall-clock of earlier sessions of this run
+
+    def wall_s() -> float:
+        return wall0 + time.perf_counter() - t0
 
     def evaluate_and_save(interval_sps: float, train_metrics: dict) -> dict:
         params = learner.inference_params(state)
         result = jax.device_get(eval_fn(params, jax.random.fold_in(eval_rng, step)))
-        wall = time.perf_counter() - t0
+        session_s = time.perf_counter() - t0
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
         row.update(
-            env_steps=step, wall_s=round(wall, 2), steps_per_s=round((step - offset) / wall, 1) if step > offset else 0.0,
+            env_steps=step, wall_s=round(wall_s(), 2), steps_per_s=round((step - offset) / session_s, 1) if step > offset else 0.0,
             interval_steps_per_s=round(interval_sps, 1), episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
         )  # fmt: skip
         _append_metrics(run_dir, row)
@@ -130,6 +136,9 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None) -> dic
     if step == 0 and p.num_evals > 1:
         final = evaluate_and_save(0.0, {})
     while step < p.num_timesteps:
+        if time_budget_s is not None and wall_s() >= time_budget_s:
+            bar.write(f"time budget of {time_budget_s / 60:.3g} min reached at {step:,} env steps; resume to go on")
+            break
         t = time.perf_counter()
         state, env_state, metrics = learner.epoch(state, env_state)
         metrics = jax.device_get(metrics)  # waits for the epoch
