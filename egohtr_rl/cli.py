@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.errors import InputError
 
 EXIT_USER_ERROR = 2
@@ -363,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    enable_jax_compilation_cache()
     try:
         return args.func(args)
     except InputError as err:

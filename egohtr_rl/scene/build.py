@@ -14,6 +14,7 @@ import numpy as np
 import trimesh
 
 from egohtr_rl.atomic import write_json
+from egohtr_rl.cache import cache_base
 from egohtr_rl.errors import InputError
 from egohtr_rl.scene.convex import ConvexOptions, convex_pieces
 from egohtr_rl.scene.heightmap import Heightmap, bake, sample_np
@@ -210,8 +211,7 @@ def build_terrain(mesh: trimesh.Trimesh, footprint: Footprint | None = None, opt
 
 
 def cache_root() -> Path:
-    base = os.environ.get("EGOHTR_RL_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egohtr-rl"
-    return Path(base) / "scenes"
+    return cache_base() / "scenes"
 
 
 def cache_key(mesh_path: Path, transform: np.ndarray, footprint: Footprint | None, options: SceneOptions) -> str:
