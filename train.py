@@ -3,6 +3,7 @@
 
     python train.py                      # demo task; on a machine without a GPU, a CPU smoke run
     python train.py --task tasks/X.toml [--out runs/X] [--smoke] [--steps N] [--set ppo.num_envs=4096]
+                    [--time-budget-min M]   # and every other `egohtr-rl train` option
 
 Same as `egohtr-rl train TASK`. A run directory resumes where it stopped.
 """
@@ -13,20 +14,21 @@ import argparse
 import sys
 from pathlib import Path
 
+from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.cli import main as cli_main
 
 DEMO_TASK = Path(__file__).resolve().parent / "tasks" / "climb_box_up.toml"
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Any other option goes to `egohtr-rl train` (see `egohtr-rl train --help`).",
+    )  # fmt: skip
     parser.add_argument("--task", type=Path, default=DEMO_TASK)
-    parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--smoke", action="store_true")
-    parser.add_argument("--steps", type=int, default=None)
-    parser.add_argument("--set", action="append", default=[])
-    args = parser.parse_args()
-    argv = ["train", str(args.task)]
+    args, rest = parser.parse_known_args()
+    enable_jax_compilation_cache()  # before JAX is imported
     smoke = args.smoke
     if not smoke:
         import jax
@@ -34,15 +36,7 @@ def main() -> int:
         if jax.default_backend() == "cpu":
             print("train.py: no GPU found; running the CPU smoke configuration (full training needs a GPU)")
             smoke = True
-    if smoke:
-        argv.append("--smoke")
-    if args.out:
-        argv += ["--out", str(args.out)]
-    if args.steps:
-        argv += ["--steps", str(args.steps)]
-    for item in args.set:
-        argv += ["--set", item]
-    return cli_main(argv)
+    return cli_main(["train", str(args.task), *(["--smoke"] if smoke else []), *rest])
 
 
 if __name__ == "__main__":

@@ -57,3 +57,13 @@ def test_retarget_writes_motion_report_and_csv(tmp_path, demo_human_path, demo_b
     with np.load(out) as data:
         assert data["joint_pos"].shape == (101, 29) and "pelvis" in data["body_names"].tolist()
     assert np.loadtxt(tmp_path / "g1.csv", delimiter=",").shape == (101, 36)
+
+
+def test_train_py_forwards_train_options(tmp_path):
+    from tests.conftest import REPO
+
+    cmd = [sys.executable, str(REPO / "train.py"), "--out", str(tmp_path / "run"), "--time-budget-min", "-1"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1] == "egohtr-rl train: error: <input>: field '--time-budget-min': expected minutes >= 0, got -1.0"
+    assert "Traceback" not in done.stderr and not (tmp_path / "run").exists()
