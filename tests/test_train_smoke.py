@@ -16,7 +16,7 @@ import pytest
 
 from egohtr_rl.train.learner import adam_step_counts, episode_means, episode_sums, steps_per_epoch
 from egohtr_rl.train.presets import SMOKE
-from egohtr_rl.train.run import load_checkpoint
+from egohtr_rl.train.run import load_checkpoint, read_metrics
 from tests.conftest import REPO
 
 TOTAL_STEPS = 2048
@@ -47,7 +47,7 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert steps[-1] == TOTAL_STEPS
     rows = (run / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("env_steps") and rows[-1].startswith(str(TOTAL_STEPS))
-    wall_s = [float(r.split(",")[1]) for r in rows[1:]]
+    wall_s = [float(r["wall_s"]) for r in read_metrics(run)]
     assert wall_s == sorted(wall_s) and wall_s[-1] > wall_s[-2] > 0  # summed over the killed and resumed sessions
     final = json.loads((run / "eval.json").read_text())
     assert final["env_steps"] == TOTAL_STEPS and 0.0 <= final["success_rate"] <= 1.0
