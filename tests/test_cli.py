@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
+from tests.conftest import REPO
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -60,8 +61,6 @@ def test_retarget_writes_motion_report_and_csv(tmp_path, demo_human_path, demo_b
 
 
 def test_train_py_forwards_train_options(tmp_path):
-    from tests.conftest import REPO
-
     cmd = [sys.executable, str(REPO / "train.py"), "--out", str(tmp_path / "run"), "--time-budget-min", "-1"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2

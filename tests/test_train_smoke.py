@@ -45,9 +45,9 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("step_*.pkl"))
     assert steps[-1] == TOTAL_STEPS
-    rows = (run / "metrics.csv").read_text().splitlines()
-    assert rows[0].startswith("env_steps") and rows[-1].startswith(str(TOTAL_STEPS))
-    wall_s = [float(r["wall_s"]) for r in read_metrics(run)]
+    rows = read_metrics(run)
+    assert list(rows[0])[0] == "env_steps" and rows[-1]["env_steps"] == str(TOTAL_STEPS)
+    wall_s = [float(r["wall_s"]) for r in rows]
     assert wall_s == sorted(wall_s) and wall_s[-1] > wall_s[-2] > 0  # summed over the killed and resumed sessions
     final = json.loads((run / "eval.json").read_text())
     assert final["env_steps"] == TOTAL_STEPS and 0.0 <= final["success_rate"] <= 1.0
