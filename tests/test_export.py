@@ -14,6 +14,7 @@ from egohtr_rl.envs.config import EnvConfig, HardwareConfig
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, numpy_policy, weights_from_brax
 from egohtr_rl.train.config import PPOConfig
 from egohtr_rl.train.learner import make_networks
+from tests.conftest import REPO
 
 T_FRAMES = 7
 PRIV = 40
@@ -99,7 +100,6 @@ def test_metadata_parses_back_to_the_run_config():
     from egohtr_rl.export.export_run import metadata
     from egohtr_rl.robot import g1
     from egohtr_rl.train.config import load_run_config
-    from tests.conftest import REPO
 
     cfg = load_run_config(REPO / "tasks" / "climb_box_up.toml")
     env = make_env(cfg.task, cfg.env)
