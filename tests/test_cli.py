@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
-from tests.conftest import REPO
+from tests.conftest import REPO, write_bvh
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -39,8 +39,6 @@ def test_bad_input_exits_2_with_one_line(tmp_path, make_input, extra, needle):
 
 
 def test_unknown_joint_names_for_the_map(tmp_path):
-    from tests.conftest import write_bvh
-
     hier = "ROOT Root\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n  OFFSET 0 170 0\n }\n}"
     src = write_bvh(tmp_path / "x.bvh", hier, np.zeros((3, 3)))
     assert main(["retarget", str(src), "--out", str(tmp_path / "o.npz"), "--skeleton", "cmu_bvh", "--unit", "cm"]) == 2

@@ -10,6 +10,7 @@ import pytest
 from egohtr_rl.ablate.curves import conv_steps, max_sr, summarize
 from egohtr_rl.ablate.noise import drift_offsets, iid_offsets, noisy_reference
 from egohtr_rl.ablate.sweep import RunSpec, assign, child_env, is_finished, run_local
+from tests.conftest import DEMO, REPO
 
 
 def autocorr(x: np.ndarray, lag: int) -> float:
@@ -35,7 +36,6 @@ def test_drift_noise_statistics():
 
 def test_noisy_reference_moves_every_body_together():
     from egohtr_rl.motion.robot_io import read_npz
-    from tests.conftest import DEMO
 
     m = read_npz(DEMO / "climb_box_up_g1.npz")
     n = noisy_reference(m, 0.05, "iid", seed=3)
@@ -92,7 +92,6 @@ def test_finished_runs_are_skipped(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path):
     from egohtr_rl.cli import main
-    from tests.conftest import REPO
 
     out = tmp_path / "sweep"
     # two seeds of one arm: the same compiled programs (the persistent JAX cache) keep CI short
