@@ -18,6 +18,7 @@ class TaskSpec:
     reference: Path
     terrain_mesh: Path | None
     terrain_scale: str
+    pair_margin_m: float = 0.5
 
 
 def load_task(path: str | Path) -> TaskSpec:
@@ -37,6 +38,9 @@ def load_task(path: str | Path) -> TaskSpec:
     scale = terrain.get("scale", "scaled")
     if scale not in ("scaled", "real"):
         raise InputError(path, "terrain.scale", f"expected 'scaled' or 'real', got '{scale}'")
+    margin = terrain.get("pair_margin_m", 0.5)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
+        raise InputError(path, "terrain.pair_margin_m", f"expected a distance >= 0 in metres (0 keeps every pair), got {margin!r}")
     return TaskSpec(
         name=str(raw.get("name", path.stem)),
         path=str(path),
@@ -45,4 +49,5 @@ def load_task(path: str | Path) -> TaskSpec:
         reference=root / motion["reference"],
         terrain_mesh=root / terrain["mesh"] if "mesh" in terrain else None,
         terrain_scale=scale,
+        pair_margin_m=float(margin),
     )

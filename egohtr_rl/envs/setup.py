@@ -15,7 +15,7 @@ from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.scene.build import Terrain, build_cached, footprint_from_motion
 from egohtr_rl.scene.heightmap import Heightmap
-from egohtr_rl.scene.mjcf import ContactOptions, add_terrain, min_terrain_distance_m
+from egohtr_rl.scene.mjcf import FLOOR_GEOM, ContactOptions, add_terrain, min_terrain_distance_m, pair_min_distance_m
 from egohtr_rl.tasks import TaskSpec
 
 # Robot geoms paired with the terrain in training (a subset of the retargeter's, for MJX cost).
@@ -53,6 +53,19 @@ def valid_start_frames(model: mujoco.MjModel, motion: RobotMotion, terrain_geoms
     return ok
 
 
+def prune_far_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray, margin_m: float) -> mujoco.MjModel:
+    """Drops robot-terrain pairs whose geoms stay farther apart than ``margin_m`` in every reference
+    frame (floor pairs always stay) and recompiles. MJX evaluates every pair in every env at every
+    step whatever the distance, so a box the clip never comes near costs as much as the one it stands on."""
+    dist_m = pair_min_distance_m(model, qpos, query_m=2 * margin_m)
+    far = {name for name, d in dist_m.items() if d > margin_m and not name.endswith(f"__{FLOOR_GEOM}")}
+    if not far:
+        return model
+    for pair in [p for p in spec.pairs if p.name in far]:
+        spec.delete(pair)
+    return spec.compile()
+
+
 def build_parts(task: TaskSpec) -> EnvParts:
     motion = read_npz(task.reference)
     spec = g1.training_spec()
@@ -66,6 +79,8 @@ def build_parts(task: TaskSpec) -> EnvParts:
         names = add_terrain(spec, [], 0.0, contact)
         heightmap = flat_heightmap(motion)
     model = spec.compile()
+    if task.pair_margin_m > 0:
+        model = prune_far_pairs(spec, model, qpos_from_motion(motion, model), task.pair_margin_m)
     valid = valid_start_frames(model, motion, names, TRAIN_CONTACT_GEOMS)
     return EnvParts(model, motion, heightmap, valid, terrain)
 

@@ -100,3 +100,19 @@ def min_terrain_distance_m(
         mujoco.mj_kinematics(model, data)
         out[t] = min((mujoco.mj_geomDistance(model, data, a, b, query_m, fromto) for a in rg for b in tg), default=query_m)
     return out
+
+
+def pair_min_distance_m(model: mujoco.MjModel, qpos: np.ndarray, query_m: float) -> dict[str, float]:
+    """Per contact pair (by name): the smallest distance (m) between its two geoms over the qpos
+    frames, capped at ``query_m``."""
+    data = mujoco.MjData(model)
+    fromto = np.zeros(6)
+    out = {model.pair(i).name: query_m for i in range(model.npair)}
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        for i in range(model.npair):
+            d = mujoco.mj_geomDistance(model, data, model.pair_geom1[i], model.pair_geom2[i], query_m, fromto)
+            name = model.pair(i).name
+            out[name] = min(out[name], d)
+    return out

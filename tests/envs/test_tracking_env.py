@@ -87,6 +87,15 @@ def test_interpenetration_filter(parts):
     assert not valid[5:8].any() and valid[:5].all() and not valid[-1]
 
 
+def test_demo_keeps_only_pairs_the_clip_comes_near(parts):
+    """The third demo box stays > 0.59 m from every robot contact geom along the clip: its 12 pairs go."""
+    from egohtr_rl.envs.setup import TRAIN_CONTACT_GEOMS
+
+    pair_names = [parts.model.pair(i).name for i in range(parts.model.npair)]
+    assert not [n for n in pair_names if n.endswith("terrain_box_002")]
+    assert len(pair_names) == 3 * len(TRAIN_CONTACT_GEOMS)  # floor + the two boxes it climbs
+
+
 def test_numpy_observer_matches_the_jax_env(env, fns, tmp_path):
     """`egohtr-rl play` rebuilds observations from the ONNX metadata alone: same numbers as the env."""
     from mujoco import mjx

@@ -77,3 +77,22 @@ def test_generated_terrains_compile_with_the_g1_for_mujoco_and_mjx(name):
     assert model.npair == len(names) * 14 and all(model.geom(n).id >= 0 for n in names)
     mx = mjx.put_model(model)
     assert mx.ngeom == model.ngeom
+
+
+def test_pairs_with_a_box_the_clip_never_nears_are_pruned_and_floor_pairs_stay():
+    from egohtr_rl.envs.setup import prune_far_pairs
+
+    spec = g1.training_spec()
+    near = BoxGeom((0.0, 0.0, 0.05), (1.0, 0.0, 0.0, 0.0), (0.3, 0.3, 0.05))  # under the standing robot
+    far = BoxGeom((5.0, 0.0, 0.05), (1.0, 0.0, 0.0, 0.0), (0.3, 0.3, 0.05))  # 5 m away
+    names = add_terrain(spec, [], floor_z_m=0.0, boxes=[near, far])
+    model = spec.compile()
+    qpos = model.key("default").qpos[None].repeat(3, axis=0)
+    qpos[:, 2] += 0.1  # stand on the near box
+    pruned = prune_far_pairs(spec, model, qpos, margin_m=0.5)
+    pairs = [pruned.pair(i).name.split("__") for i in range(pruned.npair)]
+    per_terrain = {t: sorted(r for r, tt in pairs if tt == t) for t in names}
+    assert len(per_terrain["floor"]) == model.npair // 3  # floor pairs always stay
+    assert per_terrain[names[2]] == []  # the far box loses every pair
+    feet = [g for g in per_terrain[names[1]] if "foot" in g]
+    assert len(feet) == 6, per_terrain[names[1]]  # the box it stands on keeps every foot pair
