@@ -8,6 +8,9 @@ from pathlib import Path
 
 from egohtr_rl.errors import InputError
 
+# MJX training drops robot-terrain pairs whose geoms stay this far apart along the whole clip (m).
+DEFAULT_PAIR_MARGIN_M = 0.5
+
 
 @dataclass(frozen=True)
 class TaskSpec:
@@ -18,7 +21,7 @@ class TaskSpec:
     reference: Path
     terrain_mesh: Path | None
     terrain_scale: str
-    pair_margin_m: float = 0.5
+    pair_margin_m: float = DEFAULT_PAIR_MARGIN_M
 
 
 def load_task(path: str | Path) -> TaskSpec:
@@ -38,7 +41,7 @@ def load_task(path: str | Path) -> TaskSpec:
     scale = terrain.get("scale", "scaled")
     if scale not in ("scaled", "real"):
         raise InputError(path, "terrain.scale", f"expected 'scaled' or 'real', got '{scale}'")
-    margin = terrain.get("pair_margin_m", 0.5)
+    margin = terrain.get("pair_margin_m", DEFAULT_PAIR_MARGIN_M)
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
         raise InputError(path, "terrain.pair_margin_m", f"expected a distance >= 0 in metres (0 keeps every pair), got {margin!r}")
     return TaskSpec(

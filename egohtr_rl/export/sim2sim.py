@@ -4,7 +4,7 @@ the file's metadata, the reference comes out of the graph. Used at export (sim-t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -157,7 +157,8 @@ def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
     from egohtr_rl.tasks import load_task
 
     policy = load_onnx_policy(policy_path)
-    parts = build_parts(load_task(task_path))
+    # Plain MuJoCo has a broadphase: keep every robot-terrain pair, as the robot's world would.
+    parts = build_parts(replace(load_task(task_path), pair_margin_m=0.0))
     scan = None
     if "height_scan_size_m" in policy.meta:
         sx, sy = policy.floats("height_scan_size_m")
