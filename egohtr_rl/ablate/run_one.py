@@ -15,7 +15,7 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
     import jax
 
     from egohtr_rl.ablate.noise import noisy_reference
-    from egohtr_rl.envs.setup import make_env
+    from egohtr_rl.envs.setup import build_parts, make_env
     from egohtr_rl.motion.robot_io import read_npz, write_npz
     from egohtr_rl.train.config import load_run_config
     from egohtr_rl.train.evaluate import make_eval_fn
@@ -26,13 +26,17 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
     overrides = merge(spec.overrides, {"ppo": {"num_timesteps": num_timesteps, "seed": spec.seed}})
     cfg = load_run_config(spec.task, overrides)
     clean_task = cfg.task
+    train_env = None
     if spec.noise_sigma_m > 0:
         noisy_path = run_dir / "reference_noisy.npz"
+        clean_motion = read_npz(clean_task.reference)
         if not noisy_path.is_file():
-            motion = noisy_reference(read_npz(clean_task.reference), spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=1000 + spec.seed)
+            motion = noisy_reference(clean_motion, spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=1000 + spec.seed)
             write_npz(noisy_path, motion)
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(clean_task, reference=noisy_path))
-    final = train(cfg, run_dir, progress=False)
+        # Only the reference is noisy: terrain crop and contact pairs come from the clean clip.
+        train_env = make_env(cfg.task, cfg.env, build_parts(cfg.task, world_motion=clean_motion))
+    final = train(cfg, run_dir, progress=False, env=train_env)
     if spec.noise_sigma_m > 0:  # does the policy still do the real motion on the real terrain?
         clean_cfg = dataclasses.replace(cfg, task=clean_task)
         env = make_env(clean_task, cfg.env)

@@ -66,21 +66,24 @@ def prune_far_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray
     return spec.compile()
 
 
-def build_parts(task: TaskSpec) -> EnvParts:
+def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvParts:
+    """``world_motion`` (default: the task's reference) is the clip whose footprint crops the terrain
+    and whose poses pick the kept contact pairs; a noisy copy of a reference trains in its clean world."""
     motion = read_npz(task.reference)
+    world = world_motion or motion
     spec = g1.training_spec()
     contact = ContactOptions(robot_geoms=TRAIN_CONTACT_GEOMS)
     if task.terrain_mesh is not None:
-        terrain, _, _ = build_cached(task.terrain_mesh, motion.terrain_transform_w, footprint_from_motion(motion))
+        terrain, _, _ = build_cached(task.terrain_mesh, world.terrain_transform_w, footprint_from_motion(world))
         names = add_terrain(spec, terrain.hulls, terrain.floor_z_m, contact, boxes=terrain.boxes)
         heightmap = terrain.heightmap
     else:
         terrain = None
         names = add_terrain(spec, [], 0.0, contact)
-        heightmap = flat_heightmap(motion)
+        heightmap = flat_heightmap(world)
     model = spec.compile()
     if task.pair_margin_m > 0:
-        model = prune_far_pairs(spec, model, qpos_from_motion(motion, model), task.pair_margin_m)
+        model = prune_far_pairs(spec, model, qpos_from_motion(world, model), task.pair_margin_m)
     valid = valid_start_frames(model, motion, names, TRAIN_CONTACT_GEOMS)
     return EnvParts(model, motion, heightmap, valid, terrain)
 

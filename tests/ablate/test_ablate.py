@@ -46,6 +46,25 @@ def test_noisy_reference_moves_every_body_together():
     assert noisy_reference(m, 0.0) is m
 
 
+def test_noisy_reference_trains_in_the_clean_world(tmp_path):
+    """Root noise moves the reference, not the world: same terrain crop, heightmap and contact pairs."""
+    import dataclasses
+
+    from egohtr_rl.envs.setup import build_parts
+    from egohtr_rl.motion.robot_io import read_npz, write_npz
+    from egohtr_rl.tasks import load_task
+
+    task = load_task(REPO / "tasks" / "climb_box_up.toml")
+    clean = read_npz(task.reference)
+    noisy_path = tmp_path / "noisy.npz"
+    write_npz(noisy_path, noisy_reference(clean, 0.2, "iid", seed=0))
+    noisy_task = dataclasses.replace(task, reference=noisy_path)
+    want, got = build_parts(task), build_parts(noisy_task, world_motion=clean)
+    np.testing.assert_array_equal(got.heightmap.heights_m, want.heightmap.heights_m)
+    assert [got.model.pair(i).name for i in range(got.model.npair)] == [want.model.pair(i).name for i in range(want.model.npair)]
+    np.testing.assert_allclose(got.motion.body_pos_w, read_npz(noisy_path).body_pos_w)
+
+
 def test_max_sr_and_conv_on_synthetic_curves():
     steps = np.arange(1, 11) * 1e7
     sr = np.array([0.0, 0.1, 0.3, 0.6, 0.4, 0.7, 0.8, 0.9, 0.85, 0.9])
