@@ -70,7 +70,7 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
     """``world_motion`` (default: the task's reference) is the clip whose footprint crops the terrain
     and whose poses pick the kept contact pairs; a noisy copy of a reference trains in its clean world."""
     motion = read_npz(task.reference)
-    world = world_motion or motion
+    world = motion if world_motion is None else world_motion
     spec = g1.training_spec()
     contact = ContactOptions(robot_geoms=TRAIN_CONTACT_GEOMS)
     if task.terrain_mesh is not None:
