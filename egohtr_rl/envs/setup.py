@@ -57,8 +57,10 @@ def prune_far_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray
     """Drops robot-terrain pairs whose geoms stay farther apart than ``margin_m`` in every reference
     frame (floor pairs always stay) and recompiles. MJX evaluates every pair in every env at every
     step whatever the distance, so a box the clip never comes near costs as much as the one it stands on."""
+    floor_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
     dist_m = pair_min_distance_m(model, qpos, query_m=2 * margin_m)
-    far = {name for name, d in dist_m.items() if d > margin_m and not name.endswith(f"__{FLOOR_GEOM}")}
+    is_floor = (model.pair_geom1 == floor_id) | (model.pair_geom2 == floor_id)
+    far = {model.pair(i).name for i in np.flatnonzero((dist_m > margin_m) & ~is_floor)}
     if not far:
         return model
     for pair in [p for p in spec.pairs if p.name in far]:

@@ -10,6 +10,16 @@ from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 
 
+def posed_frames(model: mujoco.MjModel, qpos: np.ndarray):
+    """Yields one MjData posed (kinematics only) at each qpos frame in turn; it is reused, so read
+    what you need before the next frame."""
+    data = mujoco.MjData(model)
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        yield data
+
+
 def qpos_from_motion(motion: RobotMotion, model: mujoco.MjModel | None = None) -> np.ndarray:
     """(T, nq) qpos of the kinematic model: root pose from the pelvis body, joints by name."""
     model = model or g1.kinematic_model()
@@ -32,16 +42,13 @@ def motion_from_qpos(
 ) -> RobotMotion:
     """Run FK per frame; velocities by central differences (joint) and quaternion rates (bodies)."""
     model = model or g1.kinematic_model()
-    data = mujoco.MjData(model)
     joint_names = g1.actuated_joint_names(model)
     bodies = g1.body_names(model)
     body_ids = np.array([model.body(b).id for b in bodies])
     t = qpos.shape[0]
     pos = np.zeros((t, len(bodies), 3))
     quat = np.zeros((t, len(bodies), 4))
-    for i in range(t):
-        data.qpos[:] = qpos[i]
-        mujoco.mj_kinematics(model, data)
+    for i, data in enumerate(posed_frames(model, qpos)):
         pos[i] = data.xpos[body_ids]
         quat[i] = data.xquat[body_ids]
     joint_pos = qpos[:, g1.joint_qpos_indices(model, joint_names)]

@@ -8,6 +8,8 @@ import mujoco
 import numpy as np
 import trimesh
 
+from egohtr_rl.robot.fk import posed_frames
+
 # Robot collision geoms that may touch the terrain (g1_mjx.xml names).
 DEFAULT_CONTACT_GEOMS = (
     "left_foot1_collision", "left_foot2_collision", "left_foot3_collision",
@@ -90,29 +92,21 @@ def min_terrain_distance_m(
 ) -> np.ndarray:
     """(T,) smallest signed distance between any robot and terrain geom at each qpos frame (m);
     negative = interpenetration; capped at ``query_m``."""
-    data = mujoco.MjData(model)
     rg = [model.geom(n).id for n in robot_geoms]
     tg = [model.geom(n).id for n in terrain_geoms]
     fromto = np.zeros(6)
     out = np.full(qpos.shape[0], query_m)
-    for t in range(qpos.shape[0]):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
+    for t, data in enumerate(posed_frames(model, qpos)):
         out[t] = min((mujoco.mj_geomDistance(model, data, a, b, query_m, fromto) for a in rg for b in tg), default=query_m)
     return out
 
 
-def pair_min_distance_m(model: mujoco.MjModel, qpos: np.ndarray, query_m: float) -> dict[str, float]:
-    """Per contact pair (by name): the smallest distance (m) between its two geoms over the qpos
-    frames, capped at ``query_m``."""
-    data = mujoco.MjData(model)
+def pair_min_distance_m(model: mujoco.MjModel, qpos: np.ndarray, query_m: float) -> np.ndarray:
+    """(npair,) smallest distance (m) between each contact pair's two geoms over the qpos frames,
+    capped at ``query_m``."""
     fromto = np.zeros(6)
-    out = {model.pair(i).name: query_m for i in range(model.npair)}
-    for t in range(qpos.shape[0]):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        for i in range(model.npair):
-            d = mujoco.mj_geomDistance(model, data, model.pair_geom1[i], model.pair_geom2[i], query_m, fromto)
-            name = model.pair(i).name
-            out[name] = min(out[name], d)
+    out = np.full(model.npair, query_m)
+    for data in posed_frames(model, qpos):
+        for i, (a, b) in enumerate(zip(model.pair_geom1, model.pair_geom2)):
+            out[i] = min(out[i], mujoco.mj_geomDistance(model, data, a, b, query_m, fromto))
     return out
