@@ -54,18 +54,18 @@ def render_qpos(
     import imageio.v2 as imageio
     import mujoco
 
+    from egohtr_rl.robot.fk import posed_frames
+
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-    data = mujoco.MjData(model)
     camera = mujoco.MjvCamera()
     camera.distance, camera.elevation, camera.azimuth = 3.0, -20.0, 135.0
     stride = max(1, int(round(fps / video_fps)))
     with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
-        for t in tqdm(range(0, len(qpos), stride), desc="render", unit="frame", disable=None if progress else True, leave=False):
-            data.qpos[:] = qpos[t]
-            mujoco.mj_kinematics(model, data)
-            camera.lookat[:] = np.asarray(qpos[t, :3]) * [1, 1, 0] + [0, 0, 0.6]
+        frames = posed_frames(model, np.asarray(qpos)[::stride])
+        for data in tqdm(frames, total=len(range(0, len(qpos), stride)), desc="render", unit="frame", disable=None if progress else True, leave=False):
+            camera.lookat[:] = data.qpos[:3] * [1, 1, 0] + [0, 0, 0.6]
             renderer.update_scene(data, camera)
             for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
                 renderer.scene.flags[flag] = False
