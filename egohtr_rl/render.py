@@ -54,6 +54,7 @@ def render_qpos(
     import imageio.v2 as imageio
     import mujoco
 
+    from egohtr_rl.robot import g1
     from egohtr_rl.robot.fk import posed_frames
 
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
@@ -63,9 +64,10 @@ def render_qpos(
     stride = max(1, int(round(fps / video_fps)))
     with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
+        root_adr = model.joint(g1.ROOT_JOINT).qposadr[0]
         frames = posed_frames(model, np.asarray(qpos)[::stride])
         for data in tqdm(frames, total=len(range(0, len(qpos), stride)), desc="render", unit="frame", disable=None if progress else True, leave=False):
-            camera.lookat[:] = data.qpos[:3] * [1, 1, 0] + [0, 0, 0.6]
+            camera.lookat[:] = data.qpos[root_adr : root_adr + 3] * [1, 1, 0] + [0, 0, 0.6]
             renderer.update_scene(data, camera)
             for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
                 renderer.scene.flags[flag] = False
