@@ -65,8 +65,8 @@ def render_qpos(
     with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
         root_adr = model.joint(g1.ROOT_JOINT).qposadr[0]
-        frames = posed_frames(model, np.asarray(qpos)[::stride])
-        for data in tqdm(frames, total=len(range(0, len(qpos), stride)), desc="render", unit="frame", disable=None if progress else True, leave=False):
+        shown = np.asarray(qpos)[::stride]
+        for data in tqdm(posed_frames(model, shown), total=len(shown), desc="render", unit="frame", disable=None if progress else True, leave=False):
             camera.lookat[:] = data.qpos[root_adr : root_adr + 3] * [1, 1, 0] + [0, 0, 0.6]
             renderer.update_scene(data, camera)
             for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
