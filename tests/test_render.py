@@ -24,9 +24,10 @@ def test_render_video_writes_strided_frames_of_the_moving_robot(tmp_path):
     from egohtr_rl.render import render_video
 
     model = g1.kinematic_model()
+    root = model.joint(g1.ROOT_JOINT).qposadr[0]
     qpos = np.tile(model.qpos0, (12, 1))
-    qpos[:, 2] = 0.8
-    qpos[:, 1] = np.linspace(0.0, 0.6, 12)  # sideways walk: the robot moves across the following camera
+    qpos[:, root + 2] = 0.8  # pelvis height (m)
+    qpos[:, root + 1] = np.linspace(0.0, 0.6, 12)  # sideways walk (y, m): the robot moves across the following camera
     motion = motion_from_qpos(qpos, fps=30.0, model=model)
     box = trimesh.creation.box(extents=[0.4, 0.4, 0.2])
     box.apply_translation([0.6, 0.0, 0.1])
@@ -43,5 +44,5 @@ def test_render_video_writes_strided_frames_of_the_moving_robot(tmp_path):
     assert len(frames) == 6  # 12 frames at 30 fps, every 2nd kept
     assert frames[0].shape == (64, 96, 3)
     assert all(f.std() > 3.0 for f in frames)  # not a blank image
-    # The camera follows the pelvis, the box stays put: consecutive frames differ.
+    # The camera follows the pelvis, the box stays put: the first and last frames differ.
     assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 0.5

@@ -88,7 +88,7 @@ def test_pairs_with_a_box_the_clip_never_nears_are_pruned_and_floor_pairs_stay()
     names = add_terrain(spec, [], floor_z_m=0.0, boxes=[near, far])
     model = spec.compile()
     qpos = model.key("default").qpos[None].repeat(3, axis=0)
-    qpos[:, 2] += 0.1  # stand on the near box
+    qpos[:, model.joint(g1.ROOT_JOINT).qposadr[0] + 2] += 0.1  # pelvis up by the box height: stand on the near box
     pruned = prune_far_pairs(spec, model, qpos, margin_m=0.5)
     pairs = [pruned.pair(i).name.split("__") for i in range(pruned.npair)]
     per_terrain = {t: sorted(r for r, tt in pairs if tt == t) for t in names}
