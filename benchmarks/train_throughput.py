@@ -1,9 +1,15 @@
 #!/usr/bin/env python3
-"""Env steps/s of the MJX tracking env alone and of full PPO training, flat ground vs the demo terrain.
+"""Env steps/s of the MJX tracking env alone and of full PPO training, flat ground vs the demo terrain,
+for the default env and for variants of it measured in the same run (a baseline beside each change).
 
-Env-only: the batched training wrapper (adaptive resets included) stepped with random actions in a
-jitted scan. Full PPO: a short `egohtr_rl.train.run.train`, counted between two evaluations (compile
-excluded). Prints the accelerator, its peak memory and the figures.
+Env-only: the batched training wrapper stepped with random actions in a jitted scan, in PPO-sized
+iterations (``begin_iteration``, then ``unroll_length`` steps: adaptive starts, the reset pool).
+Full PPO: a short `egohtr_rl.train.run.train`, counted over the iterations between two evaluations
+(compile excluded). Prints the accelerator, its peak memory and the figures.
+
+Variants: ``default`` (reset pool, solver 10 / 20 iterations as mjlab's tracking task),
+``every-step-resets`` (a reset computed for every env at every step, kept where an episode ended:
+the env before the reset pool), ``mujoco-solver`` (MuJoCo's default caps, 100 / 50 iterations).
 """
 
 from __future__ import annotations
@@ -18,10 +24,17 @@ import jax
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.presets import merge
 from egohtr_rl.train.run import read_metrics, train
 
 REPO = Path(__file__).resolve().parent.parent
 TASKS = {"flat": REPO / "tasks/flat_cmu_01_01.toml", "demo": REPO / "tasks/climb_box_up.toml"}
+VARIANTS = {
+    "default": {},
+    "every-step-resets": {"env": {"sampling": {"reset_pool_fraction": 0.0}}},
+    "mujoco-solver": {"env": {"solver_iterations": 100, "solver_ls_iterations": 50}},
+}
+UNROLL = 24  # env steps per PPO iteration (PPOConfig.unroll_length)
 
 
 def peak_memory_gb() -> float:
@@ -29,28 +42,34 @@ def peak_memory_gb() -> float:
     return stats.get("peak_bytes_in_use", 0) / 2**30
 
 
-def env_only(env, num_envs: int, steps: int = 100) -> float:
+def env_only(env, num_envs: int, iterations: int = 5) -> float:
     wrapped = AdaptiveStartWrapper(env)
     state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
 
     @jax.jit
     def rollout(state, key):
-        def body(s, k):
-            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)
-            return wrapped.step(s, a), ()
+        def iteration(s, k):
+            s = wrapped.begin_iteration(s)
 
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
+            def body(s, k):
+                a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)
+                return wrapped.step(s, a), ()
+
+            return jax.lax.scan(body, s, jax.random.split(k, UNROLL))[0], ()
+
+        return jax.lax.scan(iteration, state, jax.random.split(key, iterations))[0]
 
     state = rollout(state, jax.random.PRNGKey(1))
     jax.block_until_ready(state.reward)
     t = time.perf_counter()
     state = rollout(state, jax.random.PRNGKey(2))
     jax.block_until_ready(state.reward)
-    return num_envs * steps / (time.perf_counter() - t)
+    return num_envs * UNROLL * iterations / (time.perf_counter() - t)
 
 
-def full_ppo(task: Path, num_envs: int, steps: int) -> float:
-    cfg = load_run_config(task, {"ppo": {"num_timesteps": steps, "num_envs": num_envs, "num_evals": 3, "eval_envs": 64}})
+def full_ppo(task: Path, overrides: dict, num_envs: int, steps: int) -> float:
+    ppo = {"num_timesteps": steps, "num_envs": num_envs, "num_evals": 3, "eval_envs": 64}
+    cfg = load_run_config(task, merge(overrides, {"ppo": ppo}))
     with tempfile.TemporaryDirectory() as d:
         train(cfg, Path(d), progress=False)
         rows = read_metrics(Path(d))
@@ -58,25 +77,36 @@ def full_ppo(task: Path, num_envs: int, steps: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=list(TASKS), help="flat ground and/or the demo terrain")
     parser.add_argument("--envs", type=int, nargs="*", default=[1024, 4096, 8192, 16384], help="env-only batch sizes (none: skip)")
     parser.add_argument("--ppo-envs", type=int, default=8192)
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
     parser.add_argument("--skip-ppo", action="store_true")
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=["default"], help="env variants, each measured in turn")
+    parser.add_argument("--ppo-variants", nargs="*", choices=list(VARIANTS), default=None, help="variants for full PPO (default: --variants)")
     args = parser.parse_args()
+    for n in args.envs + [args.ppo_envs]:
+        if n < 1:
+            parser.error(f"env counts must be >= 1, got {n}")
     dev = jax.devices()[0]
-    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}")
+    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}", flush=True)
+    ppo_variants = args.variants if args.ppo_variants is None else args.ppo_variants
     for name in args.tasks:
         task = TASKS[name]
-        cfg = load_run_config(task)
-        env = make_env(cfg.task, cfg.env)
-        for n in args.envs:
-            sps = env_only(env, n)
-            print(f"env-only  {name:13s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
-        if not args.skip_ppo:
-            sps = full_ppo(task, args.ppo_envs, args.ppo_steps)
-            print(f"full PPO  {name:13s} {args.ppo_envs:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+        for variant in args.variants:
+            if not args.envs:
+                break
+            cfg = load_run_config(task, VARIANTS[variant])
+            env = make_env(cfg.task, cfg.env)
+            for n in args.envs:
+                sps = env_only(env, n)
+                print(f"env-only  {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+        if args.skip_ppo:
+            continue
+        for variant in ppo_variants:
+            sps = full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps)
+            print(f"full PPO  {name:5s} {variant:18s} {args.ppo_envs:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
 
 
 if __name__ == "__main__":

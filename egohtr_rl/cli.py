@@ -241,15 +241,20 @@ def _add_eval(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a run's latest checkpoint; optionally render its rollout")
     p.add_argument("run", type=Path, help="run directory")
     p.add_argument("--video", type=Path, default=None)
-    p.add_argument("--envs", type=int, default=256)
+    p.add_argument("--envs", type=int, default=256, help="evaluation envs: half from the first frame, half over the bins (>= 2)")
+    p.add_argument("--reset-noise", action="store_true", help="start from the training reset noise instead of the reference state")
     p.set_defaults(func=cmd_eval)
 
 
 def cmd_eval(args) -> int:
     from egohtr_rl.train.evaluate_run import evaluate_run
 
-    result = evaluate_run(args.run, args.envs, args.video)
+    if args.envs < 2:
+        raise InputError(None, "--envs", f"expected at least 2 envs (one from the first frame, one per bin group), got {args.envs}")
+    result = evaluate_run(args.run, args.envs, args.video, reset_noise=args.reset_noise)
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
+    for row in result["bins"]:
+        print(f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean frame reached {row['mean_end_frame']:.0f}")
     return 0
 
 

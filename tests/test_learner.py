@@ -81,4 +81,4 @@ def test_a_pickled_state_continues_identically(learner):
     b, _, _ = learner.epoch(restored, env_b)  # the same compiled function: no weak types crept in
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    assert learner.epoch._cache_size() == 1
+    assert learner.iterate._cache_size() == 1

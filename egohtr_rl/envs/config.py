@@ -47,7 +47,8 @@ class RewardConfig:
     contact_load_fraction: float = 0.2  # of body weight: a foot carrying this much counts as loaded
     action_rate: float = -0.1
     joint_limit: float = -10.0
-    undesired_contacts: float = -0.1
+    undesired_contacts: float = -0.1  # per touching body that the reference does not touch with
+    undesired_contacts_ref_margin_m: float = 0.03  # the reference "touches" within this of the terrain
 
 
 @dataclass(frozen=True)
@@ -104,3 +105,6 @@ class EnvConfig:
     command_frames: int = 1  # future reference frames in the actor's joint command
     contact_reward: bool = True
     max_episode_s: float = 10.0  # episodes also end at the clip's last frame
+    # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
+    solver_iterations: int = 10
+    solver_ls_iterations: int = 20

@@ -18,8 +18,13 @@ import numpy as np
 class SamplingConfig:
     bin_s: float = 1.0
     uniform_floor: float = 0.1  # lambda
-    smoothing: float = 0.1  # EMA factor for failure counts per update
+    # EMA factor applied once per PPO iteration to that iteration's failure counts: a bin's failures
+    # weigh (1 - smoothing)^k after k iterations (memory ~ 1 / smoothing = 10 iterations, 240 env steps)
+    smoothing: float = 0.1
     kernel: tuple[float, ...] = (0.5, 0.3, 0.2)  # a failure in bin b counts for b, b-1, b-2 (its lead-up)
+    # fresh start states computed once per iteration, as a fraction of the batch; finished episodes
+    # take the next one (0: compute a reset for every env at every step and keep those that ended)
+    reset_pool_fraction: float = 1.0
 
 
 def bin_of_frames(num_frames: int, fps: float, bin_s: float) -> np.ndarray:
@@ -41,10 +46,14 @@ def bin_probabilities(failures: jnp.ndarray, valid_bins: jnp.ndarray, floor: flo
     return p / p.sum()
 
 
-def update_failures(failures: jnp.ndarray, started_bins: jnp.ndarray, failed: jnp.ndarray, cfg: SamplingConfig) -> jnp.ndarray:
-    """EMA of per-bin failure counts from this batch: ``started_bins`` (N,) bin of each episode's
-    current frame, ``failed`` (N,) bool terminations; the count is spread backwards by ``kernel``."""
-    counts = jnp.zeros(failures.shape[0]).at[started_bins].add(failed.astype(jnp.float32))
+def bin_failure_counts(bins: jnp.ndarray, failed: jnp.ndarray, num_bins: int) -> jnp.ndarray:
+    """(num_bins,) terminations per bin: ``bins`` (N,) bin of each episode's current frame, ``failed`` (N,) bool."""
+    return jnp.zeros(num_bins).at[bins].add(failed.astype(jnp.float32))
+
+
+def update_failures(failures: jnp.ndarray, counts: jnp.ndarray, cfg: SamplingConfig) -> jnp.ndarray:
+    """One EMA step of the per-bin failure estimate from ``counts`` (one PPO iteration's terminations
+    per bin), each count spread backwards over the bins before it by ``kernel``."""
     spread = sum(w * jnp.concatenate([counts[i:], jnp.zeros(i)]) for i, w in enumerate(cfg.kernel))
     return (1.0 - cfg.smoothing) * failures + cfg.smoothing * spread
 

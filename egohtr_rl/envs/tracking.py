@@ -7,6 +7,7 @@ episode at a reference frame; ``step`` never resets by itself: the batched wrapp
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import jax
@@ -17,6 +18,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from egohtr_rl.envs import jmath, rewards as R
+from egohtr_rl.envs.contacts import penalised_contacts
 from egohtr_rl.envs.config import ALLOWED_CONTACT_GEOMS, END_EFFECTORS, FEET, FOOT_GEOMS, TRACKED_BODIES, EnvConfig
 from egohtr_rl.envs.sampling import bin_of_frames
 from egohtr_rl.motion.types import RobotMotion
@@ -70,8 +72,8 @@ class TrackingEnv(Env):
         config: EnvConfig = EnvConfig(),
     ):
         self.cfg = config
-        self.mj_model = mj_model
-        self.mx = mjx.put_model(mj_model)
+        self.mj_model = with_solver_options(mj_model, config)
+        self.mx = mjx.put_model(self.mj_model)
         self.dt_s = g1.CONTROL_DT_S
         self.substeps = g1.DECIMATION
         if abs(motion.fps * self.dt_s - 1.0) > 1e-6:
@@ -100,7 +102,9 @@ class TrackingEnv(Env):
         self.soft_upper = jnp.asarray(mid + 0.9 * half, jnp.float32)
         self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
         self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in FOOT_GEOMS]
-        self.allowed_geoms = jnp.array([mj_model.geom(n).id for n in ALLOWED_CONTACT_GEOMS])
+        self.penalised = penalised_contacts(mj_model, motion, ALLOWED_CONTACT_GEOMS, config.rewards.undesired_contacts_ref_margin_m)
+        self.geom_penalised_body = jnp.asarray(self.penalised.geom_body)
+        self.reference_touch = jnp.asarray(self.penalised.reference_touch)
         self.heights = jnp.asarray(heightmap.heights_m, jnp.float32)
         self.hm_origin = jnp.asarray(heightmap.origin_w, jnp.float32)
         self.hm_res = float(heightmap.resolution_m)
@@ -138,20 +142,24 @@ class TrackingEnv(Env):
 
     # ------------------------------------------------------------------ reset
 
-    def reset_at(self, rng: jax.Array, frame: jax.Array) -> State:
+    def reset_at(self, rng: jax.Array, frame: jax.Array, noise_scale: float | jax.Array = 1.0) -> State:
+        """An episode at reference ``frame``: the reference state plus the reset noise times
+        ``noise_scale`` (0: exactly the reference state, as evaluation starts)."""
         n = self.cfg.reset_noise
         keys = jax.random.split(rng, 8)
         frame = jnp.asarray(frame, jnp.int32)
         root = TRACKED_BODIES.index(g1.ROOT_BODY)
         pos = self.ref.body_pos_w[frame, root]
         quat = self.ref.body_quat_w[frame, root]
-        pos = pos + jax.random.uniform(keys[0], (3,), minval=-1, maxval=1) * jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m])
-        rpy = jax.random.uniform(keys[1], (3,), minval=-1, maxval=1) * jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad])
+        def noise(key, shape, scale):
+            return noise_scale * jax.random.uniform(key, shape, minval=-1, maxval=1) * scale
+
+        pos = pos + noise(keys[0], (3,), jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m]))
+        rpy = noise(keys[1], (3,), jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
         quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
-        joints = self.ref.joint_pos[frame] + jax.random.uniform(keys[2], (29,), minval=-1, maxval=1) * n.joint_pos_rad
-        joints = jnp.clip(joints, self.soft_lower, self.soft_upper)
-        lin = self.ref.body_lin_vel_w[frame, root] + jax.random.uniform(keys[3], (3,), minval=-1, maxval=1) * n.lin_vel_m_s
-        ang_w = self.ref.body_ang_vel_w[frame, root] + jax.random.uniform(keys[4], (3,), minval=-1, maxval=1) * n.ang_vel_rad_s
+        joints = jnp.clip(self.ref.joint_pos[frame] + noise(keys[2], (29,), n.joint_pos_rad), self.soft_lower, self.soft_upper)
+        lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), n.lin_vel_m_s)
+        ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.qadr].set(joints)
         qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
@@ -305,10 +313,10 @@ class TrackingEnv(Env):
             out.append(jnp.sum(jnp.where(mine, normal, 0.0)))
         return jnp.stack(out)
 
-    def _undesired_contacts(self, data) -> jnp.ndarray:
+    def _undesired_contacts(self, data, frame) -> jnp.ndarray:
+        """Penalised bodies touching the terrain that the reference does not touch it with at ``frame``."""
         c = data._impl.contact
-        allowed = jnp.isin(c.geom[:, 0], self.allowed_geoms) | jnp.isin(c.geom[:, 1], self.allowed_geoms)
-        return jnp.sum((c.dist < 0.0) & ~allowed)
+        return R.undesired_body_count(c.geom, c.dist, self.geom_penalised_body, self.reference_touch[frame])
 
     def _reward_terms(self, data, frame, action, last_action, history):
         cfg = self.cfg.rewards
@@ -333,7 +341,7 @@ class TrackingEnv(Env):
             terms["contact"] = agreement
         terms["action_rate"] = R.penalty_action_rate(action, last_action)
         terms["joint_limit"] = R.penalty_joint_limit(data.qpos[self.qadr], self.soft_lower, self.soft_upper)
-        terms["undesired_contacts"] = R.penalty_undesired_contacts(self._undesired_contacts(data))
+        terms["undesired_contacts"] = R.penalty_undesired_contacts(self._undesired_contacts(data, frame))
         quantities = {
             "pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat,
             "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),
@@ -354,7 +362,8 @@ class TrackingEnv(Env):
     # ------------------------------------------------------------------ observations
 
     def _observe(self, data, info, rng) -> dict:
-        frame = info["frame"]
+        # every reference term is of the frame the next step is rewarded against (as BeyondMimic's command)
+        target = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         pos, quat, lin, ang = self._body_states(data)
         a = self.anchor
         root_quat = data.qpos[3:7]
@@ -363,9 +372,9 @@ class TrackingEnv(Env):
         gravity_b = jmath.quat_rotate_inv(root_quat, GRAVITY_W)
         joint_pos = data.qpos[self.qadr] - self.default_joint_pos
         joint_vel = data.qvel[self.vadr]
-        cmd_frames = jnp.minimum(frame + 1 + jnp.arange(self.cfg.command_frames), self.ref.num_frames - 1)
+        cmd_frames = jnp.minimum(target + jnp.arange(self.cfg.command_frames), self.ref.num_frames - 1)
         command = jnp.concatenate([self.ref.joint_pos[cmd_frames].ravel(), self.ref.joint_vel[cmd_frames].ravel()])
-        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
+        ref_pos, ref_quat = self.ref.body_pos_w[target], self.ref.body_quat_w[target]
         anchor_pos_b = jmath.quat_rotate_inv(quat[a], ref_pos[a] - pos[a])
         anchor_rot = jmath.quat_to_mat(jmath.quat_mul(jmath.quat_conj(quat[a]), ref_quat[a]))[:, :2].ravel()
         parts = {
@@ -413,3 +422,11 @@ class TrackingEnv(Env):
         if not self.cfg.hardware.enabled:
             sizes.append(("base_lin_vel_b", 3))
         return sizes
+
+
+def with_solver_options(model: mujoco.MjModel, config: EnvConfig) -> mujoco.MjModel:
+    """A copy of ``model`` with the config's constraint-solver iteration caps."""
+    out = copy.deepcopy(model)
+    out.opt.iterations = config.solver_iterations
+    out.opt.ls_iterations = config.solver_ls_iterations
+    return out

@@ -103,10 +103,11 @@ class Observer:
             "last_action": last_action,
         }
         n_cmd = dict(self.policy.obs_layout())["command"] // 58
-        frames = np.minimum(t + 1 + np.arange(n_cmd), last)
+        target = min(t + 1, last)  # the frame the next step is tracked against, for every reference term
+        frames = np.minimum(target + np.arange(n_cmd), last)
         parts["command"] = np.concatenate([ref["joint_pos"][frames].ravel(), ref["joint_vel"][frames].ravel()])
         a_pos, a_quat = data.xpos[self.anchor_id], data.xquat[self.anchor_id]
-        r_pos, r_quat = ref["body_pos_w"][t, self.anchor_ref], ref["body_quat_w"][t, self.anchor_ref]
+        r_pos, r_quat = ref["body_pos_w"][target, self.anchor_ref], ref["body_quat_w"][target, self.anchor_ref]
         parts["anchor_pos_b"] = _rotate_inv(a_quat, r_pos - a_pos)
         parts["anchor_rot_b"] = matrix_from_quat(quat_mul(quat_conj(a_quat), r_quat))[:, :2].ravel()
         if self.scan_offsets is not None:

@@ -101,12 +101,18 @@ def min_terrain_distance_m(
     return out
 
 
+def pair_distances_m(model: mujoco.MjModel, qpos: np.ndarray, query_m: float) -> np.ndarray:
+    """(T, npair) distance (m) between each contact pair's two geoms at each qpos frame, capped at
+    ``query_m``; negative = interpenetration."""
+    fromto = np.zeros(6)
+    out = np.full((qpos.shape[0], model.npair), query_m)
+    for t, data in enumerate(posed_frames(model, qpos)):
+        for i, (a, b) in enumerate(zip(model.pair_geom1, model.pair_geom2)):
+            out[t, i] = mujoco.mj_geomDistance(model, data, a, b, query_m, fromto)
+    return out
+
+
 def pair_min_distance_m(model: mujoco.MjModel, qpos: np.ndarray, query_m: float) -> np.ndarray:
     """(npair,) smallest distance (m) between each contact pair's two geoms over the qpos frames,
     capped at ``query_m``."""
-    fromto = np.zeros(6)
-    out = np.full(model.npair, query_m)
-    for data in posed_frames(model, qpos):
-        for i, (a, b) in enumerate(zip(model.pair_geom1, model.pair_geom2)):
-            out[i] = min(out[i], mujoco.mj_geomDistance(model, data, a, b, query_m, fromto))
-    return out
+    return pair_distances_m(model, qpos, query_m).min(axis=0, initial=query_m)

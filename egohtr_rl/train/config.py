@@ -25,11 +25,15 @@ class PPOConfig:
     discounting: float = 0.99
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
+    # value loss as rsl_rl (BeyondMimic, mjlab): coef * mean(max((V - R)^2, (V_clipped - R)^2)),
+    # V clipped to within clipping_epsilon of the rollout's value (brax's default: 0.5 * 0.5, unclipped)
+    value_loss_coef: float = 1.0
+    clip_value_loss: bool = True
     max_grad_norm: float = 1.0
     policy_hidden: tuple[int, ...] = (512, 256, 128)
     value_hidden: tuple[int, ...] = (512, 256, 128)
     init_noise_std: float = 1.0
-    num_evals: int = 20
+    num_evals: int = 40  # evaluations over the run; with a time budget, spread over the budget instead
     eval_envs: int = 256
     seed: int = 0
 

@@ -8,7 +8,6 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from egohtr_rl.atomic import write_json
 from egohtr_rl.errors import InputError
 
 
@@ -37,17 +36,19 @@ def make_inference(cfg, env):
     return ppo_networks.make_inference_fn(make_networks(cfg.ppo, env.observation_size, env.action_size))
 
 
-def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None) -> dict:
+def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, reset_noise: bool = False) -> dict:
+    """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
+    eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
     from egohtr_rl.envs.setup import make_env
+    from egohtr_rl.train.eval_report import write_eval_outputs
     from egohtr_rl.train.evaluate import make_eval_fn
 
     cfg, ckpt = load_run(run_dir)
     env = make_env(cfg.task, cfg.env)
-    eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs)
+    eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, reset_noise=reset_noise)
     result = jax.device_get(eval_fn(ckpt["params"], jax.random.PRNGKey(123)))
-    out = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
-    out["checkpoint_step"] = int(ckpt["step"])
-    write_json(run_dir / "eval.json", out)
+    extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "reset_noise": reset_noise}
+    out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
     if video is not None:
         render_rollout(env, np.asarray(result["qpos_first_env"]), video)
         out["video"] = str(video)

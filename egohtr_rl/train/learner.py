@@ -6,9 +6,10 @@ of the same pieces -- brax's PPO networks and ``compute_ppo_loss``, ``acting.gen
 running observation statistics and ``adaptive_kl_learning_rate`` -- and keeps everything an update
 depends on in :class:`LearnerState`, which a checkpoint saves and restores whole.
 
-One epoch = ``steps_per_epoch`` PPO iterations, each: ``unroll_length`` steps of every env, then
-``num_updates_per_batch`` passes of ``num_minibatches`` minibatch updates, then the normaliser update
-(after SGD, so the KL of the adaptive learning rate compares like with like, as brax does).
+One iteration: the env's ``begin_iteration`` hook (adaptive starts, reset pool) if it has one,
+``unroll_length`` steps of every env, then ``num_updates_per_batch`` passes of ``num_minibatches``
+minibatch updates, then the normaliser update (after SGD, so the KL of the adaptive learning rate
+compares like with like, as brax does). ``epoch`` runs ``steps_per_epoch`` iterations.
 """
 
 from __future__ import annotations
@@ -112,6 +113,8 @@ class Learner:
         self.obs_size = jax.tree_util.tree_map(lambda x: x.shape[-1:], obs)
         self.network = make_networks(ppo, self.obs_size, env.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
+        # rollouts also record the value estimate when the value loss is clipped around it
+        self._rollout_policy = ppo_networks.make_inference_fn(self.network, compute_value=ppo.clip_value_loss)
         self.optimizer = optax.chain(
             optax.clip_by_global_norm(ppo.max_grad_norm),
             optax.inject_hyperparams(optax.adam)(learning_rate=ppo.learning_rate),
@@ -124,9 +127,11 @@ class Learner:
             gae_lambda=ppo.gae_lambda,
             clipping_epsilon=ppo.clipping_epsilon,
             normalize_advantage=True,
+            vf_coefficient=2.0 * ppo.value_loss_coef,  # brax halves the squared error
+            clipping_epsilon_value=ppo.clipping_epsilon if ppo.clip_value_loss else None,
         )
         self._loss_and_grad = jax.value_and_grad(loss, has_aux=True)
-        self.epoch = jax.jit(self._epoch, donate_argnums=(0, 1))
+        self.iterate = jax.jit(self._one_iteration, donate_argnums=(0, 1))
         self.reset = jax.jit(env.reset)
 
     def init(self, seed: int) -> LearnerState:
@@ -171,7 +176,9 @@ class Learner:
     def _iteration(self, carry, _):
         state, env_state = carry
         key, key_unroll, key_sgd = jax.random.split(state.key, 3)
-        policy = self.make_policy(self.inference_params(state))
+        if hasattr(self.env, "begin_iteration"):
+            env_state = self.env.begin_iteration(env_state)
+        policy = self._rollout_policy(self.inference_params(state))
 
         def unroll(c, _):
             env_state, k = c
@@ -190,10 +197,25 @@ class Learner:
         out = {"loss": jax.tree_util.tree_map(jnp.mean, metrics), "episodes": episode_sums(data.extras["state_extras"])}
         return (state, env_state), out
 
-    def _epoch(self, state: LearnerState, env_state):
-        (state, env_state), out = jax.lax.scan(self._iteration, (state, env_state), (), length=self.steps_per_epoch)
-        loss = jax.tree_util.tree_map(jnp.mean, out["loss"])
-        return state, env_state, {"loss": loss, "episodes": jax.tree_util.tree_map(jnp.sum, out["episodes"])}
+    def _one_iteration(self, state: LearnerState, env_state):
+        (state, env_state), out = self._iteration((state, env_state), None)
+        return state, env_state, out
+
+    def epoch(self, state: LearnerState, env_state, iterations: int | None = None):
+        """``iterations`` (default ``steps_per_epoch``) PPO iterations; metrics: loss terms averaged
+        over the iterations, episode statistics summed."""
+        iterations = self.steps_per_epoch if iterations is None else iterations
+        outs = []
+        for _ in range(iterations):
+            state, env_state, out = self.iterate(state, env_state)
+            outs.append(out)
+        return state, env_state, combine_iterations(outs)
+
+
+def combine_iterations(outs: list[dict]) -> dict:
+    """Per-iteration metrics of ``Learner.iterate`` -> loss terms averaged, episode sums added."""
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *outs)
+    return {"loss": jax.tree_util.tree_map(jnp.mean, stacked["loss"]), "episodes": jax.tree_util.tree_map(jnp.sum, stacked["episodes"])}
 
 
 def steps_per_epoch(ppo: PPOConfig) -> int:

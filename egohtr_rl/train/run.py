@@ -1,6 +1,7 @@
 """Train one expert: brax PPO over the tracking env; a run directory that a killed run resumes from.
 
-run_dir/config.json (resolved), metrics.csv, events.* (TensorBoard), curve.png, checkpoints/, eval.json.
+run_dir/config.json (resolved), metrics.csv, events.* (TensorBoard), curve.png, checkpoints/, eval.json,
+eval_bins.csv / eval_bins.png (success per start bin of the last evaluation).
 A checkpoint holds the whole learner state (optimiser moments and adapted learning rate, network and
 normaliser parameters, RNG), the step count and the adaptive-start failure counts: a resumed run
 continues the same optimisation; only the envs restart from fresh reference-state starts.
@@ -23,12 +24,13 @@ from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.config import RunConfig, to_dict
+from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import make_eval_fn
-from egohtr_rl.train.learner import Learner, episode_means, steps_per_epoch
+from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
 CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm",
-              "contact_agreement_pct", "mean_episode_fraction", "episode_reward")  # fmt: skip
+              "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "episode_reward", "episode_length")  # fmt: skip
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
@@ -49,23 +51,25 @@ def save_checkpoint(run_dir: Path, step: int, params, extra: dict) -> Path:
 
 
 def write_curve(run_dir: Path) -> Path | None:
+    """curve.png: success rate and body-position error against env steps (top) and wall-clock (bottom)."""
     rows = read_metrics(run_dir)
     if not rows:
         return None
     plt = pyplot()
 
-    steps = np.array([float(r["env_steps"]) for r in rows])
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
-    ax[0].plot(steps, [100 * float(r["success_rate"]) for r in rows], "o-", label="from first frame")
-    ax[0].plot(steps, [100 * float(r["success_rate_all_bins"]) for r in rows], "s--", label="from every bin")
-    ax[0].set_ylabel("success rate (%)")
-    ax[0].set_ylim(-2, 102)
-    ax[0].legend()
-    ax[1].plot(steps, [float(r["body_pos_error_mm"]) for r in rows], "o-")
-    ax[1].set_ylabel("body position error (mm)")
-    for a in ax:
-        a.set_xlabel("env steps")
-        a.grid(alpha=0.3)
+    col = lambda k, scale=1.0: np.array([scale * float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows])  # noqa: E731
+    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
+    for row, (x, label) in enumerate(((col("env_steps"), "env steps"), (col("wall_s", 1 / 60), "training wall-clock (min)"))):
+        ax[row, 0].plot(x, col("success_rate", 100), "o-", label="from the first frame")
+        ax[row, 0].plot(x, col("success_rate_all_bins", 100), "s--", label="from every bin")
+        ax[row, 0].set_ylabel("success rate (%)")
+        ax[row, 0].set_ylim(-2, 102)
+        ax[row, 0].legend()
+        ax[row, 1].plot(x, col("body_pos_error_mm"), "o-")
+        ax[row, 1].set_ylabel("body position error (mm)")
+        for a in ax[row]:
+            a.set_xlabel(label)
+            a.grid(alpha=0.3)
     fig.suptitle(run_dir.name)
     return save_figure(fig, run_dir / "curve.png")
 
@@ -85,10 +89,13 @@ def _append_metrics(run_dir: Path, row: dict) -> None:
 def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
-    Evaluates and checkpoints every ``steps_per_epoch`` PPO iterations (``ppo.num_evals`` times in
-    all); a checkpoint holds the whole learner state and the adaptive-start failure counts.
-    ``wall_s`` in ``metrics.csv`` is training wall-clock summed over resumes (compilation included);
-    with ``time_budget_s`` no new epoch starts once it has passed that.
+    Evaluates and checkpoints every ``steps_per_epoch`` PPO iterations (``ppo.num_evals`` times over
+    ``ppo.num_timesteps``); with ``time_budget_s``, also whenever ``time_budget_s / ppo.num_evals`` of
+    wall-clock has passed since the last evaluation, so a budgeted run's curve has ``num_evals``
+    points whatever the throughput. A checkpoint holds the whole learner state and the adaptive-start
+    failure counts. ``wall_s`` in ``metrics.csv`` is training wall-clock summed over resumes
+    (compilation and evaluation included); with ``time_budget_s`` no new iteration starts once it
+    has passed, and the iterations since the last evaluation are evaluated and saved.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / "config.json", to_dict(cfg))
@@ -109,19 +116,23 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
     bar = tqdm(total=p.num_timesteps, initial=step, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
     t0, offset = time.perf_counter(), step
     final = (ckpt or {}).get("metrics", {})
+    last_result = None
     wall0 = float(final.get("wall_s", 0.0))  # wall-clock of earlier sessions of this run
 
     def wall_s() -> float:
         return wall0 + time.perf_counter() - t0
 
     def evaluate_and_save(interval_sps: float, train_metrics: dict) -> dict:
+        nonlocal last_result
         params = learner.inference_params(state)
         result = jax.device_get(eval_fn(params, jax.random.fold_in(eval_rng, step)))
+        last_result = result
         session_s = time.perf_counter() - t0
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
         row.update(
             env_steps=step, wall_s=round(wall_s(), 2), steps_per_s=round((step - offset) / session_s, 1) if step > offset else 0.0,
             interval_steps_per_s=round(interval_sps, 1), episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
+            episode_length=train_metrics.get("episode/length", float("nan")),
         )  # fmt: skip
         _append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
@@ -135,23 +146,42 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
 
     if step == 0 and p.num_evals > 1:
         final = evaluate_and_save(0.0, {})
+    eval_every_s = time_budget_s / max(p.num_evals, 1) if time_budget_s is not None else None
+    next_eval_step = step + learner.env_steps_per_epoch
+    since_eval, outs, last_eval_wall = 0.0, [], wall_s()
     while step < p.num_timesteps:
         if time_budget_s is not None and wall_s() >= time_budget_s:
             bar.write(f"time budget of {time_budget_s / 60:.3g} min reached at {step:,} env steps; resume to go on")
             break
         t = time.perf_counter()
-        state, env_state, metrics = learner.epoch(state, env_state)
-        metrics = jax.device_get(metrics)  # waits for the epoch
-        interval = learner.env_steps_per_epoch / (time.perf_counter() - t)  # the first epoch includes compilation
-        step += learner.env_steps_per_epoch
-        train_metrics = {f"train/{k}": float(v) for k, v in metrics["loss"].items()} | episode_means(metrics["episodes"])
-        final = evaluate_and_save(interval, train_metrics)
+        state, env_state, out = learner.iterate(state, env_state)
+        jax.block_until_ready(out)  # time the iteration, not its dispatch
+        since_eval += time.perf_counter() - t
+        outs.append(out)
+        step += p.env_steps_per_iteration
+        over_budget = time_budget_s is not None and wall_s() >= time_budget_s
+        due_by_time = eval_every_s is not None and wall_s() - last_eval_wall >= eval_every_s
+        if step >= next_eval_step or step >= p.num_timesteps or due_by_time or over_budget:
+            final = _evaluate_iterations(evaluate_and_save, outs, since_eval, p.env_steps_per_iteration)
+            since_eval, outs, last_eval_wall = 0.0, [], wall_s()
+            next_eval_step = step + learner.env_steps_per_epoch
     bar.close()
-    write_json(run_dir / "eval.json", final)
+    if last_result is not None:
+        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, {k: final[k] for k in ("env_steps", "wall_s") if k in final})
+    else:
+        write_json(run_dir / "eval.json", final)
     write_curve(run_dir)
     if writer is not None:
         writer.close()
     return final
+
+
+def _evaluate_iterations(evaluate_and_save, outs: list[dict], seconds: float, steps_per_iteration: int) -> dict:
+    """Evaluate after ``outs`` (the iterations since the last evaluation), with their throughput (the
+    first iterations of a session include compilation)."""
+    metrics = jax.device_get(combine_iterations(outs))
+    train_metrics = {f"train/{k}": float(v) for k, v in metrics["loss"].items()} | episode_means(metrics["episodes"])
+    return evaluate_and_save(len(outs) * steps_per_iteration / max(seconds, 1e-9), train_metrics)
 
 
 def _log(writer, step: int, scalars: dict) -> None:

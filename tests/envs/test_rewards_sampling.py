@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from egohtr_rl.envs import rewards as R
-from egohtr_rl.envs.sampling import SamplingConfig, bin_bounds, bin_of_frames, bin_probabilities, sample_frames, update_failures
+from egohtr_rl.envs.sampling import (
+    SamplingConfig, bin_bounds, bin_failure_counts, bin_of_frames, bin_probabilities, sample_frames, update_failures,
+)  # fmt: skip
 
 
 def test_exp_rewards_match_hand_values():
@@ -52,15 +54,31 @@ def test_floor_weight_does_not_depend_on_batch_size():
     valid = jnp.ones(4, bool)
     for n in (8, 800):
         bins = jnp.zeros(n, jnp.int32)  # every failure in bin 0
-        failures = update_failures(jnp.zeros(4), bins, jnp.ones(n, bool), cfg)
+        failures = update_failures(jnp.zeros(4), bin_failure_counts(bins, jnp.ones(n, bool), 4), cfg)
         p = np.asarray(bin_probabilities(failures, valid, 0.1))
         np.testing.assert_allclose(p, [0.9 + 0.025, 0.025, 0.025, 0.025], atol=1e-6)
 
 
 def test_failure_update_spreads_backwards_and_smooths():
     cfg = SamplingConfig(smoothing=0.5, kernel=(0.5, 0.3, 0.2))
-    f = update_failures(jnp.ones(4), jnp.array([3, 3]), jnp.array([True, False]), cfg)
+    counts = bin_failure_counts(jnp.array([3, 3, 1]), jnp.array([True, False, False]), 4)
+    np.testing.assert_allclose(np.asarray(counts), [0, 0, 0, 1])
+    f = update_failures(jnp.ones(4), counts, cfg)
     np.testing.assert_allclose(np.asarray(f), 0.5 * np.ones(4) + 0.5 * np.array([0.0, 0.2, 0.3, 0.5]), atol=1e-6)
+
+
+def test_failure_memory_is_counted_in_iterations():
+    """One iteration of failures in bin 3, then k iterations failing in bin 1 only: bin 3's estimate
+    has decayed by (1 - a)^k and bin 1's has grown to 1 - (1 - a)^k of its count."""
+    alpha, k = 0.1, 10
+    cfg = SamplingConfig(smoothing=alpha, kernel=(1.0,))
+    f = update_failures(jnp.zeros(4), jnp.array([0.0, 0.0, 0.0, 50.0]), cfg)
+    for _ in range(k):
+        f = update_failures(f, jnp.array([0.0, 50.0, 0.0, 0.0]), cfg)
+    keep = (1 - alpha) ** k
+    np.testing.assert_allclose(np.asarray(f), [0.0, 50.0 * (1 - keep), 0.0, 50.0 * alpha * keep], rtol=1e-5)
+    p = np.asarray(bin_probabilities(f, jnp.ones(4, bool), 0.1))
+    assert p[1] > 0.8 and p[3] < 0.1  # the new failures dominate after ~1/alpha iterations
 
 
 def test_sampled_frames_follow_the_distribution_and_skip_invalid_frames():
@@ -75,3 +93,16 @@ def test_sampled_frames_follow_the_distribution_and_skip_invalid_frames():
     hist = np.bincount(bins[frames], minlength=4) / len(frames)
     np.testing.assert_allclose(hist, [0.1, 0.2, 0.3, 0.4], atol=0.015)
     assert valid[frames].all()
+
+
+def test_undesired_contacts_count_bodies_not_points_and_exempt_reference_touches():
+    # geoms 0-1 belong to penalised body 0, geom 2 to body 1, geom 3 (a foot) and 4 (terrain) to none
+    geom_body = jnp.array([0, 0, 1, -1, -1])
+    contact_geom = jnp.array([[0, 4], [1, 4], [0, 4], [2, 4], [3, 4], [2, 4]])
+    dist = jnp.array([-0.01, -0.002, -0.03, 0.01, -0.02, 0.02])  # body 0: three points; body 1: none active
+    no_touch = jnp.zeros(2, bool)
+    assert int(R.undesired_body_count(contact_geom, dist, geom_body, no_touch)) == 1
+    assert int(R.undesired_body_count(contact_geom, dist, geom_body, jnp.array([True, False]))) == 0
+    dist_both = dist.at[3].set(-0.001)
+    assert int(R.undesired_body_count(contact_geom, dist_both, geom_body, no_touch)) == 2
+    assert int(R.undesired_body_count(contact_geom, dist_both, geom_body, jnp.array([False, True]))) == 1

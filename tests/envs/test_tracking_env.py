@@ -63,6 +63,34 @@ def test_anchor_height_termination(env, fns):
     assert float(s.info["terminated"]) == 1.0 and float(s.done) == 1.0
 
 
+def test_anchor_observation_is_of_the_next_frame(env, fns):
+    """Joint command and anchor pose error both refer to the frame the next step is rewarded against."""
+    from egohtr_rl.envs import jmath
+
+    reset_at, _ = fns
+    s = reset_at(jax.random.PRNGKey(6), 100, 0.0)
+    d = s.pipeline_state
+    a = env.anchor
+    anchor_id = int(env.body_ids[a])
+    ref_next = np.asarray(env.ref.body_pos_w[101, a])
+    expected = np.asarray(jmath.quat_rotate_inv(d.xquat[anchor_id], jnp.asarray(ref_next) - d.xpos[anchor_id]))
+    layout = env.observation_names()
+    offset = sum(n for name, n in layout[: [k for k, _ in layout].index("anchor_pos_b")])
+    np.testing.assert_allclose(np.asarray(s.obs["state"][offset : offset + 3]), expected, atol=1e-5)
+    assert np.linalg.norm(expected) > 1e-3  # the reference moved between frames 100 and 101
+
+
+def test_reference_touches_exempt_the_kneeling_shins(env):
+    """In the demo the human kneels on the box: the reference's shins rest on it, and only then."""
+    touch = env.penalised.reference_touch
+    names = env.penalised.body_names
+    assert set(names) == {"pelvis", "torso_link", "left_knee_link", "right_knee_link"}
+    knees = [names.index("left_knee_link"), names.index("right_knee_link")]
+    kneeling = np.flatnonzero(touch[:, knees].any(axis=1))
+    assert len(kneeling) > 25 and 300 <= kneeling.min() and kneeling.max() <= 520, kneeling
+    assert not touch[:300].any()  # walking up to the box: no body but feet and hands near the terrain
+
+
 def test_non_finite_state_is_caught(env, fns):
     reset_at, step = fns
     s = reset_at(jax.random.PRNGKey(3), 10)

@@ -1,0 +1,40 @@
+"""What an evaluation leaves in a run directory: eval.json, the per-bin table and its bar plot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.train.evaluate import bin_table
+
+BIN_FIELDS = ("bin", "start_s", "success_rate", "mean_end_frame")
+
+
+def scalars(result: dict) -> dict:
+    """The scalar entries of an evaluation result, as floats."""
+    return {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
+
+
+def write_eval_outputs(run_dir: Path, result: dict, frame_bins: np.ndarray, fps: float, extra: dict | None = None) -> dict:
+    """eval.json (scalars, ``extra`` and the per-bin rows), eval_bins.csv and eval_bins.png."""
+    rows = bin_table(result, frame_bins, fps)
+    out = {**scalars(result), **(extra or {}), "bins": rows}
+    write_json(run_dir / "eval.json", out)
+    write_csv(run_dir / "eval_bins.csv", BIN_FIELDS, rows)
+    plot_bins(rows, run_dir / "eval_bins.png", f"{run_dir.name}: success per start bin")
+    return out
+
+
+def plot_bins(rows: list[dict], path: Path, title: str) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.45 * len(rows) + 2), 3.2))
+    ax.bar([r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue")
+    ax.set_xlabel("start time in the clip (s)")
+    ax.set_ylabel("success to the clip's end (%)")
+    ax.set_ylim(0, 102)
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_title(title)
+    return save_figure(fig, path)

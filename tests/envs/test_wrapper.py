@@ -1,0 +1,54 @@
+"""The training wrapper: finished episodes take the reset pool's states in order, failures enter the
+start distribution once per PPO iteration (at ``begin_iteration``), not at every step."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from egohtr_rl.envs.config import EnvConfig, TerminationConfig
+from egohtr_rl.envs.sampling import SamplingConfig, bin_failure_counts, update_failures
+from egohtr_rl.envs.setup import make_env
+from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+from egohtr_rl.tasks import load_task
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow
+N = 4
+
+
+@pytest.fixture(scope="module")
+def wrapped():
+    # a negative anchor threshold ends every episode at its first step
+    cfg = EnvConfig(terminations=TerminationConfig(anchor_height_m=-1.0), sampling=SamplingConfig(reset_pool_fraction=1.0))
+    env = make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg)
+    w = AdaptiveStartWrapper(env)
+    return w, jax.jit(w.reset), jax.jit(w.begin_iteration), jax.jit(w.step)
+
+
+def test_ended_episodes_take_the_pool_in_order_and_failures_wait_for_the_iteration(wrapped):
+    w, reset, begin, step = wrapped
+    assert w.pool_size(N) == N
+    s = begin(reset(jax.random.split(jax.random.PRNGKey(0), N)))
+    pool = jax.device_get(s.info["pool"])
+    failures0 = np.asarray(s.info["bin_failures"])
+    zeros = jnp.zeros((N, 29))
+    s1 = step(s, zeros)
+    assert np.asarray(s1.done).all()
+    np.testing.assert_array_equal(np.asarray(s1.info["frame"]), pool["info"]["frame"])  # envs 0..3 took entries 0..3
+    np.testing.assert_allclose(np.asarray(s1.pipeline_state.qpos), pool["pipeline_state"].qpos)
+    assert int(s1.info["pool_next"]) == N
+    s2 = step(s1, zeros)  # more resets than the pool holds: entries again, each with a fresh RNG
+    np.testing.assert_array_equal(np.asarray(s2.info["frame"]), pool["info"]["frame"])
+    assert not np.array_equal(np.asarray(s2.info["rng"]), pool["info"]["rng"])
+    # failures are counted per bin, but the distribution has not moved during the iteration
+    np.testing.assert_array_equal(np.asarray(s2.info["bin_failures"]), failures0)
+    counts = np.asarray(s2.info["bin_fail_counts"])
+    ended_bins = np.asarray(w.tenv.frame_bins)[np.concatenate([np.asarray(s.info["frame"]) + 1, pool["info"]["frame"] + 1])]
+    np.testing.assert_allclose(counts, np.asarray(bin_failure_counts(jnp.asarray(ended_bins), jnp.ones(2 * N, bool), w.tenv.num_bins)))
+    s3 = begin(s2)
+    expected = update_failures(jnp.asarray(failures0), jnp.asarray(counts), w.tenv.cfg.sampling)
+    np.testing.assert_allclose(np.asarray(s3.info["bin_failures"]), np.asarray(expected), rtol=1e-6)
+    assert int(s3.info["pool_next"]) == 0 and not np.asarray(s3.info["bin_fail_counts"]).any()

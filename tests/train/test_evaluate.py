@@ -1,0 +1,104 @@
+"""Evaluation with known answers: a short flat clip whose reference jumps out of reach at a known
+frame, the same clip where nothing terminates (with a training episode cap shorter than the clip),
+the per-bin pattern, an unscorable last bin, and noise-free starts."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from egohtr_rl.envs.config import EnvConfig, TerminationConfig
+from egohtr_rl.envs.setup import build_parts
+from egohtr_rl.envs.tracking import TrackingEnv
+from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.tasks import load_task
+from egohtr_rl.train.evaluate import bin_table, eval_starts, make_eval_fn
+from tests.conftest import REPO
+
+FRAMES = 151  # bins of 50 frames: 0, 1, 2 and bin 3 holding only the last frame (never a valid start)
+JUMP = slice(60, 63)  # reference frames lifted 10 m: out of reach of anything standing on the floor
+NUM_ENVS = 12
+# only the anchor-height test can end an episode, and only when the reference is 10 m up
+NEVER_FALLS = TerminationConfig(anchor_height_m=5.0, gravity_z=3.0, end_effector_height_m=1e3)
+
+
+def cut(motion: RobotMotion, frames: int) -> RobotMotion:
+    arrays = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w", "contact")
+    return replace(motion, **{k: getattr(motion, k)[:frames] for k in arrays})
+
+
+def zero_policy(params, deterministic=True):
+    return lambda obs, key: (jnp.zeros((obs["state"].shape[0], 29)), {})
+
+
+@pytest.fixture(scope="module")
+def flat_parts():
+    parts = build_parts(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"))
+    motion = cut(parts.motion, FRAMES)
+    valid = parts.valid_start[:FRAMES].copy()
+    valid[-1] = False
+    return parts, motion, valid
+
+
+def make(flat_parts, motion) -> TrackingEnv:
+    parts, _, valid = flat_parts
+    cfg = EnvConfig(terminations=NEVER_FALLS, max_episode_s=1.0)  # a training cap of 50 steps < the clip's 150
+    return TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
+
+
+def test_starts_cover_valid_bins_only():
+    bins = np.repeat(np.arange(4), [50, 50, 50, 1])
+    valid = np.ones(151, bool)
+    valid[-1] = False
+    valid[50:100] = False  # bin 1 has no valid start either
+    frames, groups = eval_starts(valid, bins, 10)
+    assert frames[:5].tolist() == [0] * 5 and groups[:5].tolist() == [-1] * 5
+    assert sorted(set(groups[5:].tolist())) == [0, 2] and valid[frames].all()
+    # evenly spread inside a bin
+    assert frames[groups == 2].tolist() == [100, 149] and frames[groups == 0].tolist() == [0, 24, 49]
+
+
+@pytest.mark.slow
+def test_nothing_terminates_gives_success_over_the_whole_clip(flat_parts):
+    _, motion, _ = flat_parts
+    env = make(flat_parts, motion)
+    assert env.max_episode_steps == 50
+    result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS)(None, jax.random.PRNGKey(0)))
+    assert result["success_rate"] == 1.0 and result["success_rate_all_bins"] == 1.0
+    assert result["mean_episode_fraction"] == pytest.approx(1.0)
+    assert result["qpos_first_env"].shape[0] == FRAMES - 1  # the first-frame episode ran to the last frame
+    rows = bin_table(result, np.asarray(env.frame_bins), 50.0)
+    assert [r["bin"] for r in rows] == [0, 1, 2]  # bin 3 (only the last frame) is never scored
+    assert all(r["success_rate"] == 1.0 for r in rows)
+
+
+@pytest.mark.slow
+def test_reference_out_of_reach_fails_every_episode_that_meets_it(flat_parts):
+    _, motion, valid = flat_parts
+    lifted = motion.body_pos_w.copy()
+    lifted[JUMP, :, 2] += 10.0
+    env = make(flat_parts, replace(motion, body_pos_w=lifted))
+    result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS)(None, jax.random.PRNGKey(0)))
+    assert result["success_rate"] == 0.0
+    assert result["mean_end_frame"] == JUMP.start  # terminated on the first lifted frame
+    starts, groups = eval_starts(valid, np.asarray(env.frame_bins), NUM_ENVS)
+    expected = {b: float(np.mean(starts[groups == b] >= JUMP.stop)) for b in (0, 1, 2)}
+    assert expected[0] == 0.0 and expected[2] == 1.0 and 0.0 < expected[1] < 1.0
+    rows = {r["bin"]: r["success_rate"] for r in bin_table(result, np.asarray(env.frame_bins), 50.0)}
+    assert rows == pytest.approx(expected)
+
+
+@pytest.mark.slow
+def test_noise_free_start_is_the_reference_state(flat_parts):
+    _, motion, _ = flat_parts
+    env = make(flat_parts, motion)
+    reset_at = jax.jit(env.reset_at)
+    clean = reset_at(jax.random.PRNGKey(3), 40, 0.0).pipeline_state
+    noisy = reset_at(jax.random.PRNGKey(3), 40, 1.0).pipeline_state
+    np.testing.assert_allclose(np.asarray(clean.qpos[:3]), motion.root_pos_w[40], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(clean.qpos[env.qadr]), motion.joint_pos[40][[motion.joint_names.index(n) for n in env.joint_names]], atol=1e-6)
+    assert np.abs(np.asarray(noisy.qpos[:3]) - motion.root_pos_w[40]).max() > 1e-3
