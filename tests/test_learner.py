@@ -82,3 +82,28 @@ def test_a_pickled_state_continues_identically(learner):
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     assert learner.iterate._cache_size() == 1
+
+
+def test_value_loss_is_rsl_rl_clipped_squared_error(learner):
+    """With discount 0 the value target is the reward: v_loss = coef * mean(max((r - V)^2, (r - V_clip)^2)),
+    V_clip = V_old + clip(V - V_old, -eps, eps), computed here by hand."""
+    from brax.training.types import Transition
+
+    state = learner.init(seed=7)
+    b, t = 8, 4
+    obs = {"state": jax.random.normal(jax.random.PRNGKey(1), (b, t, 2)), "privileged_state": jax.random.normal(jax.random.PRNGKey(2), (b, t, 2))}
+    normalizer, _, value_params = learner.inference_params(state)
+    v = learner.network.value_network.apply(normalizer, value_params, obs)
+    reward = jax.random.normal(jax.random.PRNGKey(3), (b, t))
+    old_value = v + 1.0  # the rollout's estimate, far enough for the clip to bind
+    policy = learner.make_policy(learner.inference_params(state))
+    actions, extras = jax.vmap(policy, in_axes=(1, None), out_axes=1)(obs, jax.random.PRNGKey(4))
+    data = Transition(
+        observation=obs, action=actions, reward=reward, discount=jnp.ones((b, t)), next_observation=obs,
+        extras={"state_extras": {"truncation": jnp.zeros((b, t))}, "policy_extras": {**extras, "value": old_value}},
+    )  # fmt: skip
+    (_, metrics), _ = learner._loss_and_grad(state.params, state.normalizer_params, data, jax.random.PRNGKey(5))
+    eps = PPO.clipping_epsilon
+    clipped = old_value + jnp.clip(v - old_value, -eps, eps)
+    expected = PPO.value_loss_coef * np.mean(np.maximum((reward - v) ** 2, (reward - clipped) ** 2))
+    assert float(metrics["v_loss"]) == pytest.approx(float(expected), rel=1e-5)
