@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
 """Main job: train the G1 expert of a task (default: the shipped demo, climbing onto two boxes).
 
-    python train.py                      # demo task; on a machine without a GPU, a CPU smoke run
+    python train.py                      # demo task, 15 min of training; without a GPU, a CPU smoke run
     python train.py --task tasks/X.toml [--out runs/X] [--smoke] [--steps N] [--set ppo.num_envs=4096]
                     [--time-budget-min M]   # and every other `egohtr-rl train` option
 
-Same as `egohtr-rl train TASK`. A run directory resumes where it stopped.
+Same as `egohtr-rl train TASK`, except that the demo task stops after DEMO_BUDGET_MIN minutes of
+training wall-clock (compilation included) unless --time-budget-min says otherwise. A run
+directory resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.cli import main as cli_main
 
 DEMO_TASK = Path(__file__).resolve().parent / "tasks" / "climb_box_up.toml"
+DEMO_BUDGET_MIN = 15.0  # the demo stops by wall-clock, not at ppo.num_timesteps (200 M steps)
 
 
 def main() -> int:
@@ -36,6 +39,8 @@ def main() -> int:
         if jax.default_backend() == "cpu":
             print("train.py: no GPU found; running the CPU smoke configuration (full training needs a GPU)")
             smoke = True
+    if not smoke and args.task.resolve() == DEMO_TASK and not any(a.startswith("--time-budget-min") for a in rest):
+        rest += ["--time-budget-min", str(DEMO_BUDGET_MIN)]
     return cli_main(["train", str(args.task), *(["--smoke"] if smoke else []), *rest])
 
 

@@ -33,7 +33,7 @@ class PPOConfig:
     policy_hidden: tuple[int, ...] = (512, 256, 128)
     value_hidden: tuple[int, ...] = (512, 256, 128)
     init_noise_std: float = 1.0
-    num_evals: int = 40  # evaluations over the run; with a time budget, spread over the budget instead
+    num_evals: int = 30  # evaluations over the run; with a time budget, also spread over the budget
     eval_envs: int = 256
     seed: int = 0
 
