@@ -31,7 +31,8 @@ def write_eval_outputs(run_dir: Path, result: dict, frame_bins: np.ndarray, fps:
 def plot_bins(rows: list[dict], path: Path, title: str) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(4.0, 0.45 * len(rows) + 2), 3.2))
-    ax.bar([r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue")
+    bars = ax.bar([r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue")
+    ax.bar_label(bars, fmt="%.0f", fontsize=7)  # a bar at 0 % stays readable
     ax.set_xlabel("start time in the clip (s)")
     ax.set_ylabel("success to the clip's end (%)")
     ax.set_ylim(0, 102)
