@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import tomllib
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from egohtr_rl.errors import InputError
+from egohtr_rl.schema import load_toml
 
 # MJX training drops robot-terrain pairs whose geoms stay this far apart along the whole clip (m).
 DEFAULT_PAIR_MARGIN_M = 0.5
@@ -24,33 +24,33 @@ class TaskSpec:
     pair_margin_m: float = DEFAULT_PAIR_MARGIN_M
 
 
+# Top-level keys of a task file; [env] and [ppo] are read by ``egohtr_rl.train.config``.
+TASK_KEYS = ("name", "seed", "motion", "terrain", "env", "ppo")
+MOTION_KEYS = ("source", "skeleton", "reference")
+TERRAIN_KEYS = ("mesh", "scale", "pair_margin_m")
+
+
 def load_task(path: str | Path) -> TaskSpec:
-    """Paths in the file are relative to the repository root (the task directory's parent)."""
+    """Relative paths in the file resolve against the task file's own directory."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, None, "task file not found")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(path, None, f"not valid TOML: {err}") from None
-    root = path.resolve().parent.parent
-    motion = raw.get("motion", {})
-    terrain = raw.get("terrain", {})
-    if "reference" not in motion:
-        raise InputError(path, "motion.reference", "required: the G1 reference motion npz")
-    scale = terrain.get("scale", "scaled")
-    if scale not in ("scaled", "real"):
-        raise InputError(path, "terrain.scale", f"expected 'scaled' or 'real', got '{scale}'")
-    margin = terrain.get("pair_margin_m", DEFAULT_PAIR_MARGIN_M)
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
-        raise InputError(path, "terrain.pair_margin_m", f"expected a distance >= 0 in metres (0 keeps every pair), got {margin!r}")
+    raw = load_toml(path, "task file").only(TASK_KEYS)
+    raw.number("seed", None, minimum=0, integer=True)
+    raw.table("env")
+    raw.table("ppo")
+    base = path.resolve().parent
+    rel = lambda p: Path(os.path.normpath(base / p))  # noqa: E731
+    motion = raw.table("motion", required=True).only(MOTION_KEYS)
+    terrain = raw.table("terrain").only(TERRAIN_KEYS)
+    reference = motion.string("reference")
+    source = motion.string("source", None)
+    mesh = terrain.string("mesh", None)
     return TaskSpec(
-        name=str(raw.get("name", path.stem)),
+        name=raw.string("name", path.stem),
         path=str(path),
-        motion_source=root / motion["source"] if "source" in motion else None,
-        skeleton=str(motion.get("skeleton", "auto")),
-        reference=root / motion["reference"],
-        terrain_mesh=root / terrain["mesh"] if "mesh" in terrain else None,
-        terrain_scale=scale,
-        pair_margin_m=float(margin),
+        motion_source=None if source is None else rel(source),
+        skeleton=motion.string("skeleton", "auto"),
+        reference=rel(reference),
+        terrain_mesh=None if mesh is None else rel(mesh),
+        terrain_scale=terrain.string("scale", "scaled", choices=("scaled", "real")),
+        pair_margin_m=float(terrain.number("pair_margin_m", DEFAULT_PAIR_MARGIN_M, minimum=0, unit="metres; 0 keeps every pair")),
     )

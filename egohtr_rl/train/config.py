@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.errors import InputError
+from egohtr_rl.schema import Table, load_toml, override_dataclass
 from egohtr_rl.tasks import TaskSpec, load_task
 
 
@@ -55,46 +55,37 @@ class RunConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
 
-def _override(obj, table: dict, where: str, path: str):
-    """A copy of the frozen dataclass ``obj`` with keys of ``table`` replaced; unknown keys are errors."""
-    names = {f.name: f for f in dataclasses.fields(obj)}
-    changes = {}
-    for key, value in table.items():
-        if key not in names:
-            raise InputError(path, f"{where}.{key}", f"unknown option; expected one of {sorted(names)}")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current):
-            if not isinstance(value, dict):
-                raise InputError(path, f"{where}.{key}", "expected a table")
-            changes[key] = _override(current, value, f"{where}.{key}", path)
-        else:
-            if isinstance(current, tuple):
-                value = tuple(value)
-            elif isinstance(current, bool) and not isinstance(value, bool):
-                raise InputError(path, f"{where}.{key}", f"expected true or false, got {value!r}")
-            elif isinstance(current, (int, float)) and not isinstance(current, bool):
-                if not isinstance(value, (int, float)) or isinstance(value, bool):
-                    raise InputError(path, f"{where}.{key}", f"expected a number, got {value!r}")
-                value = type(current)(value)
-            changes[key] = value
-    return dataclasses.replace(obj, **changes)
+# PPO counts that must be at least 1 (the rest of the integers must be >= 0).
+_POSITIVE_PPO = ("num_timesteps", "num_envs", "unroll_length", "num_minibatches", "num_updates_per_batch", "eval_envs")
 
 
-def load_run_config(path: str | Path, overrides: dict | None = None) -> RunConfig:
-    """A task file's [env] and [ppo] tables over the defaults, then ``overrides`` (same layout)."""
-    task = load_task(path)
-    raw = tomllib.loads(Path(path).read_text())
-    env = _override(EnvConfig(), raw.get("env", {}), "env", str(path))
-    ppo = _override(PPOConfig(), raw.get("ppo", {}), "ppo", str(path))
-    if "seed" in raw:
-        ppo = dataclasses.replace(ppo, seed=int(raw["seed"]))
-    for section, value in (overrides or {}).items():
-        if section == "env":
-            env = _override(env, value, "env", "<overrides>")
-        elif section == "ppo":
-            ppo = _override(ppo, value, "ppo", "<overrides>")
+def _check_ppo(ppo: PPOConfig, source: str) -> PPOConfig:
+    for f in dataclasses.fields(ppo):
+        v = getattr(ppo, f.name)
+        if isinstance(v, bool):
+            continue
+        if isinstance(v, (int, float)) and v < (1 if f.name in _POSITIVE_PPO else 0):
+            raise InputError(source, f"ppo.{f.name}", f"expected {'>= 1' if f.name in _POSITIVE_PPO else '>= 0'}, got {v!r}")
+        if isinstance(v, tuple) and (not v or min(v) < 1):
+            raise InputError(source, f"ppo.{f.name}", f"expected a non-empty list of layer sizes >= 1, got {list(v)}")
     if ppo.num_envs % ppo.num_minibatches:
-        raise InputError(path, "ppo.num_envs", f"must be divisible by num_minibatches ({ppo.num_minibatches})")
+        raise InputError(source, "ppo.num_envs", f"must be divisible by num_minibatches ({ppo.num_minibatches})")
+    return ppo
+
+
+def load_run_config(path: str | Path, overrides: dict | None = None, overrides_source: str = "<overrides>") -> RunConfig:
+    """A task file's [env] and [ppo] tables over the defaults, then ``overrides`` (same layout) read
+    from ``overrides_source`` (named in errors); unknown keys and wrong types are ``InputError``s."""
+    task = load_task(path)
+    raw = load_toml(path, "task file")
+    env = override_dataclass(EnvConfig(), raw.table("env"))
+    ppo = override_dataclass(PPOConfig(), raw.table("ppo"))
+    if "seed" in raw:
+        ppo = dataclasses.replace(ppo, seed=raw.number("seed", integer=True, minimum=0))
+    ppo = _check_ppo(ppo, str(path))
+    over = Table(overrides or {}, overrides_source).only(("env", "ppo"))
+    env = override_dataclass(env, over.table("env"))
+    ppo = _check_ppo(override_dataclass(ppo, over.table("ppo")), overrides_source)
     return RunConfig(task, env, ppo)
 
 
