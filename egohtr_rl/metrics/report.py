@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.errors import InputError
+from egohtr_rl.schema import load_toml
 from egohtr_rl.metrics.motion_metrics import JointSet, MetricOptions, apply_lag, compute_metrics, estimate_lag_frames
 from egohtr_rl.motion.resample import lerp_frames, sample_times
 from egohtr_rl.plots import pyplot, save_figure
 
+# Fewest overlapping frames the metrics are defined on (jitter: a third difference needs 4).
+MIN_FRAMES = 4
 # Role names recognised without a map, in GT naming.
 ROLE_CANDIDATES = {
     "left_hip": ("LeftUpLeg", "left_hip", "left_hip_roll_link", "LHipJoint"),
@@ -45,16 +47,21 @@ def sequence_from_file(path: Path, skeleton: str = "auto", unit: str = "auto", u
     return Sequence(h.joint_names, h.pos_w, h.fps, str(path))
 
 
+ROLE_KEYS = ("left_hip", "right_hip", "left_foot", "right_foot", "feet")
+
+
 def load_joint_map(path: Path) -> tuple[dict[str, str], dict[str, object]]:
     """TOML: ``[joints] pred_name = "gt_name"`` and optional ``[roles]`` (left_hip, right_hip, feet)."""
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise InputError(path, None, f"cannot read joint map: {err}") from None
-    joints = raw.get("joints")
-    if not isinstance(joints, dict) or not joints:
-        raise InputError(path, "joints", "expected a [joints] table of pred_name = \"gt_name\"")
-    return {str(k): str(v) for k, v in joints.items()}, dict(raw.get("roles", {}))
+    raw = load_toml(path, "joint map").only(("joints", "roles"))
+    joints = raw.table("joints", required=True)
+    if not joints.raw:
+        raise joints.error(None, 'expected a [joints] table of pred_name = "gt_name"')
+    pairs = {k: joints.string(k) for k in joints.keys()}
+    r = raw.table("roles").only(ROLE_KEYS)
+    roles: dict[str, object] = {k: r.string(k) for k in ROLE_KEYS[:4] if k in r}
+    if "feet" in r:
+        roles["feet"] = list(r.names("feet"))
+    return pairs, roles
 
 
 def pair(pred: Sequence, gt: Sequence, joint_map: dict[str, str] | None) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -91,16 +98,26 @@ def joint_set(names: tuple[str, ...], roles: dict[str, object], source: str) -> 
         raise InputError(source, f"roles.{role}", f"no {role} joint among {list(names)[:10]}...; name it in --joints MAP [roles]")
 
     feet = roles.get("feet")
+    missing = [f for f in feet or () if f not in names]
+    if missing:
+        raise InputError(source, "roles.feet", f"{missing} are not among the compared joints")
     foot_idx = tuple(names.index(f) for f in feet) if feet else (find("left_foot"), find("right_foot"))
     return JointSet(find("left_hip"), find("right_hip"), foot_idx)
 
 
+def _check_frames(g: np.ndarray, pred: Sequence, gt: Sequence) -> None:
+    if len(g) < MIN_FRAMES:
+        raise InputError(gt.source, "frames", f"only {len(g)} frame(s) overlap with {pred.source}; the metrics need at least {MIN_FRAMES} (jitter is a third difference)")
+
+
 def evaluate(pred: Sequence, gt: Sequence, joint_map=None, roles=None, options=MetricOptions(), max_lag_s: float = 0.0) -> dict:
     p, g, names = pair(pred, gt, joint_map)
+    _check_frames(g, pred, gt)
     lag = 0
     if max_lag_s > 0:
         lag = estimate_lag_frames(p, g, int(round(max_lag_s * gt.fps)))
         p, g = apply_lag(p, g, lag)
+        _check_frames(g, pred, gt)
     result = compute_metrics(p, g, gt.fps, joint_set(names, roles or {}, gt.source), options)
     result["summary"]["lag_frames"] = lag
     result["summary"]["lag_s"] = lag / gt.fps
@@ -123,10 +140,15 @@ def write_outputs(result: dict, out_json: Path) -> list[Path]:
     """``out_json``, ``<stem>.segments.csv`` and ``<stem>.png`` beside it."""
     plt = pyplot()
 
-    write_json(out_json, {"summary": result["summary"], "segments": result["segments"]})
-    csv_path = out_json.with_suffix(".segments.csv")
-    write_csv(csv_path, ["start", "stop", "w_mpjpe_mm", "wa_mpjpe_mm"], result["segments"])
-    png = out_json.with_suffix(".png")
+    csv_path, png = out_json.with_suffix(".segments.csv"), out_json.with_suffix(".png")
+    with atomic_paths(out_json, csv_path, png) as (json_tmp, csv_tmp, png_tmp):
+        write_json(json_tmp, {"summary": result["summary"], "segments": result["segments"]})
+        write_csv(csv_tmp, ["start", "stop", "w_mpjpe_mm", "wa_mpjpe_mm"], result["segments"])
+        _plot(plt, result, png_tmp)
+    return [out_json, csv_path, png]
+
+
+def _plot(plt, result: dict, png: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for key, series in result["per_frame_mm"].items():
         ax.plot(series, label=key.replace("_", "-").upper(), lw=1)
@@ -135,7 +157,6 @@ def write_outputs(result: dict, out_json: Path) -> list[Path]:
     ax.legend()
     ax.grid(alpha=0.3)
     save_figure(fig, png)
-    return [out_json, csv_path, png]
 
 
 def robot_vs_human(pred: Sequence, gt: Sequence, skeleton: str, pred_path: Path, gt_path: Path):

@@ -8,7 +8,6 @@ Shipped maps live in ``egohtr_rl/skeletons/``; ``--skeleton NAME`` picks one by 
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.schema import Table, load_toml, suggestion
 
 FRAMES = ("none", "pelvis", "torso", "left_foot", "right_foot")
 LANDMARKS = (
@@ -66,66 +66,58 @@ def shipped_maps() -> list[str]:
     return sorted(p.name[:-5] for p in resources.files("egohtr_rl.skeletons").iterdir() if p.name.endswith(".toml"))
 
 
+MAP_KEYS = ("name", "source", "landmarks", "bodies")
+SOURCE_KEYS = ("joint_names", "fps", "unit", "up")
+BODY_KEYS = ("robot", "human", "frame", "pos_weight", "rot_weight", "offset_m")
+UNITS = ("auto", "m", "cm", "mm", "inch", "cmu")
+
+
 def resolve_map_path(name_or_path: str) -> Path:
+    """A map file by path, by name in the current directory (``NAME.toml``), or a shipped map by name
+    (``-`` and ``_`` alike)."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         if not p.is_file():
             raise InputError(p, None, "skeleton map file not found")
         return p
-    ref = resources.files("egohtr_rl.skeletons") / f"{name_or_path}.toml"
+    if Path(f"{name_or_path}.toml").is_file():
+        return Path(f"{name_or_path}.toml")
+    ref = resources.files("egohtr_rl.skeletons") / f"{name_or_path.replace('-', '_')}.toml"
     if not ref.is_file():
-        raise InputError(None, "skeleton", f"unknown skeleton '{name_or_path}'; shipped maps: {shipped_maps()}")
+        raise InputError(None, "--skeleton", f"unknown skeleton '{name_or_path}'{suggestion(name_or_path.replace('-', '_'), shipped_maps())}; "
+                         f"shipped maps: {shipped_maps()}, or pass a map .toml")  # fmt: skip
     return Path(str(ref))
+
+
+def _body(t: Table) -> BodyTarget:
+    t.only(BODY_KEYS)
+    return BodyTarget(
+        robot=t.string("robot"),
+        human=t.names("human", single_ok=True),
+        pos_weight=float(t.number("pos_weight", 1.0, minimum=0)),
+        rot_weight=float(t.number("rot_weight", 0.0, minimum=0)),
+        frame=t.string("frame", "none", choices=FRAMES),
+        offset_m=t.vector("offset_m", 3, (0.0, 0.0, 0.0)),
+    )
 
 
 def load_skeleton_map(name_or_path: str) -> SkeletonMap:
     path = resolve_map_path(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(path, None, f"not valid TOML: {err}") from None
-    landmarks = dict(raw.get("landmarks", {}))
-    head_top = float(landmarks.pop("head_top_offset_m", 0.1))
-    missing = [k for k in LANDMARKS if k not in landmarks]
-    if missing:
-        raise InputError(path, "landmarks", f"missing {missing}")
-    unknown = [k for k in landmarks if k not in LANDMARKS]
-    if unknown:
-        raise InputError(path, "landmarks", f"unknown keys {unknown}; expected {list(LANDMARKS)}")
-    bodies = []
-    for i, entry in enumerate(raw.get("bodies", [])):
-        field = f"bodies[{i}]"
-        try:
-            human = entry["human"]
-            human = (human,) if isinstance(human, str) else tuple(human)
-            frame = entry.get("frame", "none")
-            if frame not in FRAMES:
-                raise InputError(path, f"{field}.frame", f"'{frame}' is not one of {list(FRAMES)}")
-            offset = tuple(float(v) for v in entry.get("offset_m", (0.0, 0.0, 0.0)))
-            if len(offset) != 3:
-                raise InputError(path, f"{field}.offset_m", "expected three numbers")
-            bodies.append(
-                BodyTarget(
-                    robot=str(entry["robot"]),
-                    human=human,
-                    pos_weight=float(entry.get("pos_weight", 1.0)),
-                    rot_weight=float(entry.get("rot_weight", 0.0)),
-                    frame=frame,
-                    offset_m=offset,
-                )
-            )
-        except KeyError as err:
-            raise InputError(path, f"{field}.{err.args[0]}", "required key missing") from None
+    raw = load_toml(path, "skeleton map").only(MAP_KEYS)
+    lm = raw.table("landmarks", required=True).only((*LANDMARKS, "head_top_offset_m"))
+    head_top = float(lm.number("head_top_offset_m", 0.1, minimum=0, unit="m"))
+    landmarks = {k: lm.string(k) for k in LANDMARKS}
+    bodies = [_body(t) for t in raw.tables("bodies")]
     if not bodies:
         raise InputError(path, "bodies", "expected at least one [[bodies]] entry")
     source = None
     if "source" in raw:
-        s = raw["source"]
-        if "joint_names" not in s:
-            raise InputError(path, "source.joint_names", "required for joint-position files")
-        fps = s.get("fps")
-        source = SourceSpec(tuple(s["joint_names"]), None if fps is None else float(fps), s.get("unit", "auto"), s.get("up", "auto"))
-    return SkeletonMap(str(raw.get("name", path.stem)), str(path), landmarks, head_top, tuple(bodies), source)
+        s = raw.table("source").only(SOURCE_KEYS)
+        fps = s.number("fps", None, positive=True, unit="frames per second")
+        source = SourceSpec(
+            s.names("joint_names"), None if fps is None else float(fps), s.string("unit", "auto", choices=UNITS), s.string("up", "auto", choices=("auto", "y", "z"))
+        )
+    return SkeletonMap(raw.string("name", path.stem), str(path), landmarks, head_top, tuple(bodies), source)
 
 
 def check_joints(smap: SkeletonMap, joint_names: tuple[str, ...], source: str) -> None:
