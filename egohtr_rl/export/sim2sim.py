@@ -54,14 +54,22 @@ def load_onnx_policy(path: Path) -> OnnxPolicy:
     import onnx
     import onnxruntime as ort
 
-    if not Path(path).is_file():
-        raise InputError(path, None, "ONNX file not found")
-    model = onnx.load(str(path))
+    from egohtr_rl.readers import head
+
+    if not head(path):
+        raise InputError(path, None, "empty file (expected a policy .onnx)")
+    try:
+        model = onnx.load(str(path))
+    except Exception as err:  # protobuf raises DecodeError and others for text or truncated files
+        raise InputError(path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}") from None
     meta = {p.key: p.value for p in model.metadata_props}
     for key in ("joint_names", "observation_names", "default_joint_pos", "action_scale", "body_names", "motion_frames"):
         if key not in meta:
             raise InputError(path, f"metadata.{key}", "missing: not an egohtr-rl policy file")
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    try:
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception as err:  # onnxruntime's own exception types
+        raise InputError(path, None, f"onnxruntime cannot load the model: {str(err).splitlines()[0][:200]}") from None
     n_obs = session.get_inputs()[0].shape[1]
     names = [o.name for o in session.get_outputs()][1:]
     frames = int(meta["motion_frames"])

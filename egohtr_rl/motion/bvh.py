@@ -148,10 +148,16 @@ def rest_positions(skel: BvhSkeleton) -> np.ndarray:
     return pos
 
 
-def load_bvh(path: str | Path, unit: str = "auto", up: str = "auto") -> HumanMotion:
-    """Read a BVH as a z-up, metre ``HumanMotion`` with world rotations."""
+def load_bvh(path: str | Path, unit: str = "auto", up: str = "auto", fill_nan: bool = False) -> HumanMotion:
+    """Read a BVH as a z-up, metre ``HumanMotion`` with world rotations; ``fill_nan`` interpolates
+    non-finite channel values over frames (else they are an ``InputError``)."""
+    from egohtr_rl.motion.joint_positions import check_finite
+
     src = str(path)
     skel, fps, data = parse_bvh(path)
+    if data.shape[0] < 2:
+        raise InputError(src, "MOTION", f"expected at least 2 frames, got {data.shape[0]}")
+    data = check_finite(data, src, "MOTION", fill_nan)
     rest = rest_positions(skel)
     # leaf end points included: the skeleton extent of the rest pose along each axis
     ends = [rest[j] + off for j, off in skel.end_sites.items()]

@@ -10,6 +10,7 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.motion.skeleton_map import SkeletonMap, bone_height
 from egohtr_rl.motion.types import HumanMotion
 from egohtr_rl.motion.units import METRES_PER_UNIT, check_height, check_unit, detect_unit, up_matrix
+from egohtr_rl.readers import load_npy
 
 
 def fill_nan_frames(pos: np.ndarray) -> np.ndarray:
@@ -50,10 +51,9 @@ def load_joint_positions(
     src = str(path)
     if smap.source is None:
         raise InputError(smap.path, "source", "this skeleton map has no [source] section, needed for joint-position files")
-    try:
-        pos = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as err:
-        raise InputError(src, None, f"cannot read array: {err}") from None
+    pos = load_npy(path, "joint-position array (T, J, 3)")
+    if not np.issubdtype(pos.dtype, np.number):
+        raise InputError(src, "positions", f"expected numbers, got dtype {pos.dtype}")
     names = smap.source.joint_names
     if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[1] != len(names) or pos.shape[0] < 2:
         raise InputError(src, "positions", f"expected shape (T>=2, {len(names)}, 3) for skeleton '{smap.name}', got {pos.shape}")

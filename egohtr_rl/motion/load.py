@@ -5,14 +5,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from egohtr_rl.errors import InputError
 from egohtr_rl.motion.bvh import load_bvh
 from egohtr_rl.motion.joint_positions import load_joint_positions
+from egohtr_rl.motion.kinds import ROBOT_MOTION_FOR_RETARGET
 from egohtr_rl.motion.skeleton_map import SkeletonMap
 from egohtr_rl.motion.smplx_npz import FPS_KEYS, SmplxKeys, load_smplx_npz
 from egohtr_rl.motion.types import HumanMotion
+from egohtr_rl.readers import load_npy, load_npz
 
 
 @dataclass(frozen=True)
@@ -32,16 +33,12 @@ def detect_format(path: Path) -> str:
     if suffix == ".npy":
         return "joint_positions"
     if suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                keys = set(data.files)
-        except (OSError, ValueError) as err:
-            raise InputError(path, None, f"cannot read npz: {err}") from None
-        if "joint_pos" in keys and "body_pos_w" in keys:
+        data = load_npz(path, "human-motion npz (SMPL-X)")
+        if "joint_pos" in data and "body_pos_w" in data:
             return "robot_npz"
-        if keys & {"poses", "pose_body", *FPS_KEYS}:
+        if data.keys() & {"poses", "pose_body", *FPS_KEYS}:
             return "smplx"
-        raise InputError(path, None, f"unknown npz contents {sorted(keys)}: expected SMPL-X keys (poses, trans, ...)")
+        raise InputError(path, None, f"unknown npz contents {sorted(data)}: expected SMPL-X keys (poses, trans, ...)")
     raise InputError(path, None, f"unsupported input '{suffix}': expected .bvh, .npy (joint positions) or .npz (SMPL-X)")
 
 
@@ -51,13 +48,13 @@ def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadO
         raise InputError(path, None, "file not found")
     fmt = detect_format(path)
     if fmt == "bvh":
-        motion = load_bvh(path, unit=options.unit, up=options.up)
+        motion = load_bvh(path, unit=options.unit, up=options.up, fill_nan=options.fill_nan)
         return motion if options.fps is None else HumanMotion(options.fps, motion.joint_names, motion.pos_w, motion.quat_w, motion.source)
     if fmt == "joint_positions":
         return load_joint_positions(path, smap, fps=options.fps, unit=options.unit, up=options.up, fill_nan=options.fill_nan)
     if fmt == "smplx":
         return load_smplx_npz(path, options.smplx_model, options.smplx_keys, fps=options.fps, fill_nan=options.fill_nan)
-    raise InputError(path, None, "this is already a G1 motion (joint_pos, body_pos_w); nothing to retarget")
+    raise InputError(path, None, ROBOT_MOTION_FOR_RETARGET)
 
 
 def pick_skeleton_map(name: str, input_path: Path) -> SkeletonMap:
@@ -70,15 +67,14 @@ def pick_skeleton_map(name: str, input_path: Path) -> SkeletonMap:
     if not Path(input_path).is_file():
         raise InputError(input_path, None, "file not found")
     fmt = detect_format(input_path)
+    if fmt == "robot_npz":
+        raise InputError(input_path, None, ROBOT_MOTION_FOR_RETARGET)
     if fmt == "smplx":
         return load_skeleton_map("smplx")
     if fmt == "bvh":
         names = set(parse_bvh(input_path)[0].names)
     else:
-        try:
-            shape = np.load(input_path, mmap_mode="r").shape
-        except (OSError, ValueError) as err:
-            raise InputError(input_path, None, f"cannot read array: {err}") from None
+        shape = load_npy(input_path, "joint-position array").shape
         for m in map(load_skeleton_map, shipped_maps()):
             if m.source is not None and len(shape) == 3 and shape[1] == len(m.source.joint_names):
                 return m

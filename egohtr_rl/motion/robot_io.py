@@ -8,6 +8,8 @@ import numpy as np
 
 from egohtr_rl.atomic import atomic_open
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.kinds import HUMAN_KINDS, file_kind, not_robot_motion
+from egohtr_rl.readers import load_npz
 from egohtr_rl.motion.types import RobotMotion
 
 NPZ_ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w")
@@ -29,31 +31,40 @@ def write_npz(path: str | Path, motion: RobotMotion) -> None:
         )
 
 
-def read_npz(path: str | Path) -> RobotMotion:
+def _check_shapes(data: dict, src: str) -> None:
+    jp, bp = data["joint_pos"], data["body_pos_w"]
+    if jp.ndim != 2 or jp.shape[0] < 1 or len(data["joint_names"]) != jp.shape[1]:
+        raise InputError(src, "joint_pos", f"expected shape (T>=1, {len(data['joint_names'])} joints), got {jp.shape}")
+    if bp.ndim != 3 or bp.shape[2] != 3 or bp.shape[:2] != (jp.shape[0], len(data["body_names"])):
+        raise InputError(src, "body_pos_w", f"expected shape ({jp.shape[0]}, {len(data['body_names'])} bodies, 3), got {bp.shape}")
+
+
+def read_npz(path: str | Path, command: str = "this command") -> RobotMotion:
+    """A G1 motion npz; a human motion file or a broken archive is an ``InputError`` naming ``command``."""
     src = str(path)
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as err:
-        raise InputError(src, None, f"cannot read npz: {err}") from None
-    with data:
-        for key in ("fps", *NPZ_ARRAYS, "joint_names", "body_names"):
-            if key not in data:
-                raise InputError(src, key, "missing (BeyondMimic npz written by other tools must name joints and bodies)")
-        t = data["joint_pos"].shape[0]
-        contact = data["contact"] if "contact" in data else np.zeros((t, 2), bool)
-        transform = data["terrain_transform_w"] if "terrain_transform_w" in data else np.eye(4)
-        fps = np.asarray(data["fps"]).reshape(-1)
-        if fps.size != 1:
-            raise InputError(src, "fps", f"expected one value, got {fps.size}")
-        return RobotMotion(
-            fps=float(fps[0]),
-            joint_names=tuple(str(n) for n in data["joint_names"]),
-            body_names=tuple(str(n) for n in data["body_names"]),
-            contact=contact,
-            terrain_transform_w=transform,
-            source=src,
-            **{k: data[k] for k in NPZ_ARRAYS},
-        )
+    kind = file_kind(path)
+    if kind in HUMAN_KINDS:
+        raise InputError(src, None, not_robot_motion(src, kind, command))
+    data = load_npz(path, "G1 motion npz")
+    for key in ("fps", *NPZ_ARRAYS, "joint_names", "body_names"):
+        if key not in data:
+            raise InputError(src, key, "missing (BeyondMimic npz written by other tools must name joints and bodies)")
+    _check_shapes(data, src)
+    t = data["joint_pos"].shape[0]
+    contact = data["contact"] if "contact" in data else np.zeros((t, 2), bool)
+    transform = data["terrain_transform_w"] if "terrain_transform_w" in data else np.eye(4)
+    fps = np.asarray(data["fps"]).reshape(-1)
+    if fps.size != 1 or not np.isfinite(fps[0]) or fps[0] <= 0:
+        raise InputError(src, "fps", f"expected one positive frame rate, got {fps.tolist()}")
+    return RobotMotion(
+        fps=float(fps[0]),
+        joint_names=tuple(str(n) for n in data["joint_names"]),
+        body_names=tuple(str(n) for n in data["body_names"]),
+        contact=contact,
+        terrain_transform_w=transform,
+        source=src,
+        **{k: data[k] for k in NPZ_ARRAYS},
+    )
 
 
 def write_lafan_csv(path: str | Path, motion: RobotMotion) -> None:

@@ -59,12 +59,10 @@ def load_smplx_npz(
     fill_nan: bool = False,
 ) -> HumanMotion:
     from egohtr_rl.motion.joint_positions import check_finite
+    from egohtr_rl.readers import load_npz
 
     src = str(path)
-    try:
-        data = dict(np.load(path, allow_pickle=False))
-    except (OSError, ValueError) as err:
-        raise InputError(src, None, f"cannot read npz: {err}") from None
+    data = load_npz(path, "SMPL-X npz")
     poses = _full_pose(data, keys, src)
     t = poses.shape[0]
     poses = check_finite(poses[:, :, None], src, keys.poses, fill_nan)[:, :, 0]

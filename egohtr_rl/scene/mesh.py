@@ -27,10 +27,20 @@ def check_transform(transform: np.ndarray, source: str, field: str = "transform"
 
 
 def load_transform(path: str | Path) -> np.ndarray:
+    """A 4x4 alignment from a ``.npy`` array or a whitespace-separated ``.txt``."""
+    from egohtr_rl.readers import head, load_npy
+
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npy":
+        return check_transform(load_npy(path, "4x4 transform"), str(path))
+    if suffix != ".txt":
+        raise InputError(path, None, f"unsupported transform file '{suffix}', expected .npy or .txt (4x4 matrix)")
+    if not head(path).strip():
+        raise InputError(path, None, "empty file (expected a 4x4 transform)")
     try:
-        t = np.loadtxt(path) if str(path).endswith(".txt") else np.load(path)
-    except (OSError, ValueError) as err:
-        raise InputError(path, None, f"cannot read transform: {err}") from None
+        t = np.loadtxt(path, ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError) as err:
+        raise InputError(path, None, f"cannot read transform (expected 4 rows of 4 numbers): {err}") from None
     return check_transform(t, str(path))
 
 

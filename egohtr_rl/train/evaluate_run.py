@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import dataclasses
 from pathlib import Path
 
 import jax
@@ -12,19 +12,29 @@ from egohtr_rl.errors import InputError
 
 
 def load_run(run_dir: Path):
-    """(RunConfig, checkpoint dict) of a run directory; a clear error when there is no checkpoint."""
+    """(RunConfig, checkpoint dict) of a run directory; a missing, empty or corrupt config.json or
+    checkpoint is an ``InputError``."""
+    from egohtr_rl.readers import load_pickle
+    from egohtr_rl.schema import load_json_object
+    from egohtr_rl.tasks import TaskSpec
     from egohtr_rl.train.config import load_run_config
-    from egohtr_rl.train.run import latest_checkpoint, load_checkpoint
+    from egohtr_rl.train.run import latest_checkpoint
 
+    if not run_dir.is_dir():
+        raise InputError(run_dir, None, "run directory not found" if not run_dir.exists() else "expected a run directory, got a file")
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
+    raw = load_json_object(cfg_path, "run config").only(("task", "env", "ppo"))
+    task = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
+    cfg = load_run_config(task.string("path"), {"env": raw.table("env", required=True).raw, "ppo": raw.table("ppo", required=True).raw}, str(cfg_path))
     ckpt_path = latest_checkpoint(run_dir)
     if ckpt_path is None:
         raise InputError(run_dir, "checkpoints", "no checkpoint in this run directory (train it first)")
-    raw = json.loads(cfg_path.read_text())
-    cfg = load_run_config(raw["task"]["path"], {"env": raw["env"], "ppo": raw["ppo"]})
-    return cfg, load_checkpoint(ckpt_path)
+    ckpt = load_pickle(ckpt_path, "checkpoint")
+    if not isinstance(ckpt, dict) or "params" not in ckpt or "step" not in ckpt:
+        raise InputError(ckpt_path, None, "not an egohtr-rl checkpoint (expected a dict with 'step' and 'params')")
+    return cfg, ckpt
 
 
 def make_inference(cfg, env):
