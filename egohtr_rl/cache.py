@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+import platform
 from pathlib import Path
 
 
@@ -12,10 +14,41 @@ def cache_base() -> Path:
     return Path(base)
 
 
+_CPU_FIELDS = ("vendor_id", "model name", "flags", "Features", "CPU implementer", "CPU part")
+
+
+def _read_cpuinfo() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
+def cpu_key(cpuinfo: str | None = None) -> str:
+    """12 hex digits identifying the host CPU: model and feature flags of the first processor in
+    ``/proc/cpuinfo`` (Linux), plus the platform's machine and processor strings."""
+    fields: dict[str, str] = {}
+    for line in (_read_cpuinfo() if cpuinfo is None else cpuinfo).splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key in _CPU_FIELDS and key not in fields:
+            fields[key] = " ".join(sorted(value.split()))
+    info = f"{platform.machine()}|{platform.processor()}|{sorted(fields.items())}"
+    return hashlib.sha256(info.encode()).hexdigest()[:12]
+
+
+def jax_cache_dir() -> Path:
+    """The persistent compilation cache of this host's CPU: ``<cache base>/jax/cpu-<key>``."""
+    return cache_base() / "jax" / f"cpu-{cpu_key()}"
+
+
 def enable_jax_compilation_cache() -> None:
     """Keep compiled JAX programs across processes (an MJX step compiles for ~30 s on CPU).
 
-    Sets JAX's own environment variables, so call it before JAX is imported; a value the user set wins.
+    The directory is keyed by the host CPU (``cpu_key``): XLA:CPU executables are built for the
+    compiling machine's instruction set and may crash (SIGILL) on another. Sets JAX's own environment
+    variables, so call it before JAX is imported; a value the user set wins.
     """
-    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache_base() / "jax"))
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(jax_cache_dir()))
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")

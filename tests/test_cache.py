@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+from egohtr_rl.cache import cpu_key
+
 
 def test_cli_points_jax_at_the_shared_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")} | {"EGOHTR_RL_CACHE": str(tmp_path)}
@@ -15,8 +17,17 @@ def test_cli_points_jax_at_the_shared_cache(tmp_path):
         "print(jax.config.jax_compilation_cache_dir); print(cache_root())"
     )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
-    assert out == [str(tmp_path / "jax"), str(tmp_path / "scenes")]
+    jax_dir = tmp_path / "jax" / f"cpu-{cpu_key()}"  # keyed by the host CPU
+    assert out == [str(jax_dir), str(tmp_path / "scenes")]
     # a directory the user chose wins
     env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path / "mine")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == str(tmp_path / "mine")
+
+
+def test_cache_of_one_cpu_is_never_read_on_another():
+    info = "processor\t: {}\nvendor_id\t: GenuineIntel\nmodel name\t: Xeon\nflags\t\t: {}\n\n"
+    one = info.format(0, "fpu sse2 avx2") + info.format(1, "fpu sse2 avx2")
+    assert cpu_key(one) == cpu_key(info.format(0, "avx2 sse2 fpu"))  # flag order and core count do not matter
+    assert cpu_key(one) != cpu_key(info.format(0, "fpu sse2 avx2 avx512f"))  # one more feature: another directory
+    assert len(cpu_key()) == 12

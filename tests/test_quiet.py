@@ -1,0 +1,42 @@
+"""Third-party noise is dropped from the output; anything else those sources print still shows."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from egohtr_rl.quiet import QuietImport
+
+AOT_LINE = (
+    "E1216 18:14:55.359242    7317 cpu_aot_loader.cc:220] Loading XLA:CPU AOT result. Target machine feature "
+    "+prefer-no-gather is not  supported on the host machine. Machine type used for XLA:CPU compilation doesn't match"
+)
+
+
+def test_absent_warp_lines_dropped_other_import_failures_kept(tmp_path, monkeypatch, capsys):
+    (tmp_path / "noisy_warp_mod.py").write_text(
+        "print(\"Failed to import warp: No module named 'warp'\")\n"
+        "print(\"Failed to import mujoco_warp: No module named 'warp'\")\n"
+        "print('Failed to import warp: CUDA driver too old')\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    finder = QuietImport("noisy_warp_mod")
+    sys.meta_path.insert(0, finder)
+    try:
+        import noisy_warp_mod  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+        sys.modules.pop("noisy_warp_mod", None)
+    assert capsys.readouterr().out.splitlines() == ["Failed to import warp: CUDA driver too old"]
+
+
+def test_native_stderr_filter_drops_only_the_aot_false_alarm():
+    code = (
+        "import os; from egohtr_rl.quiet import filter_fd2; filter_fd2()\n"
+        f"os.write(2, {(AOT_LINE + chr(10)).encode()!r})\n"
+        "os.write(2, b'E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported\\n')\n"
+        "import sys; print('real error', file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0
+    assert done.stderr.splitlines() == ["E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported", "real error"]
