@@ -2,52 +2,57 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
 from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.cli_args import Parser, number, number_list
 from egohtr_rl.errors import InputError
+from egohtr_rl.outputs import check_output_dir, check_output_file
+from egohtr_rl.quiet import quiet_third_party
 
 EXIT_USER_ERROR = 2
+MAX_FPS = 1000.0  # Hz, any frame rate option
+HUMAN_HEIGHT_M = (0.5, 3.0)  # --human-height bounds
+MIN_PIXELS, MAX_PIXELS = 16, 4096  # video width and height (MuJoCo's offscreen buffer)
 
 
 def _add_retarget(sub) -> None:
     p = sub.add_parser("retarget", help="human motion (BVH, SMPL-X npz, joint-position npy) -> G1 motion npz")
-    p.add_argument("input", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels)")
-    p.add_argument("--skeleton", default="auto", help="shipped map name or a map .toml (default: detect)")
-    p.add_argument("--fps", type=float, default=None, help="input frame rate, if the file does not carry one")
-    p.add_argument("--out-fps", type=float, default=50.0, help="output frame rate (default 50)")
-    p.add_argument("--unit", default="auto", help="auto, m, cm, mm, inch or cmu")
-    p.add_argument("--up", default="auto", choices=["auto", "z", "y"])
+    p.add_argument("input", type=Path, help="human motion: .bvh, .npy (T, J, 3) joint positions or SMPL-X .npz")
+    p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels); OUT.report.json goes beside it")
+    p.add_argument("--skeleton", default="auto", help="shipped map name (e.g. holosoma_mocap), a map .toml, or auto to detect")
+    p.add_argument("--fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=None, help="input frame rate, if the file does not carry one")
+    p.add_argument("--out-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=50.0, help="output frame rate")
+    p.add_argument("--unit", default="auto", choices=["auto", "m", "cm", "mm", "inch", "cmu"], help="length unit of the input")
+    p.add_argument("--up", default="auto", choices=["auto", "z", "y"], help="up axis of the input")
     p.add_argument("--terrain", type=Path, default=None, help="scene mesh in the motion's world frame")
     p.add_argument("--terrain-scale", default="scaled", choices=["scaled", "real"],
-                   help="scale the terrain with the human (default, as in the paper) or keep it at real size")  # fmt: skip
-    p.add_argument("--heading-deg", type=float, default=None, help="initial facing direction; default keeps the input's")
-    p.add_argument("--human-height", type=float, default=None, help="subject height in m (default: from bone lengths)")
+                   help="scale the terrain with the human (as in the paper) or keep it at real size")  # fmt: skip
+    p.add_argument("--heading-deg", type=number(-360, 360, unit="degrees"), default=None, help="initial facing direction; default keeps the input's")
+    p.add_argument("--human-height", type=number(*HUMAN_HEIGHT_M, unit="m"), default=None, help="subject height; default from bone lengths")
     p.add_argument("--fill-nan", action="store_true", help="interpolate non-finite frames instead of rejecting them")
     p.add_argument("--smplx-model", default=None, help="directory of the licensed SMPL-X model files")
     p.add_argument("--csv", type=Path, default=None, help="also write a LAFAN1-G1 CSV (Unitree SDK joint order)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_retarget)
 
 
 def _add_view(sub) -> None:
     p = sub.add_parser("view", help="render a G1 motion npz to MP4 offscreen")
-    p.add_argument("motion", type=Path)
-    p.add_argument("--video", type=Path, required=True)
+    p.add_argument("motion", type=Path, help="G1 motion npz (from retarget)")
+    p.add_argument("--video", type=Path, required=True, help="output .mp4")
     p.add_argument("--terrain", type=Path, default=None, help="the mesh given to retarget (its transform is in the npz)")
-    p.add_argument("--width", type=int, default=480)
-    p.add_argument("--height", type=int, default=360)
-    p.add_argument("--video-fps", type=float, default=25.0)
+    p.add_argument("--width", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=480, help="video width")
+    p.add_argument("--height", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=360, help="video height")
+    p.add_argument("--video-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=25.0, help="video frame rate (at most the motion's)")
     p.set_defaults(func=cmd_view)
 
 
 def cmd_retarget(args) -> int:
-    from egohtr_rl.atomic import write_json
+    from egohtr_rl.atomic import atomic_paths, write_json
     from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
     from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
     from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
@@ -56,6 +61,11 @@ def cmd_retarget(args) -> int:
     t0 = time.perf_counter()
     if args.out.suffix != ".npz":
         raise InputError(args.out, "--out", "expected a .npz path")
+    report_path = args.out.with_suffix(".report.json")
+    if args.csv is not None and args.csv.suffix.lower() != ".csv":
+        raise InputError(args.csv, "--csv", "expected a .csv path")
+    for path, option in ((args.out, "--out"), (report_path, "--out"), (args.csv, "--csv")):
+        check_output_file(path, option)
     smap = pick_skeleton_map(args.skeleton, args.input)
     human = load_human(
         args.input,
@@ -67,9 +77,6 @@ def cmd_retarget(args) -> int:
         fps_out=args.out_fps, human_height_m=args.human_height, terrain_scale=args.terrain_scale, heading_deg=args.heading_deg
     )
     result = retarget(human, smap, mesh, options, progress=not args.quiet)
-    write_npz(args.out, result.motion)
-    if args.csv:
-        write_lafan_csv(args.csv, result.motion)
     report = dict(result.report)
     wall = time.perf_counter() - t0
     input_frames_30fps = human.duration_s * 30.0 + 1
@@ -80,8 +87,12 @@ def cmd_retarget(args) -> int:
             "input_frames_per_s_at_30fps": round(input_frames_30fps / wall, 1),
         }
     )
-    report_path = args.out.with_suffix(".report.json")
-    write_json(report_path, report)
+    outputs = (args.out, report_path) if args.csv is None else (args.out, report_path, args.csv)
+    with atomic_paths(*outputs) as tmp:  # written together or not at all
+        write_npz(tmp[0], result.motion)
+        write_json(tmp[1], report)
+        if args.csv is not None:
+            write_lafan_csv(tmp[2], result.motion)
     if not args.quiet:
         _print_retarget_summary(args.out, report_path, report)
     return 0
@@ -99,10 +110,14 @@ def _print_retarget_summary(out: Path, report_path: Path, r: dict) -> None:
 
 def cmd_view(args) -> int:
     from egohtr_rl.motion.robot_io import read_npz
-    from egohtr_rl.render import render_video
+    from egohtr_rl.render import check_renderer, render_video
     from egohtr_rl.scene.mesh import load_mesh
 
-    motion = read_npz(args.motion)
+    if args.video.suffix.lower() != ".mp4":
+        raise InputError(args.video, "--video", "expected a .mp4 path")
+    check_output_file(args.video, "--video")
+    motion = read_npz(args.motion, "view")
+    check_renderer()
     mesh = None if args.terrain is None else load_mesh(args.terrain, transform=motion.terrain_transform_w)
     path = render_video(motion, args.video, mesh, width=args.width, height=args.height, video_fps=args.video_fps)
     print(f"wrote {path}")
@@ -116,9 +131,9 @@ def _add_metrics(sub) -> None:
     p.add_argument("--joints", type=Path, default=None, help="TOML joint map ([joints] pred = \"gt\", optional [roles])")
     p.add_argument("--skeleton", default="auto", help="skeleton map for human inputs (also pairs G1 bodies with human joints)")
     p.add_argument("--out", type=Path, default=None, help="report JSON; a .segments.csv and a .png go beside it")
-    p.add_argument("--lag-search", type=float, default=0.0, metavar="S", help="search a time offset up to S seconds")
+    p.add_argument("--lag-search", type=number(0, 60, unit="s"), default=0.0, metavar="S", help="search a time offset up to S seconds")
     p.add_argument("--last-segment", choices=["keep", "merge"], default="keep", help="keep (WHAM) or merge (TRAM)")
-    p.add_argument("--segment-frames", type=int, default=100)
+    p.add_argument("--segment-frames", type=number(2, integer=True), default=100, help="frames per W-/WA-MPJPE segment")
     p.set_defaults(func=cmd_metrics)
 
 
@@ -126,6 +141,11 @@ def cmd_metrics(args) -> int:
     from egohtr_rl.metrics.motion_metrics import MetricOptions
     from egohtr_rl.metrics.report import evaluate, format_table, load_joint_map, robot_vs_human, sequence_from_file, write_outputs
 
+    if args.out is not None:
+        if args.out.suffix.lower() != ".json":
+            raise InputError(args.out, "--out", "expected a .json path (the .segments.csv and .png go beside it)")
+        for path in (args.out, args.out.with_suffix(".segments.csv"), args.out.with_suffix(".png")):
+            check_output_file(path, "--out")
     pred = sequence_from_file(args.pred, args.skeleton)
     gt = sequence_from_file(args.gt, args.skeleton)
     joint_map, roles = load_joint_map(args.joints) if args.joints else (None, {})
@@ -144,14 +164,14 @@ def cmd_metrics(args) -> int:
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="scene mesh -> cropped convex terrain (coacd), heightmap, MJCF, report")
     p.add_argument("mesh", type=Path, help="OBJ (with MTL), PLY, STL or GLB, metres, z-up")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--out", type=Path, required=True, help="output directory (replaced whole)")
     p.add_argument("--motion", type=Path, default=None, help="G1 motion npz: crop to its footprint, use its terrain transform")
     p.add_argument("--transform", type=Path, default=None, help="4x4 scene->world alignment (.npy or .txt), applied first")
     p.add_argument("--rebuild", action="store_true", help="ignore the cache")
-    p.add_argument("--max-hulls", type=int, default=32)
-    p.add_argument("--max-hull-vertices", type=int, default=64)
-    p.add_argument("--threshold", type=float, default=0.05, help="coacd concavity threshold")
-    p.add_argument("--resolution", type=float, default=0.02, help="heightmap cell size, m")
+    p.add_argument("--max-hulls", type=number(1, 1024, integer=True), default=32, help="most convex hulls (coacd)")
+    p.add_argument("--max-hull-vertices", type=number(4, 1024, integer=True), default=64, help="most vertices per hull")
+    p.add_argument("--threshold", type=number(0, 1, lo_open=True), default=0.05, help="coacd concavity threshold")
+    p.add_argument("--resolution", type=number(0.001, 1.0, unit="m"), default=0.02, help="heightmap cell size")
     p.set_defaults(func=cmd_scene)
 
 
@@ -166,10 +186,13 @@ def cmd_scene(args) -> int:
     from egohtr_rl.scene.preview import write_preview
 
     t0 = time.perf_counter()
+    check_output_dir(args.out, "--out")
+    if not args.mesh.is_file():
+        raise InputError(args.mesh, None, "mesh file not found")
     transform = np.eye(4) if args.transform is None else load_transform(args.transform)
     motion = None
     if args.motion is not None:
-        motion = read_npz(args.motion)
+        motion = read_npz(args.motion, "scene --motion")
         transform = motion.terrain_transform_w @ transform
     options = SceneOptions(
         convex=ConvexOptions(threshold=args.threshold, max_hulls=args.max_hulls, max_hull_vertices=args.max_hull_vertices),
@@ -182,8 +205,7 @@ def cmd_scene(args) -> int:
             bar.update(1)
 
         terrain, hit, _ = build_cached(args.mesh, transform, footprint, options, rebuild=args.rebuild, progress=step)
-    save_terrain(terrain, args.out)
-    write_preview(args.out / "preview.png", terrain.heightmap, motion)
+    save_terrain(terrain, args.out, extra=lambda d: write_preview(d / "preview.png", terrain.heightmap, motion))
     r = terrain.report
     print(f"wrote {args.out} ({'cache hit' if hit else 'built'} in {time.perf_counter() - t0:.2f} s)")
     print(
@@ -199,8 +221,8 @@ def _add_train(sub) -> None:
     p.add_argument("task", type=Path, help="task file (tasks/*.toml)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<task name>)")
     p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
-    p.add_argument("--steps", type=int, default=None, help="total env steps (overrides ppo.num_timesteps)")
-    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)")
+    p.add_argument("--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
     p.add_argument("--time-budget-min", type=float, default=None, metavar="MIN",
                    help="start no new epoch after MIN minutes of training wall-clock, summed over resumes")
@@ -227,8 +249,9 @@ def cmd_train(args) -> int:
         ppo["num_timesteps"] = args.steps
     if args.num_envs is not None:
         ppo["num_envs"] = args.num_envs
-    cfg = load_run_config(args.task, overrides)
+    cfg = load_run_config(args.task, overrides, "--set")
     run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
+    check_output_dir(run_dir, "--out")
     if args.time_budget_min is not None and args.time_budget_min < 0:
         raise InputError(None, "--time-budget-min", f"expected minutes >= 0, got {args.time_budget_min}")
     budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
@@ -240,8 +263,8 @@ def cmd_train(args) -> int:
 def _add_eval(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a run's latest checkpoint; optionally render its rollout")
     p.add_argument("run", type=Path, help="run directory")
-    p.add_argument("--video", type=Path, default=None)
-    p.add_argument("--envs", type=int, default=256, help="evaluation envs: half from the first frame, half over the bins (>= 2)")
+    p.add_argument("--video", type=Path, default=None, help="also render the first env's rollout to this .mp4")
+    p.add_argument("--envs", type=number(2, integer=True), default=256, help="evaluation envs: half from the first frame, half over the bins")
     p.add_argument("--reset-noise", action="store_true", help="start from the training reset noise instead of the reference state")
     p.set_defaults(func=cmd_eval)
 
@@ -249,8 +272,15 @@ def _add_eval(sub) -> None:
 def cmd_eval(args) -> int:
     from egohtr_rl.train.evaluate_run import evaluate_run
 
-    if args.envs < 2:
-        raise InputError(None, "--envs", f"expected at least 2 envs (one from the first frame, one per bin group), got {args.envs}")
+    if args.video is not None and args.video.suffix.lower() != ".mp4":
+        raise InputError(args.video, "--video", "expected a .mp4 path")
+    check_output_file(args.video, "--video")
+    if args.run.is_dir():
+        check_output_file(args.run / "eval.json", "run")
+    if args.video is not None:
+        from egohtr_rl.render import check_renderer
+
+        check_renderer()
     result = evaluate_run(args.run, args.envs, args.video, reset_noise=args.reset_noise)
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:
@@ -260,16 +290,22 @@ def cmd_eval(args) -> int:
 
 def _add_export(sub) -> None:
     p = sub.add_parser("export", help="a run's policy as ONNX for the G1, checked at export")
-    p.add_argument("run", type=Path)
-    p.add_argument("--out", type=Path, default=None, help="default: RUN/policy.onnx")
-    p.add_argument("--dynamic-batch", action="store_true")
+    p.add_argument("run", type=Path, help="run directory (trained)")
+    p.add_argument("--out", type=Path, default=None, help="output .onnx (default: RUN/policy.onnx); OUT.json goes beside it")
+    p.add_argument("--dynamic-batch", action="store_true", help="a batch dimension of any size instead of 1")
     p.set_defaults(func=cmd_export)
 
 
 def cmd_export(args) -> int:
     from egohtr_rl.export.export_run import export_run
 
-    report = export_run(args.run, args.out or args.run / "policy.onnx", args.dynamic_batch)
+    out = args.out or args.run / "policy.onnx"
+    if out.suffix.lower() != ".onnx":
+        raise InputError(out, "--out", "expected a .onnx path")
+    if args.out is not None or args.run.is_dir():
+        check_output_file(out, "--out")
+        check_output_file(Path(str(out) + ".json"), "--out")
+    report = export_run(args.run, out, args.dynamic_batch)
     print(json.dumps(report, indent=1))
     return 0 if report["parity_ok"] else 1
 
@@ -279,18 +315,18 @@ def _add_ablate(sub) -> None:
     kinds = p.add_subparsers(dest="ablation", required=True)
     for name, helptext in (("root-noise", "train on references with root-position noise"), ("contact-reward", "pi_0 (tracking only) vs pi_1 (+ contact reward)")):
         q = kinds.add_parser(name, help=helptext)
-        q.add_argument("--task", type=Path, required=True)
-        q.add_argument("--seeds", type=int, default=5)
-        q.add_argument("--out", type=Path, default=None)
-        q.add_argument("--steps", type=int, default=None, help="env steps per run (default: the task's ppo.num_timesteps)")
-        q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+        q.add_argument("--task", type=Path, required=True, help="task file (tasks/*.toml)")
+        q.add_argument("--seeds", type=number(1, integer=True), default=5, help="seeds per arm")
+        q.add_argument("--out", type=Path, default=None, help="sweep directory (default runs/<task>_<ablation>)")
+        q.add_argument("--steps", type=number(1, integer=True), default=None, help="env steps per run (default: the task's ppo.num_timesteps)")
+        q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
-        q.add_argument("--runs-per-device", type=int, default=1, help="pack several small runs onto one GPU")
+        q.add_argument("--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU")
         q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
         if name == "root-noise":
-            q.add_argument("--sigmas", default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
-            q.add_argument("--noise", choices=["iid", "drift"], default="iid")
-            q.add_argument("--corr-time", type=float, default=1.0, help="drift correlation time, s")
+            q.add_argument("--sigmas", type=number_list(0, unit="m"), default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
+            q.add_argument("--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset")
+            q.add_argument("--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time")
         q.set_defaults(func=cmd_ablate)
     p.set_defaults(func=cmd_ablate)
 
@@ -302,14 +338,12 @@ def cmd_ablate(args) -> int:
     from egohtr_rl.train.presets import merge
 
     overrides = _overrides(args)
-    cfg = load_run_config(args.task, overrides)
+    cfg = load_run_config(args.task, overrides, "--set")
     steps = args.steps or cfg.ppo.num_timesteps
     out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"
+    check_output_dir(out, "--out")
     if args.ablation == "root-noise":
-        try:
-            sigmas = [float(s) for s in args.sigmas.split(",")]
-        except ValueError:
-            raise InputError(None, "--sigmas", f"expected comma-separated numbers, got {args.sigmas!r}") from None
+        sigmas = args.sigmas
         runs = [
             RunSpec(f"sigma={s:g}", seed, str(args.task), overrides, s, args.noise, args.corr_time)
             for s in sigmas for seed in range(args.seeds)
@@ -338,22 +372,31 @@ def cmd_ablate(args) -> int:
 
 def _add_play(sub) -> None:
     p = sub.add_parser("play", help="drive plain MuJoCo from a policy.onnx file alone (sim-to-sim)")
-    p.add_argument("policy", type=Path)
-    p.add_argument("--task", type=Path, required=True)
-    p.add_argument("--video", type=Path, default=None)
+    p.add_argument("policy", type=Path, help="policy .onnx written by export")
+    p.add_argument("--task", type=Path, required=True, help="task file whose terrain to play on")
+    p.add_argument("--video", type=Path, default=None, help="also render the rollout to this .mp4")
     p.set_defaults(func=cmd_play)
 
 
 def cmd_play(args) -> int:
     from egohtr_rl.export.sim2sim import play
+    from egohtr_rl.tasks import load_task
 
+    if args.video is not None and args.video.suffix.lower() != ".mp4":
+        raise InputError(args.video, "--video", "expected a .mp4 path")
+    check_output_file(args.video, "--video")
+    load_task(args.task)  # a bad task file fails before the policy is loaded
+    if args.video is not None:
+        from egohtr_rl.render import check_renderer
+
+        check_renderer()
     result = play(args.policy, args.task, args.video)
     print(json.dumps(result, indent=1))
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="egohtr-rl", description=__doc__)
+def build_parser() -> Parser:
+    parser = Parser(prog="egohtr-rl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_retarget(sub)
     _add_view(sub)
@@ -368,12 +411,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one subcommand; a user mistake prints one line and returns 2. As a program (``argv`` None)
+    known third-party noise is filtered out of stderr."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit_:  # usage errors (status 2) and --help (0)
+        return exit_.code if isinstance(exit_.code, int) else EXIT_USER_ERROR
     enable_jax_compilation_cache()
+    quiet_third_party(filter_native_stderr=argv is None)
     try:
         return args.func(args)
     except InputError as err:
         print(f"egohtr-rl {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except OSError as err:
+        if err.filename is None:
+            raise
+        # the environment, not the program: a full disk, a permission changed mid-run
+        print(f"egohtr-rl {args.command}: error: {err.filename}: {err.strerror}", file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -9,7 +9,35 @@ import trimesh
 from tqdm import tqdm
 
 from egohtr_rl.atomic import atomic_path
+from egohtr_rl.errors import InputError
 from egohtr_rl.motion.types import RobotMotion
+
+# What each MUJOCO_GL backend needs, for the message when it cannot start.
+RENDERER_NEEDS = {
+    "egl": "libEGL with a GPU driver or Mesa (apt install libegl1 libgl1)",
+    "osmesa": "the OSMesa software renderer (apt install libosmesa6)",
+    "glfw": "GLFW and a display (pip install glfw; DISPLAY set)",
+}
+
+
+def check_renderer() -> None:
+    """Start MuJoCo's offscreen renderer on a one-geom model; an ``InputError`` naming the backend
+    (``$MUJOCO_GL``) and what it needs if it cannot start. Call before any long work."""
+    import os
+
+    backend = os.environ.get("MUJOCO_GL") or "glfw"
+    try:
+        import mujoco
+
+        model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=".1"/></worldbody></mujoco>')
+        with mujoco.Renderer(model, 16, 16):
+            pass
+    except Exception as err:  # OpenGL, mujoco and ctypes raise their own types
+        needs = RENDERER_NEEDS.get(backend.lower(), "one of MUJOCO_GL=egl, osmesa or glfw")
+        detail = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        raise InputError(
+            None, "MUJOCO_GL", f"the '{backend}' offscreen renderer cannot start ({detail}); it needs {needs}, or set MUJOCO_GL to a renderer that is installed"
+        ) from None
 
 
 def _scene_model(terrain_mesh_w: trimesh.Trimesh | None):

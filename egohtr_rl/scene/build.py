@@ -223,10 +223,23 @@ def cache_key(mesh_path: Path, transform: np.ndarray, footprint: Footprint | Non
     return h.hexdigest()[:32]
 
 
-def save_terrain(terrain: Terrain, out_dir: Path) -> None:
-    """hulls/*.stl, boxes.json, heightmap.npz, report.json, scene.xml (terrain MJCF) into ``out_dir``."""
+def save_terrain(terrain: Terrain, out_dir: Path, extra=None) -> None:
+    """hulls/*.stl, boxes.json, heightmap.npz, report.json, scene.xml (terrain MJCF) and whatever
+    ``extra(directory)`` writes, into ``out_dir`` whole: built beside it, then renamed."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(out_dir, None, "is an existing file; expected a directory path")
     tmp = out_dir.with_name(f".{out_dir.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        _write_terrain(terrain, tmp, extra)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        os.replace(tmp, out_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _write_terrain(terrain: Terrain, tmp: Path, extra) -> None:
     (tmp / "hulls").mkdir(parents=True)
     for i, hull in enumerate(terrain.hulls):
         hull.export(tmp / "hulls" / f"hull_{i:03d}.stl")
@@ -235,9 +248,8 @@ def save_terrain(terrain: Terrain, out_dir: Path) -> None:
     write_json(tmp / "meta.json", {"floor_z_m": terrain.floor_z_m, "bounds_w": terrain.bounds_w.tolist()})
     write_json(tmp / "report.json", terrain.report)
     (tmp / "scene.xml").write_text(terrain_mjcf(terrain))
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    os.replace(tmp, out_dir)
+    if extra is not None:
+        extra(tmp)
 
 
 def load_terrain(directory: Path) -> Terrain:
