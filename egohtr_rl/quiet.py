@@ -28,6 +28,8 @@ _XLA_FALSE_ALARMS = (
     re.compile(rb"cpu_aot_loader\.cc:\d+\] Loading XLA:CPU AOT result\. Target machine feature \+prefer-no-(gather|scatter) is not"),
     re.compile(rb"pjrt_executable\.cc:\d+\] Assume version compatibility\. PjRt-IFRT does not track XLA executable versions\."),
 )
+# The start of an absl/XLA log line ("E1216 ..."), or a prefix of one: held back until its newline.
+_ABSL_START = re.compile(rb"^[EWIF](\d{4}|\d{0,3}$)")
 _installed = {"warp": False, "stderr": False}
 
 
@@ -77,6 +79,8 @@ def filter_fd2() -> None:
                 pending += chunk
                 *lines, pending = pending.split(b"\n")
                 out = b"".join(line + b"\n" for line in lines if not any(p.search(line) for p in _XLA_FALSE_ALARMS))
+                if pending and not _ABSL_START.match(pending):  # e.g. a progress bar's \r update: show it now
+                    out, pending = out + pending, b""
                 if out:
                     os.write(real, out)
             if pending:

@@ -35,8 +35,19 @@ def test_native_stderr_filter_drops_only_the_aot_false_alarm():
         "import os; from egohtr_rl.quiet import filter_fd2; filter_fd2()\n"
         f"os.write(2, {(AOT_LINE + chr(10)).encode()!r})\n"
         "os.write(2, b'E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported\\n')\n"
-        "import sys; print('real error', file=sys.stderr)\n"
+        "import sys, time; print('real error', file=sys.stderr)\n"
+        "os.write(2, b'\\rtrain 50%'); time.sleep(0.5); os.write(2, b'\\rtrain 100%\\n')\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert done.returncode == 0
-    assert done.stderr.splitlines() == ["E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported", "real error"]
+    assert done.stderr.split(b"\n") == [b"E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported", b"real error", b"\rtrain 50%\rtrain 100%", b""]
+
+
+def test_progress_bar_updates_are_not_held_back():
+    """A partial line that is not the start of an XLA log line is passed on before its newline."""
+    code = (
+        "import os, sys, time; from egohtr_rl.quiet import filter_fd2; filter_fd2()\n"
+        "os.write(2, b'\\rtrain 50%'); time.sleep(1.0); os._exit(0)\n"  # no newline, no atexit flush
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert done.stderr == b"\rtrain 50%"
