@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.evaluate import bin_table
 
@@ -19,12 +19,13 @@ def scalars(result: dict) -> dict:
 
 
 def write_eval_outputs(run_dir: Path, result: dict, frame_bins: np.ndarray, fps: float, extra: dict | None = None) -> dict:
-    """eval.json (scalars, ``extra`` and the per-bin rows), eval_bins.csv and eval_bins.png."""
+    """eval.json (scalars, ``extra`` and the per-bin rows), eval_bins.csv and eval_bins.png, written together."""
     rows = bin_table(result, frame_bins, fps)
     out = {**scalars(result), **(extra or {}), "bins": rows}
-    write_json(run_dir / "eval.json", out)
-    write_csv(run_dir / "eval_bins.csv", BIN_FIELDS, rows)
-    plot_bins(rows, run_dir / "eval_bins.png", f"{run_dir.name}: success per start bin")
+    with atomic_paths(run_dir / "eval.json", run_dir / "eval_bins.csv", run_dir / "eval_bins.png") as (json_tmp, csv_tmp, png_tmp):
+        write_json(json_tmp, out)
+        write_csv(csv_tmp, BIN_FIELDS, rows)
+        plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin")
     return out
 
 
