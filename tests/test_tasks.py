@@ -37,3 +37,12 @@ def test_zero_pair_margin_keeps_every_pair(tmp_path):
     demo = dataclasses.replace(load_task(REPO / "tasks/climb_box_up.toml"), pair_margin_m=0.0)
     # floor + three boxes, each paired with every training contact geom: nothing dropped
     assert build_parts(demo).model.npair == 4 * len(TRAIN_CONTACT_GEOMS)
+
+
+def test_paths_resolve_against_the_task_files_own_directory(tmp_path):
+    path = tmp_path / "elsewhere" / "t.toml"
+    path.parent.mkdir()
+    path.write_text('[motion]\nreference = "clips/r.npz"\n[terrain]\nmesh = "../m.obj"\n')
+    task = load_task(path)
+    assert task.reference == (tmp_path / "elsewhere" / "clips" / "r.npz").resolve()
+    assert task.terrain_mesh == (tmp_path / "m.obj").resolve()
