@@ -1,6 +1,6 @@
 """A CPU smoke run through `egohtr-rl train --smoke`, killed mid-way, stopped by a spent time budget and
-resumed to the same step count with the optimiser state and wall-clock carried across; the learner's
-episode statistics and epoch arithmetic."""
+resumed to the same step count with the optimiser state and wall-clock carried across, then exported;
+the learner's episode statistics and epoch arithmetic."""
 
 from __future__ import annotations
 
@@ -61,6 +61,14 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert adam_step_counts(last["learner"].optimizer_state) == [updates] * 2
     assert adam_step_counts(first["learner"].optimizer_state) == [updates // 2] * 2
     assert last["bin_failures"].shape == first["bin_failures"].shape and np.all(last["bin_failures"] >= 0)
+    # the finished run exports: the ONNX file and its report appear together, parity within 1e-5
+    from egohtr_rl.cli import main
+
+    assert main(["export", str(run)]) == 0
+    report = json.loads((run / "policy.onnx.json").read_text())
+    assert (run / "policy.onnx").stat().st_size > 0 and report["parity_ok"] and report["parity_samples"] == 1000
+    assert report["checkpoint_step"] == TOTAL_STEPS and report["latency_ms_median"] > 0
+    assert not [p.name for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left behind
 
 
 def test_episode_means_weigh_ended_episodes_only():

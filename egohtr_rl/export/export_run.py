@@ -3,6 +3,7 @@ checked at export (parity with the JAX policy, onnxruntime latency) and summaris
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from egohtr_rl import __version__
-from egohtr_rl.atomic import atomic_open, write_json
+from egohtr_rl.atomic import atomic_paths
 from egohtr_rl.envs.config import TRACKED_BODIES
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, weights_from_brax
 from egohtr_rl.robot import g1
@@ -75,6 +76,15 @@ def record_observations(env, make_policy, params, n: int, seed: int = 0) -> np.n
 
 
 def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> dict:
+    """Writes ``out_path`` and ``out_path.json`` together, after the checks ran on the file's bytes."""
+    with atomic_paths(out_path, Path(str(out_path) + ".json")) as (onnx_tmp, report_tmp):
+        report = _export_checked(run_dir, out_path, onnx_tmp, dynamic_batch)
+        report_tmp.write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool) -> dict:
+    """The ONNX file at ``onnx_tmp``, then its checks (parity, latency, sim-to-sim); the report."""
     import onnxruntime as ort
 
     from egohtr_rl.envs.setup import make_env
@@ -87,9 +97,8 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> di
     ref = env.ref
     reference = {name: np.asarray(getattr(ref, name)) for name in REFERENCE_OUTPUTS}
     model = build_model(weights, reference, metadata(cfg, env), dynamic_batch)
-    with atomic_open(out_path) as f:
-        f.write(model.SerializeToString())
-    session = ort.InferenceSession(str(out_path), providers=["CPUExecutionProvider"])
+    onnx_tmp.write_bytes(model.SerializeToString())
+    session = ort.InferenceSession(str(onnx_tmp), providers=["CPUExecutionProvider"])
     make_policy = make_inference(cfg, env)
     obs = record_observations(env, make_policy, params, PARITY_SAMPLES)
     policy = jax.jit(make_policy(params, deterministic=True))
@@ -108,7 +117,7 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> di
         latency.append(time.perf_counter() - t)
     from egohtr_rl.export.sim2sim import play
 
-    sim = play(out_path, Path(cfg.task.path))
+    sim = play(onnx_tmp, Path(cfg.task.path))
     report = {
         "onnx": str(out_path),
         "sim2sim_success": sim["success"],
@@ -123,5 +132,4 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> di
         "latency_ms_p99": float(np.percentile(latency, 99) * 1e3),
         "opset": model.opset_import[0].version,
     }
-    write_json(Path(str(out_path) + ".json"), report)
     return report
