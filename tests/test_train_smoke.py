@@ -95,3 +95,16 @@ def test_run_without_checkpoint_is_a_clear_error(tmp_path):
 
     (tmp_path / "config.json").write_text("{}")
     assert main(["eval", str(tmp_path)]) == 2
+
+
+def test_budgeted_runs_evaluate_by_wall_clock():
+    from egohtr_rl.train.run import evaluation_due
+
+    # no budget: the step schedule alone
+    assert not evaluation_due(100, 200, 1000, 50.0, 0.0, None, None)
+    assert evaluation_due(200, 200, 1000, 50.0, 0.0, None, None) and evaluation_due(1000, 5000, 1000, 1.0, 0.0, None, None)
+    # a 600 s budget with 30 evaluations: every 20 s of wall-clock, whatever the step count
+    every = 600.0 / 30
+    assert not evaluation_due(100, 10**9, 10**10, 119.0, 100.0, every, 600.0)
+    assert evaluation_due(100, 10**9, 10**10, 120.0, 100.0, every, 600.0)
+    assert evaluation_due(100, 10**9, 10**10, 600.5, 599.0, every, 600.0)  # budget spent: save the last iterations

@@ -159,9 +159,7 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
         since_eval += time.perf_counter() - t
         outs.append(out)
         step += p.env_steps_per_iteration
-        over_budget = time_budget_s is not None and wall_s() >= time_budget_s
-        due_by_time = eval_every_s is not None and wall_s() - last_eval_wall >= eval_every_s
-        if step >= next_eval_step or step >= p.num_timesteps or due_by_time or over_budget:
+        if evaluation_due(step, next_eval_step, p.num_timesteps, wall_s(), last_eval_wall, eval_every_s, time_budget_s):
             final = _evaluate_iterations(evaluate_and_save, outs, since_eval, p.env_steps_per_iteration)
             since_eval, outs, last_eval_wall = 0.0, [], wall_s()
             next_eval_step = step + learner.env_steps_per_epoch
@@ -174,6 +172,18 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
     if writer is not None:
         writer.close()
     return final
+
+
+def evaluation_due(
+    step: int, next_eval_step: int, num_timesteps: int, wall_s: float, last_eval_wall_s: float,
+    eval_every_s: float | None, time_budget_s: float | None,
+) -> bool:
+    """After an iteration: evaluate at the step schedule's next point, at the end of the run, when
+    ``eval_every_s`` of wall-clock has passed since the last evaluation, or when the budget is spent."""
+    by_steps = step >= next_eval_step or step >= num_timesteps
+    by_time = eval_every_s is not None and wall_s - last_eval_wall_s >= eval_every_s
+    spent = time_budget_s is not None and wall_s >= time_budget_s
+    return by_steps or by_time or spent
 
 
 def _evaluate_iterations(evaluate_and_save, outs: list[dict], seconds: float, steps_per_iteration: int) -> dict:
