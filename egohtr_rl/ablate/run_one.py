@@ -45,7 +45,8 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
         final["success_rate_clean"] = float(result["success_rate"])
     else:
         final["success_rate_clean"] = final.get("success_rate")
-    write_json(run_dir / "eval.json", final)
+    written = json.loads((run_dir / "eval.json").read_text()) if (run_dir / "eval.json").is_file() else {}
+    write_json(run_dir / "eval.json", {**written, **final})  # keeps the per-bin table train wrote
     return run_dir
 
 
