@@ -41,3 +41,13 @@ def resample_human(motion: HumanMotion, fps_out: float) -> HumanMotion:
     times = sample_times(motion.num_frames, motion.fps, fps_out)
     quat = None if motion.quat_w is None else slerp_frames(motion.quat_w, motion.fps, times)
     return replace(motion, fps=float(fps_out), pos_w=lerp_frames(motion.pos_w, motion.fps, times), quat_w=quat)
+
+
+def resample_qpos(qpos: np.ndarray, quat_cols: slice, fps_in: float, fps_out: float) -> np.ndarray:
+    """(T', nq) qpos at ``fps_out``: slerp for the root quaternion columns (wxyz), linear for the rest."""
+    if fps_out == fps_in:
+        return qpos
+    times = sample_times(qpos.shape[0], fps_in, fps_out)
+    out = lerp_frames(qpos, fps_in, times)
+    out[:, quat_cols] = slerp_frames(qpos[:, quat_cols], fps_in, times)
+    return out

@@ -81,7 +81,7 @@ def write_lafan_csv(path: str | Path, motion: RobotMotion) -> None:
 def read_lafan_csv(path: str | Path, fps: float | None = None) -> RobotMotion:
     """LAFAN1-G1 CSV (30 fps unless given) -> RobotMotion, body states by FK."""
     from egohtr_rl.robot import g1
-    from egohtr_rl.robot.fk import motion_from_qpos
+    from egohtr_rl.robot.fk import motion_from_qpos, qpos_from_root_joints
 
     src = str(path)
     try:
@@ -94,11 +94,6 @@ def read_lafan_csv(path: str | Path, fps: float | None = None) -> RobotMotion:
     if bad.size:
         raise InputError(src, "rows", f"non-finite values at row(s) {bad[:10].tolist()}")
     model = g1.kinematic_model()
-    qpos = np.tile(model.qpos0, (rows.shape[0], 1))
-    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
-    qpos[:, adr : adr + 3] = rows[:, :3]
-    quat = np.hstack([rows[:, 6:7], rows[:, 3:6]])
-    qpos[:, adr + 3 : adr + 7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    for i, name in enumerate(g1.SDK_JOINT_ORDER):
-        qpos[:, model.joint(name).qposadr[0]] = rows[:, 7 + i]
+    quat_wxyz = np.hstack([rows[:, 6:7], rows[:, 3:6]])
+    qpos = qpos_from_root_joints(rows[:, :3], quat_wxyz, rows[:, 7:], g1.SDK_JOINT_ORDER, model)
     return motion_from_qpos(qpos, fps or LAFAN_FPS, model=model, source=src)

@@ -32,6 +32,24 @@ def qpos_from_motion(motion: RobotMotion, model: mujoco.MjModel | None = None) -
     return qpos
 
 
+def qpos_from_root_joints(
+    root_pos_w: np.ndarray,
+    root_quat_wxyz: np.ndarray,
+    joint_pos_rad: np.ndarray,
+    joint_names: tuple[str, ...],
+    model: mujoco.MjModel | None = None,
+) -> np.ndarray:
+    """(T, nq) qpos from a root pose (m, wxyz, normalised here) and joint angles looked up by name."""
+    model = model or g1.kinematic_model()
+    qpos = np.tile(model.qpos0, (len(root_pos_w), 1))
+    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
+    qpos[:, adr : adr + 3] = root_pos_w
+    qpos[:, adr + 3 : adr + 7] = root_quat_wxyz / np.linalg.norm(root_quat_wxyz, axis=1, keepdims=True)
+    for i, name in enumerate(joint_names):
+        qpos[:, model.joint(name).qposadr[0]] = joint_pos_rad[:, i]
+    return qpos
+
+
 def motion_from_qpos(
     qpos: np.ndarray,
     fps: float,
