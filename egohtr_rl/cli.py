@@ -161,6 +161,36 @@ def cmd_metrics(args) -> int:
     return 0
 
 
+def _add_convert(sub) -> None:
+    p = sub.add_parser("convert", help="any G1 motion (LAFAN1-G1 CSV, holosoma npz, GMR pickle, this npz) -> this project's npz at 50 fps")
+    p.add_argument("input", type=Path, help="G1 motion: .csv (LAFAN1-G1), holosoma/OmniRetarget .npz, GMR .pkl or this project's .npz")
+    p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels)")
+    p.add_argument("--fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=None,
+                   help="input frame rate; default the file's own (LAFAN1 CSV: 30)")  # fmt: skip
+    p.add_argument("--terrain", type=Path, default=None, help="scene mesh the clip moves on, for deriving missing contact labels")
+    p.set_defaults(func=cmd_convert)
+
+
+def cmd_convert(args) -> int:
+    from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
+    from egohtr_rl.motion.robot_io import write_npz
+    from egohtr_rl.scene.mesh import load_mesh
+
+    if args.out.suffix.lower() != ".npz":
+        raise InputError(args.out, "--out", "expected a .npz path")
+    check_output_file(args.out, "--out")
+    mesh = None if args.terrain is None else load_mesh(args.terrain)
+    result = convert_g1_motion(args.input, fps=args.fps, terrain_mesh=mesh)
+    if mesh is not None and not result.has_terrain_transform:
+        print(f"egohtr-rl convert: warning: {args.input} has no terrain_transform_w; the identity is assumed for {args.terrain}", file=sys.stderr)
+    write_npz(args.out, result.motion)
+    m = result.motion
+    contacts = "derived from the feet" if result.contacts_derived else "from the file"
+    print(f"wrote {args.out} ({m.num_frames} frames at {m.fps:g} fps) from {FORMATS[result.format]}; contact labels {contacts}"
+          f" (left {m.contact[:, 0].mean():.0%}, right {m.contact[:, 1].mean():.0%} of frames)")  # fmt: skip
+    return 0
+
+
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="scene mesh -> cropped convex terrain (coacd), heightmap, MJCF, report")
     p.add_argument("mesh", type=Path, help="OBJ (with MTL), PLY, STL or GLB, metres, z-up")
@@ -400,6 +430,7 @@ def build_parser() -> Parser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_retarget(sub)
     _add_view(sub)
+    _add_convert(sub)
     _add_metrics(sub)
     _add_scene(sub)
     _add_train(sub)

@@ -18,11 +18,13 @@ def demo():
 
 
 def write_holosoma(path, motion, with_names=True):
-    """holosoma/OmniRetarget layout: root inside joint_pos, bodies shuffled with a 'world' body, no contacts."""
-    root_q = motion.root_quat_w
-    joint_pos = np.hstack([motion.root_pos_w, root_q, motion.joint_pos])
-    joint_vel = np.hstack([motion.body_lin_vel_w[:, 0], motion.body_ang_vel_w[:, 0], motion.joint_vel])
-    order = np.random.default_rng(0).permutation(len(motion.body_names))
+    """holosoma/OmniRetarget layout: root inside joint_pos, bodies shuffled with a 'world' body, no contacts;
+    with names, the joint columns are shuffled too (without, they are in Unitree SDK order)."""
+    rng = np.random.default_rng(0)
+    cols = rng.permutation(len(motion.joint_names)) if with_names else np.arange(len(motion.joint_names))
+    joint_pos = np.hstack([motion.root_pos_w, motion.root_quat_w, motion.joint_pos[:, cols]])
+    joint_vel = np.hstack([motion.body_lin_vel_w[:, 0], motion.body_ang_vel_w[:, 0], motion.joint_vel[:, cols]])
+    order = rng.permutation(len(motion.body_names))
     t = motion.num_frames
     arrays = dict(
         fps=np.array(motion.fps),
@@ -32,7 +34,7 @@ def write_holosoma(path, motion, with_names=True):
         body_pos_w=np.concatenate([np.zeros((t, 1, 3)), motion.body_pos_w[:, order]], 1),
     )
     if with_names:
-        arrays["joint_names"] = np.array(motion.joint_names)
+        arrays["joint_names"] = np.array([motion.joint_names[i] for i in cols])
     np.savez(path, **arrays)
 
 
