@@ -168,19 +168,22 @@ def _add_convert(sub) -> None:
     p.add_argument("--fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=None,
                    help="input frame rate; default the file's own (LAFAN1 CSV: 30)")  # fmt: skip
     p.add_argument("--terrain", type=Path, default=None, help="scene mesh the clip moves on, for deriving missing contact labels")
+    p.add_argument("--transform", type=Path, default=None,
+                   help="4x4 terrain mesh -> motion world (.npy or .txt), written as terrain_transform_w")  # fmt: skip
     p.set_defaults(func=cmd_convert)
 
 
 def cmd_convert(args) -> int:
     from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
     from egohtr_rl.motion.robot_io import write_npz
-    from egohtr_rl.scene.mesh import load_mesh
+    from egohtr_rl.scene.mesh import load_mesh, load_transform
 
     if args.out.suffix.lower() != ".npz":
         raise InputError(args.out, "--out", "expected a .npz path")
     check_output_file(args.out, "--out")
     mesh = None if args.terrain is None else load_mesh(args.terrain)
-    result = convert_g1_motion(args.input, fps=args.fps, terrain_mesh=mesh)
+    transform = None if args.transform is None else load_transform(args.transform)
+    result = convert_g1_motion(args.input, fps=args.fps, terrain_mesh=mesh, terrain_transform_w=transform)
     if mesh is not None and not result.has_terrain_transform:
         print(f"egohtr-rl convert: warning: {args.input} has no terrain_transform_w; the identity is assumed for {args.terrain}", file=sys.stderr)
     write_npz(args.out, result.motion)

@@ -16,7 +16,8 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
 
     from egohtr_rl.ablate.noise import noisy_reference
     from egohtr_rl.envs.setup import build_parts, make_env
-    from egohtr_rl.motion.robot_io import read_npz, write_npz
+    from egohtr_rl.motion.reference import load_reference
+    from egohtr_rl.motion.robot_io import write_npz
     from egohtr_rl.train.config import load_run_config
     from egohtr_rl.train.evaluate import make_eval_fn
     from egohtr_rl.train.evaluate_run import make_inference
@@ -29,7 +30,7 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
     train_env = None
     if spec.noise_sigma_m > 0:
         noisy_path = run_dir / "reference_noisy.npz"
-        clean_motion = read_npz(clean_task.reference)
+        clean_motion = load_reference(clean_task.reference, clean_task.terrain_mesh)
         if not noisy_path.is_file():
             motion = noisy_reference(clean_motion, spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=1000 + spec.seed)
             write_npz(noisy_path, motion)

@@ -9,7 +9,7 @@ import numpy as np
 
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.tracking import TrackingEnv
-from egohtr_rl.motion.robot_io import read_npz
+from egohtr_rl.motion.reference import load_reference
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_motion
@@ -71,7 +71,7 @@ def prune_far_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray
 def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvParts:
     """``world_motion`` (default: the task's reference) is the clip whose footprint crops the terrain
     and whose poses pick the kept contact pairs; a noisy copy of a reference trains in its clean world."""
-    motion = read_npz(task.reference)
+    motion = load_reference(task.reference, task.terrain_mesh)
     world = motion if world_motion is None else world_motion
     spec = g1.training_spec()
     contact = ContactOptions(robot_geoms=TRAIN_CONTACT_GEOMS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -164,6 +165,7 @@ def robot_vs_human(pred: Sequence, gt: Sequence, skeleton: str, pred_path: Path,
     moved into the robot's world by the motion's own transform (the scaled human)."""
     from egohtr_rl.motion.robot_io import read_npz
     from egohtr_rl.motion.skeleton_map import load_skeleton_map, mean_joint
+    from egohtr_rl.readers import npz_keys
     from egohtr_rl.retarget.scaling import apply_transform
 
     robot_side = [s for s, path in ((pred, pred_path), (gt, gt_path)) if "pelvis" in s.names and path.suffix == ".npz"]
@@ -172,7 +174,11 @@ def robot_vs_human(pred: Sequence, gt: Sequence, skeleton: str, pred_path: Path,
     smap = load_skeleton_map(skeleton)
     robot = robot_side[0]
     human = gt if robot is pred else pred
-    transform = read_npz(pred_path if robot is pred else gt_path).terrain_transform_w
+    robot_path = pred_path if robot is pred else gt_path
+    transform = read_npz(robot_path).terrain_transform_w
+    if "terrain_transform_w" not in (npz_keys(robot_path) or set()):
+        print(f"egohtr-rl metrics: warning: {robot_path} has no terrain_transform_w: the human is compared unscaled "
+              "(identity assumed), so errors include the human-to-robot scale", file=sys.stderr)  # fmt: skip
     bodies = [b for b in smap.bodies if b.robot in robot.names]
     pos = np.stack([mean_joint(human.pos_w, human.names, b.human) for b in bodies], axis=1)
     scaled = Sequence(tuple(b.robot for b in bodies), apply_transform(pos, transform), human.fps, human.source + " (scaled)")

@@ -76,13 +76,15 @@ def _qpos(path: Path, fmt: str, fps: float | None) -> tuple[np.ndarray, float, R
 
 
 def convert_g1_motion(
-    path: str | Path, fps: float | None = None, terrain_mesh: trimesh.Trimesh | None = None, fps_out: float = TRAIN_FPS
+    path: str | Path, fps: float | None = None, terrain_mesh: trimesh.Trimesh | None = None, fps_out: float = TRAIN_FPS,
+    terrain_transform_w: np.ndarray | None = None,
 ) -> Converted:
     """Read any G1 layout, resample to ``fps_out`` and recompute bodies by FK.
 
     fps: the input's frame rate if it differs from the file's (LAFAN1 CSV: 30 unless given).
     terrain_mesh: the terrain in its own frame (the file's terrain_transform_w, else identity, maps it into
     the motion's world), for deriving missing contact labels; without one the floor is z = 0.
+    terrain_transform_w: the 4x4 terrain mesh -> motion world transform, replacing the file's own.
     """
     path = Path(path)
     fmt = detect_format(path)
@@ -93,6 +95,8 @@ def convert_g1_motion(
     keys = (npz_keys(path) or set()) if own is not None else set()
     has_contact = "contact" in keys
     transform = own.terrain_transform_w if own is not None else np.eye(4)
+    if terrain_transform_w is not None:
+        transform = np.asarray(terrain_transform_w, np.float64)
     motion = motion_from_qpos(qpos_out, fps_out, terrain_transform_w=transform, model=model, source=str(path))
     if has_contact:
         nearest = np.rint(sample_times(len(qpos), fps_in, fps_out) * fps_in).astype(int)
@@ -100,4 +104,5 @@ def convert_g1_motion(
     else:
         terrain_w = None if terrain_mesh is None else terrain_mesh.copy().apply_transform(transform)
         contact = derive_foot_contacts(motion, terrain_w)
-    return Converted(replace(motion, contact=contact), fmt, not has_contact, "terrain_transform_w" in keys)
+    has_transform = "terrain_transform_w" in keys or terrain_transform_w is not None
+    return Converted(replace(motion, contact=contact), fmt, not has_contact, has_transform)
