@@ -194,6 +194,32 @@ def cmd_convert(args) -> int:
     return 0
 
 
+def _add_task(sub) -> None:
+    p = sub.add_parser("task", help="task files: `task new` makes one from a motion file")
+    tsub = p.add_subparsers(dest="task_command", required=True, metavar="{new}")
+    n = tsub.add_parser("new", help="motion file (human or G1) -> reference npz + task file, scene built and starts checked")
+    n.add_argument("name", help="task name (letters, digits, '_' or '-')")
+    n.add_argument("--motion", type=Path, required=True, help="human motion (BVH, .npy joint positions, SMPL-X) or G1 motion (any `convert` layout)")
+    n.add_argument("--skeleton", default="auto", help="skeleton map for human input (name or .toml)")
+    n.add_argument("--terrain", type=Path, default=None, help="scene mesh in the motion's world")
+    n.add_argument("--terrain-scale", choices=("scaled", "real"), default="scaled", help="human input: scale the terrain with the human")
+    n.add_argument("--out", type=Path, default=None, help="task file (default: tasks/NAME.toml); NAME_g1.npz goes beside it")
+    n.set_defaults(func=cmd_task_new)
+
+
+def cmd_task_new(args) -> int:
+    from egohtr_rl.task_new import new_task
+
+    made = new_task(args.name, args.motion, args.out, args.skeleton, args.terrain, args.terrain_scale)
+    r = made.report
+    print(f"wrote {made.task_path} and {made.reference_path} (+ report); valid start frames {r['valid_start_frames']}")
+    keys = ("body_error_mm", "foothold_error_mm", "max_penetration_mm", "joint_limit_violations", "format", "contacts_derived", "scene")
+    brief = lambda v: v.get("mean", v) if isinstance(v, dict) and "mean" in v else v  # noqa: E731
+    print("  " + ", ".join(f"{k} {brief(r[k])}" for k in keys if k in r))
+    print(f"train it: python train.py --task {made.task_path}")
+    return 0
+
+
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="scene mesh -> cropped convex terrain (coacd), heightmap, MJCF, report")
     p.add_argument("mesh", type=Path, help="OBJ (with MTL), PLY, STL or GLB, metres, z-up")
@@ -436,6 +462,7 @@ def build_parser() -> Parser:
     _add_convert(sub)
     _add_metrics(sub)
     _add_scene(sub)
+    _add_task(sub)
     _add_train(sub)
     _add_eval(sub)
     _add_export(sub)
