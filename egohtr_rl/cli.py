@@ -231,6 +231,8 @@ def _add_scene(sub) -> None:
     p.add_argument("--max-hull-vertices", type=number(4, 1024, integer=True), default=64, help="most vertices per hull")
     p.add_argument("--threshold", type=number(0, 1, lo_open=True), default=0.05, help="coacd concavity threshold")
     p.add_argument("--resolution", type=number(0.001, 1.0, unit="m"), default=0.02, help="heightmap cell size")
+    p.add_argument("--min-iou", type=number(0, 1), default=0.9,
+                   help="refuse (exit 2, report.json written) a terrain whose volume IoU with the mesh is below this")  # fmt: skip
     p.set_defaults(func=cmd_scene)
 
 
@@ -239,7 +241,8 @@ def cmd_scene(args) -> int:
     from tqdm import tqdm
 
     from egohtr_rl.motion.robot_io import read_npz
-    from egohtr_rl.scene.build import SceneOptions, build_cached, footprint_from_motion, save_terrain
+    from egohtr_rl.atomic import write_json
+    from egohtr_rl.scene.build import LowFidelityError, SceneOptions, build_cached, footprint_from_motion, save_terrain
     from egohtr_rl.scene.convex import ConvexOptions
     from egohtr_rl.scene.mesh import load_transform
     from egohtr_rl.scene.preview import write_preview
@@ -263,7 +266,13 @@ def cmd_scene(args) -> int:
             bar.set_postfix_str(name)
             bar.update(1)
 
-        terrain, hit, _ = build_cached(args.mesh, transform, footprint, options, rebuild=args.rebuild, progress=step)
+        try:
+            terrain, hit, _ = build_cached(args.mesh, transform, footprint, options, rebuild=args.rebuild, progress=step, min_volume_iou=args.min_iou)
+        except LowFidelityError as err:  # the report is what the user needs to see why
+            fresh = not args.out.exists() or not any(args.out.iterdir())
+            report = args.out / "report.json" if fresh else args.out.with_name(args.out.name + ".report.json")
+            write_json(report, err.terrain.report)  # an existing scene in --out is left as it was
+            raise InputError(err.path, None, f"{err.problem}; report in {report}") from None
     save_terrain(terrain, args.out, extra=lambda d: write_preview(d / "preview.png", terrain.heightmap, motion))
     r = terrain.report
     print(f"wrote {args.out} ({'cache hit' if hit else 'built'} in {time.perf_counter() - t0:.2f} s)")

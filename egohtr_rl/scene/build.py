@@ -21,7 +21,7 @@ from egohtr_rl.scene.heightmap import Heightmap, bake, sample_np
 from egohtr_rl.scene.heights import top_heights
 from egohtr_rl.scene.mjcf import BoxGeom
 
-CACHE_VERSION = "1"
+CACHE_VERSION = "1+cut-slabs"
 BOX_VOLUME_TOLERANCE = 0.01
 
 
@@ -90,23 +90,53 @@ def crop(mesh: trimesh.Trimesh, fp: Footprint | None, options: CropOptions) -> t
     tri = mesh.triangles
     tmin, tmax = tri.min(axis=1), tri.max(axis=1)
     keep = np.all((tmax[:, :2] >= lo) & (tmin[:, :2] <= hi), axis=1) & (tmax[:, 2] >= zlo) & (tmin[:, 2] <= zhi)
-    # a touched component that is small (a box, a rock) stays whole, so solids stay closed
+    # a touched component that is small (a box, a rock) stays whole, so solids stay closed; a large
+    # closed one (a floor slab) is cut by the crop's vertical planes and capped, keeping its thickness
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
     reach = hi - lo + 2 * options.margin_m
+    cut_solids = []
     for comp in np.unique(labels[keep]):
         faces = labels == comp
         ext = tmax[faces, :2].max(axis=0) - tmin[faces, :2].min(axis=0)
         if np.all(ext <= reach):
             keep |= faces
-    if not keep.any():
+            continue
+        cut = cut_to_box(mesh.submesh([np.flatnonzero(faces)], append=True), lo, hi)
+        if cut is not None:
+            keep &= ~faces
+            cut_solids.append(cut)
+    if not keep.any() and not cut_solids:
         raise InputError(None, "crop", "no terrain faces inside the clip's footprint; check the transform")
-    out = mesh.submesh([np.flatnonzero(keep)], append=True)
+    kept = [mesh.submesh([np.flatnonzero(keep)], append=True)] if keep.any() else []
+    out = trimesh.util.concatenate(kept + [c for c in cut_solids if len(c.faces)])
     if len(out.faces) > options.max_faces:
         import fast_simplification
 
         v, f = fast_simplification.simplify(out.vertices, out.faces, target_reduction=1 - options.max_faces / len(out.faces))
         out = trimesh.Trimesh(v, f)
     return out, np.array([lo, hi])
+
+
+def cut_to_box(solid: trimesh.Trimesh, xy_lo: np.ndarray, xy_hi: np.ndarray) -> trimesh.Trimesh | None:
+    """A closed convex mesh cut to the vertical prism over [xy_lo, xy_hi] (halfspace intersection),
+    or None when the mesh is not convex or the cut is empty."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    if not solid.is_convex:
+        return None
+    normals = solid.face_normals
+    offsets = np.einsum("fk,fk->f", normals, solid.triangles[:, 0])
+    box_n = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0, -1.0, 0], [0, 1.0, 0]])
+    box_d = np.array([-xy_lo[0], xy_hi[0], -xy_lo[1], xy_hi[1]])
+    a, d = np.vstack([normals, box_n]), np.concatenate([offsets, box_d])  # a x <= d
+    # Chebyshev centre: the interior point HalfspaceIntersection needs
+    norm = np.linalg.norm(a, axis=1)
+    lp = linprog(np.r_[0, 0, 0, -1.0], A_ub=np.c_[a, norm], b_ub=d, bounds=[(None, None)] * 3 + [(0, None)])
+    if not lp.success or lp.x[3] <= 1e-6:
+        return None
+    cut = HalfspaceIntersection(np.c_[a, -d], lp.x[:3])
+    return trimesh.convex.convex_hull(cut.intersections)
 
 
 def solidify(mesh: trimesh.Trimesh, floor_z: float) -> trimesh.Trimesh:
@@ -148,7 +178,13 @@ def fidelity_report(original_solid: trimesh.Trimesh, pieces: list[trimesh.Trimes
     lo, hi = original_solid.bounds
     pts = rng.uniform(lo, hi, size=(n, 3))
     chunk = 5_000  # bounds the memory of trimesh's ray-based containment test
-    inside_orig = np.concatenate([original_solid.contains(pts[i : i + chunk]) for i in range(0, n, chunk)])
+    # containment per connected component: solids that touch (a ramp standing on a slab) share
+    # coincident faces, which break a ray-parity test on their union
+    components = original_solid.split(only_watertight=False) if original_solid.body_count > 1 else [original_solid]
+    inside_orig = np.zeros(n, bool)
+    for comp in components:
+        for i in range(0, n, chunk):
+            inside_orig[i : i + chunk] |= comp.contains(pts[i : i + chunk])
     inside_union = np.zeros(n, bool)
     for p in pieces:
         for i in range(0, n, chunk):
@@ -278,6 +314,18 @@ def terrain_mjcf(terrain: Terrain) -> str:
     return spec.to_xml()
 
 
+MIN_VOLUME_IOU = 0.9  # a convex terrain below this volume IoU with its mesh is refused
+
+
+class LowFidelityError(InputError):
+    """The convex terrain does not match its mesh (volume IoU below the threshold); ``terrain`` has the report."""
+
+    def __init__(self, mesh_path: Path, terrain: Terrain, min_iou: float):
+        self.terrain = terrain
+        iou = terrain.report["volume_iou"]
+        super().__init__(mesh_path, None, f"volume IoU {iou} of the convex terrain against the cropped mesh is below {min_iou} (--min-iou)")
+
+
 def build_cached(
     mesh_path: Path,
     transform: np.ndarray | None = None,
@@ -285,18 +333,24 @@ def build_cached(
     options: SceneOptions = SceneOptions(),
     rebuild: bool = False,
     progress=None,
+    min_volume_iou: float = MIN_VOLUME_IOU,
 ) -> tuple[Terrain, bool, Path]:
-    """(terrain, cache_hit, cache_dir). The key covers mesh bytes, transform, footprint and options."""
+    """(terrain, cache_hit, cache_dir). The key covers mesh bytes, transform, footprint and options.
+    A terrain whose volume IoU is below ``min_volume_iou`` raises ``LowFidelityError`` (it is cached,
+    so its report can be read)."""
     from egohtr_rl.scene.mesh import load_mesh
 
     transform = np.eye(4) if transform is None else transform
     if not Path(mesh_path).is_file():
         raise InputError(mesh_path, None, "mesh file not found")
     key_dir = cache_root() / cache_key(mesh_path, transform, footprint, options)
-    if key_dir.is_dir() and not rebuild:
-        return load_terrain(key_dir), True, key_dir
-    mesh = load_mesh(mesh_path, transform=transform)
-    terrain = build_terrain(mesh, footprint, options, progress)
-    key_dir.parent.mkdir(parents=True, exist_ok=True)
-    save_terrain(terrain, key_dir)
-    return terrain, False, key_dir
+    hit = key_dir.is_dir() and not rebuild
+    if hit:
+        terrain = load_terrain(key_dir)
+    else:
+        terrain = build_terrain(load_mesh(mesh_path, transform=transform), footprint, options, progress)
+        key_dir.parent.mkdir(parents=True, exist_ok=True)
+        save_terrain(terrain, key_dir)
+    if terrain.report["volume_iou"] < min_volume_iou:
+        raise LowFidelityError(mesh_path, terrain, min_volume_iou)
+    return terrain, hit, key_dir

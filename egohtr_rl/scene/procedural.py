@@ -58,3 +58,17 @@ def rough_ground(size_m: float = 20.0, num_faces: int = 1_000_000, amplitude_m: 
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     faces = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
     return trimesh.Trimesh(verts, faces, process=False)
+
+
+def slab_and_ramp(
+    slab_size_m: float = 15.0, slab_thickness_m: float = 0.04, ramp_length_m: float = 2.0, ramp_width_m: float = 1.5,
+    ramp_height_m: float = 0.3, ramp_start_x_m: float = 1.0, platform_m: float = 1.0,
+) -> trimesh.Trimesh:
+    """A thin ground slab (top at z = 0, ``slab_size_m`` square) and on it a ramp rising along +x into a
+    platform at ``ramp_height_m`` (one convex trapezoidal prism): a scanned floor as a thin solid,
+    larger than any clip's crop."""
+    slab = _box([0.0, 0.0, -slab_thickness_m / 2], [slab_size_m, slab_size_m, slab_thickness_m])
+    x0, x1, x2, w, h = ramp_start_x_m, ramp_start_x_m + ramp_length_m, ramp_start_x_m + ramp_length_m + platform_m, ramp_width_m / 2, ramp_height_m
+    profile = [(x0, 0.0), (x2, 0.0), (x2, h), (x1, h)]  # x, z
+    ramp = trimesh.convex.convex_hull(np.array([(x, y, z) for x, z in profile for y in (-w, w)]))
+    return trimesh.util.concatenate([slab, ramp])
