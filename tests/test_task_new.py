@@ -35,6 +35,16 @@ def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
     assert (tmp_path / "tasks" / "climb_g1.report.json").is_file()
 
 
+@pytest.mark.slow
+def test_the_task_made_from_human_input_passes_the_smoke_training(tmp_path, capsys):
+    out = tmp_path / "tasks" / "climb.toml"
+    args = ["task", "new", "climb", "--motion", str(DEMO / "climb_box_up_human.npy"), "--terrain", str(DEMO / "climb_boxes.obj"), "--out", str(out)]
+    assert main(args) == 0
+    run = tmp_path / "run"
+    assert main(["train", str(out), "--smoke", "--out", str(run)]) == 0
+    assert int(read_metrics(run)[-1]["env_steps"]) == 2048 and (run / "eval_bins.csv").is_file()
+
+
 def test_existing_files_and_bad_names_are_refused_and_nothing_is_written(tmp_path, walk_csv, capsys):
     out = tmp_path / "t" / "walk.toml"
     out.parent.mkdir()

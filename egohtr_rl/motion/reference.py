@@ -15,6 +15,7 @@ from egohtr_rl.cache import cache_base
 from egohtr_rl.motion.convert import FORMATS, TRAIN_FPS, convert_g1_motion, detect_format
 from egohtr_rl.motion.robot_io import read_npz, write_npz
 from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.readers import npz_keys
 
 
 def _digest(*paths: Path | None) -> str:
@@ -35,11 +36,11 @@ def load_reference(path: str | Path, terrain_mesh: str | Path | None = None) -> 
     a terrain transform used with a terrain mesh gets a one-line warning: the identity is assumed."""
     path = Path(path)
     fmt = detect_format(path)
+    if terrain_mesh is not None and "terrain_transform_w" not in (npz_keys(path) or set()):
+        print(f"egohtr-rl: warning: {path} ({FORMATS[fmt]}) has no terrain_transform_w; the identity is assumed for {terrain_mesh}", file=sys.stderr)
     if fmt == "project_npz":
         return read_npz(path)
     cached = converted_path(path, None if terrain_mesh is None else Path(terrain_mesh))
-    if terrain_mesh is not None:
-        print(f"egohtr-rl: warning: {path} ({FORMATS[fmt]}) has no terrain_transform_w; the identity is assumed for {terrain_mesh}", file=sys.stderr)
     if cached.is_file():
         return read_npz(cached)
     from egohtr_rl.scene.mesh import load_mesh

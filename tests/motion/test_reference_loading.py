@@ -51,9 +51,14 @@ def test_a_peer_reference_with_a_terrain_mesh_warns_that_the_identity_is_assumed
     assert err.count("\n") == 1 and "identity is assumed" in err and "climb_boxes.obj" in err
 
 
-def test_own_npz_reference_is_read_as_is(capsys):
+def test_own_npz_reference_is_read_as_is(tmp_path, capsys):
     motion = load_reference(DEMO / "climb_box_up_g1.npz", DEMO / "climb_boxes.obj")
     assert not np.array_equal(motion.terrain_transform_w, np.eye(4)) and capsys.readouterr().err == ""
+    # one of this project's npz files without its transform, on a mesh: warned, identity used
+    stripped = tmp_path / "stripped.npz"
+    np.savez(stripped, **{k: v for k, v in np.load(DEMO / "climb_box_up_g1.npz").items() if k != "terrain_transform_w"})
+    assert np.array_equal(load_reference(stripped, DEMO / "climb_boxes.obj").terrain_transform_w, np.eye(4))
+    assert "identity is assumed" in capsys.readouterr().err
 
 
 def test_convert_transform_is_written_and_silences_the_warning(tmp_path, flat_csv, capsys):
