@@ -174,7 +174,7 @@ def _add_convert(sub) -> None:
 
 
 def cmd_convert(args) -> int:
-    from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
+    from egohtr_rl.motion.convert import FORMATS, convert_g1_motion, warn_identity_transform
     from egohtr_rl.motion.robot_io import write_npz
     from egohtr_rl.scene.mesh import load_mesh, load_transform
 
@@ -185,7 +185,7 @@ def cmd_convert(args) -> int:
     transform = None if args.transform is None else load_transform(args.transform)
     result = convert_g1_motion(args.input, fps=args.fps, terrain_mesh=mesh, terrain_transform_w=transform)
     if mesh is not None and not result.has_terrain_transform:
-        print(f"egohtr-rl convert: warning: {args.input} has no terrain_transform_w; the identity is assumed for {args.terrain}", file=sys.stderr)
+        warn_identity_transform("convert", args.input, args.terrain)
     write_npz(args.out, result.motion)
     m = result.motion
     contacts = "derived from the feet" if result.contacts_derived else "from the file"

@@ -34,7 +34,7 @@ def _rel(path: Path, start: Path) -> str:
 def task_toml(name: str, task_dir: Path, reference: Path, source: Path | None, skeleton: str | None, mesh: Path | None, scale: str) -> str:
     """The task file's text; paths relative to the task file's directory."""
     q = json.dumps  # a TOML basic string is a JSON string
-    lines = [f"# Made by `egohtr-rl task new`.", f"name = {q(name)}", "", "[motion]", f"reference = {q(_rel(reference, task_dir))}"]
+    lines = ["# Made by `egohtr-rl task new`.", f"name = {q(name)}", "", "[motion]", f"reference = {q(_rel(reference, task_dir))}"]
     if source is not None:
         lines += [f"source = {q(_rel(source, task_dir))}", f"skeleton = {q(skeleton)}"]
     if mesh is not None:

@@ -42,6 +42,13 @@ class Converted:
     has_terrain_transform: bool  # the file carried terrain_transform_w (else identity)
 
 
+def warn_identity_transform(command: str, motion_path: str | Path, mesh_path: str | Path) -> None:
+    """The one-line warning for a motion without ``terrain_transform_w`` used with a terrain mesh."""
+    import sys
+
+    print(f"egohtr-rl {command}: warning: {motion_path} has no terrain_transform_w; the identity is assumed for {mesh_path}", file=sys.stderr)
+
+
 def detect_format(path: str | Path) -> str:
     """A key of ``FORMATS`` from the file's bytes and array shapes; a human or unknown file is an ``InputError``."""
     start = head(path, 16)

@@ -8,11 +8,10 @@ derived against it) and the conversion rate, so an edited input is converted aga
 from __future__ import annotations
 
 import hashlib
-import sys
 from pathlib import Path
 
 from egohtr_rl.cache import cache_base
-from egohtr_rl.motion.convert import FORMATS, TRAIN_FPS, convert_g1_motion, detect_format
+from egohtr_rl.motion.convert import FORMATS, TRAIN_FPS, convert_g1_motion, detect_format, warn_identity_transform
 from egohtr_rl.motion.robot_io import read_npz, write_npz
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.readers import npz_keys
@@ -37,7 +36,7 @@ def load_reference(path: str | Path, terrain_mesh: str | Path | None = None) -> 
     path = Path(path)
     fmt = detect_format(path)
     if terrain_mesh is not None and "terrain_transform_w" not in (npz_keys(path) or set()):
-        print(f"egohtr-rl: warning: {path} ({FORMATS[fmt]}) has no terrain_transform_w; the identity is assumed for {terrain_mesh}", file=sys.stderr)
+        warn_identity_transform(f"({FORMATS[fmt]} reference)", path, terrain_mesh)
     if fmt == "project_npz":
         return read_npz(path)
     cached = converted_path(path, None if terrain_mesh is None else Path(terrain_mesh))

@@ -33,8 +33,8 @@ def eval_starts(valid_start: np.ndarray, frame_bins: np.ndarray, num_envs: int) 
     bins = [b for b in range(len(start)) if valid_start[start[b] : start[b] + length[b]].any()]
     n_rest = num_envs - half
     frames, groups = [int(np.argmax(valid_start))] * half, [-1] * half
-    for b in bins:
-        k = sum(1 for i in range(n_rest) if bins[i % len(bins)] == b)
+    per_bin = np.bincount(np.arange(n_rest) % len(bins), minlength=len(bins))  # round-robin
+    for b, k in zip(bins, per_bin):
         candidates = start[b] + np.flatnonzero(valid_start[start[b] : start[b] + length[b]])
         picks = candidates[np.linspace(0, len(candidates) - 1, k).round().astype(int)] if k else []
         frames += [int(f) for f in picks]
