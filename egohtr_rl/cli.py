@@ -12,6 +12,7 @@ from egohtr_rl.cli_args import Parser, number, number_list
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_dir, check_output_file
 from egohtr_rl.quiet import quiet_third_party
+from egohtr_rl.runner.queue import RunsFailed
 
 EXIT_USER_ERROR = 2
 MAX_FPS = 1000.0  # Hz, any frame rate option
@@ -284,16 +285,45 @@ def cmd_scene(args) -> int:
     return 0
 
 
+def _add_suite(sub) -> None:
+    p = sub.add_parser("suite", help="the benchmark suite: `suite build` makes its task files from public inputs")
+    ssub = p.add_subparsers(dest="suite_command", required=True, metavar="{build}")
+    b = ssub.add_parser("build", help="every task of a suite manifest -> task files (downloads the holosoma wheel with pip)")
+    b.add_argument("--manifest", type=Path, default=Path("tasks/suite.toml"), help="suite manifest ([[task]] entries)")
+    b.add_argument("--out", type=Path, default=Path("tasks/suite"), help="directory of the task files (their data goes in OUT/data)")
+    b.add_argument("--wheel", type=Path, default=None, help="a local holosoma_retargeting-0.1.0 wheel instead of downloading it")
+    b.add_argument("--only", nargs="+", default=(), metavar="NAME", help="build only these tasks")
+    b.set_defaults(func=cmd_suite_build)
+
+
+def cmd_suite_build(args) -> int:
+    from egohtr_rl.suite.build import build_suite
+
+    if args.wheel is not None and not args.wheel.is_file():
+        raise InputError(args.wheel, "--wheel", "file not found")
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(args.out, "--out", "is an existing file; expected a directory")
+    paths = build_suite(args.manifest, args.out, args.wheel, tuple(args.only))
+    print(f"{len(paths)} tasks in {args.out}: " + " ".join(p.name for p in paths))
+    print(f"train them all: egohtr-rl train {args.out}/*.toml")
+    return 0
+
+
 def _add_train(sub) -> None:
-    p = sub.add_parser("train", help="train the task's expert (MJX + brax PPO); resumes an existing run directory")
-    p.add_argument("task", type=Path, help="task file (tasks/*.toml)")
-    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<task name>)")
+    p = sub.add_parser("train", help="train each task's expert (MJX + brax PPO); resumes; several tasks form one queue")
+    p.add_argument("tasks", type=Path, nargs="+", metavar="TASK", help="task files (tasks/*.toml); several: one queue, one run each")
+    p.add_argument("--out", type=Path, default=None,
+                   help="one task: its run directory (default runs/<task name>); a queue: the directory of its runs and "
+                        "results (default runs/suite)")  # fmt: skip
     p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
     p.add_argument("--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)")
     p.add_argument("--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
-    p.add_argument("--time-budget-min", type=float, default=None, metavar="MIN",
-                   help="start no new epoch after MIN minutes of training wall-clock, summed over resumes")
+    p.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
+                   help="per task: start no new iteration after MIN minutes of training wall-clock, summed over resumes")  # fmt: skip
+    p.add_argument("--runs-per-device", type=number(1, integer=True), default=None,
+                   help="queue: runs trained at once on each visible GPU (default 1)")  # fmt: skip
+    p.add_argument("--ray-address", default=None, help="queue: one Ray task (1 GPU) per run on this existing cluster")
     p.set_defaults(func=cmd_train)
 
 
@@ -309,7 +339,6 @@ def _overrides(args) -> dict:
 
 def cmd_train(args) -> int:
     from egohtr_rl.train.config import load_run_config
-    from egohtr_rl.train.run import train
 
     overrides = _overrides(args)
     ppo = overrides.setdefault("ppo", {})
@@ -317,14 +346,49 @@ def cmd_train(args) -> int:
         ppo["num_timesteps"] = args.steps
     if args.num_envs is not None:
         ppo["num_envs"] = args.num_envs
-    cfg = load_run_config(args.task, overrides, "--set")
+    cfgs = [load_run_config(task, overrides, "--set") for task in args.tasks]  # every file checked before anything runs
+    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
+    if len(cfgs) > 1 or args.runs_per_device is not None or args.ray_address is not None:
+        return _train_queue(args, cfgs, overrides, budget_s)
+    from egohtr_rl.train.run import train
+
+    cfg = cfgs[0]
     run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
     check_output_dir(run_dir, "--out")
-    if args.time_budget_min is not None and args.time_budget_min < 0:
-        raise InputError(None, "--time-budget-min", f"expected minutes >= 0, got {args.time_budget_min}")
-    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
     final = train(cfg, run_dir, time_budget_s=budget_s)
     print(f"run {run_dir}: " + ", ".join(f"{k} {v:.3g}" for k, v in final.items() if isinstance(v, float)))
+    return 0
+
+
+def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
+    """One run per task in ``args.out``; a finished run is skipped, a killed one resumes; the summary
+    is rewritten as each run ends."""
+    from egohtr_rl.runner.queue import run_local, run_ray
+    from egohtr_rl.runner.spec import RunSpec
+    from egohtr_rl.suite.summary import write_summary
+
+    seen: dict[str, Path] = {}
+    for task, cfg in zip(args.tasks, cfgs):
+        if cfg.task.name in seen:
+            raise InputError(task, "name", f"task name {cfg.task.name!r} is also the name of {seen[cfg.task.name]}: each run needs its own")
+        seen[cfg.task.name] = task
+    out = args.out or Path("runs") / ("suite_smoke" if args.smoke else "suite")
+    check_output_dir(out, "--out")
+    runs = [
+        RunSpec(cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name)
+        for task, cfg in zip(args.tasks, cfgs)
+    ]  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    summarize = lambda *_: write_summary(out, runs)  # noqa: E731
+    try:
+        if args.ray_address:
+            run_ray(runs, out, args.ray_address, on_finish=summarize)
+        else:
+            run_local(runs, out, args.runs_per_device or 1, on_finish=summarize)
+    finally:
+        paths = write_summary(out, runs)  # also when some runs failed: the finished ones are kept
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    print((out / "results.md").read_text())
     return 0
 
 
@@ -401,7 +465,8 @@ def _add_ablate(sub) -> None:
 
 def cmd_ablate(args) -> int:
     from egohtr_rl.ablate.results import run_result, write_results
-    from egohtr_rl.ablate.sweep import RunSpec, run_local, run_ray
+    from egohtr_rl.runner.queue import run_local, run_ray
+    from egohtr_rl.runner.spec import RunSpec
     from egohtr_rl.train.config import load_run_config
     from egohtr_rl.train.presets import merge
 
@@ -410,24 +475,24 @@ def cmd_ablate(args) -> int:
     steps = args.steps or cfg.ppo.num_timesteps
     out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"
     check_output_dir(out, "--out")
+    task = str(args.task.resolve())
     if args.ablation == "root-noise":
-        sigmas = args.sigmas
         runs = [
-            RunSpec(f"sigma={s:g}", seed, str(args.task), overrides, s, args.noise, args.corr_time)
-            for s in sigmas for seed in range(args.seeds)
+            RunSpec(f"sigma={s:g}", seed, task, overrides, s, args.noise, args.corr_time, num_timesteps=steps)
+            for s in args.sigmas for seed in range(args.seeds)
         ]  # fmt: skip
         title = f"root noise ({args.noise})"
     else:
         runs = [
-            RunSpec(arm, seed, str(args.task), merge(overrides, {"env": {"contact_reward": on}}))
+            RunSpec(arm, seed, task, merge(overrides, {"env": {"contact_reward": on}}), num_timesteps=steps)
             for arm, on in (("pi0 tracking only", False), ("pi1 + contact reward", True)) for seed in range(args.seeds)
         ]  # fmt: skip
         title = "contact reward"
     out.mkdir(parents=True, exist_ok=True)
     if args.ray_address:
-        dirs = run_ray(runs, out, steps, args.ray_address)
+        dirs = run_ray(runs, out, args.ray_address)
     else:
-        dirs = run_local(runs, out, steps, args.runs_per_device)
+        dirs = run_local(runs, out, args.runs_per_device)
     import jax
 
     device = jax.devices()[0].device_kind
@@ -472,6 +537,7 @@ def build_parser() -> Parser:
     _add_metrics(sub)
     _add_scene(sub)
     _add_task(sub)
+    _add_suite(sub)
     _add_train(sub)
     _add_eval(sub)
     _add_export(sub)
@@ -494,6 +560,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as err:
         print(f"egohtr-rl {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR
+    except RunsFailed as err:  # each failed run's log says why; the finished runs are kept
+        print(f"egohtr-rl {args.command}: {err}", file=sys.stderr)
+        return 1
     except OSError as err:
         if err.filename is None:
             raise

@@ -62,5 +62,7 @@ def test_train_py_forwards_train_options(tmp_path):
     cmd = [sys.executable, str(REPO / "train.py"), "--out", str(tmp_path / "run"), "--time-budget-min", "-1"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines()[-1] == "egohtr-rl train: error: <input>: field '--time-budget-min': expected minutes >= 0, got -1.0"
+    assert done.stderr.strip().splitlines()[-1] == (
+        "egohtr-rl train: error: argument --time-budget-min: expected a number >= 0 (minutes), got '-1' (see egohtr-rl train --help)"
+    )
     assert "Traceback" not in done.stderr and not (tmp_path / "run").exists()

@@ -164,10 +164,13 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
             since_eval, outs, last_eval_wall = 0.0, [], wall_s()
             next_eval_step = step + learner.env_steps_per_epoch
     bar.close()
+    # which GPU (or CPU) the figures come from, and the length of the clip they are about
+    device = {"device": jax.devices()[0].device_kind, "clip_s": round((env.ref.num_frames - 1) * env.dt_s, 3)}
     if last_result is not None:
-        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, {k: final[k] for k in ("env_steps", "wall_s") if k in final})
+        extra = {k: final[k] for k in ("env_steps", "wall_s") if k in final} | device
+        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
     else:
-        write_json(run_dir / "eval.json", final)
+        write_json(run_dir / "eval.json", final | device)
     write_curve(run_dir)
     if writer is not None:
         writer.close()

@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from egohtr_rl.ablate.curves import conv_steps, max_sr, summarize
-from egohtr_rl.ablate.noise import drift_offsets, iid_offsets, noisy_reference
-from egohtr_rl.ablate.sweep import RunSpec, assign, child_env, is_finished, run_local
+from egohtr_rl.motion.noise import drift_offsets, iid_offsets, noisy_reference
+from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
+from egohtr_rl.runner.queue import assign, child_env, run_local
+from egohtr_rl.runner.spec import RunSpec, is_finished
 from tests.conftest import DEMO, REPO
 
 
@@ -97,15 +98,27 @@ def test_child_env_pins_the_device_and_splits_memory_only_when_packed():
 
 
 def test_finished_runs_are_skipped(tmp_path, monkeypatch):
-    spec = RunSpec("sigma=0", 0, "t.toml")
+    spec = RunSpec("sigma=0", 0, "t.toml", num_timesteps=100)
     run_dir = tmp_path / spec.name
     run_dir.mkdir()
-    (run_dir / "eval.json").write_text(json.dumps({"env_steps": 100}))
-    assert is_finished(run_dir, 100) and not is_finished(run_dir, 200)
+    (run_dir / "eval.json").write_text(json.dumps({"env_steps": 100, "wall_s": 30.0}))
+    assert is_finished(run_dir, spec) and not is_finished(run_dir, RunSpec("sigma=0", 0, "t.toml", num_timesteps=200))
     spawned = []
-    monkeypatch.setattr("egohtr_rl.ablate.sweep._spawn", lambda *a: spawned.append(a))
-    run_local([spec], tmp_path, 100, devices=["cpu"])
+    monkeypatch.setattr("egohtr_rl.runner.queue._spawn", lambda *a: spawned.append(a))
+    run_local([spec], tmp_path, devices=["cpu"])
     assert spawned == []  # nothing retrained
+
+
+def test_a_spent_budget_finishes_a_run_and_a_larger_one_resumes_it(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(json.dumps({"ppo": {"num_timesteps": 10_000}}))  # the task's own goal
+    (run_dir / "eval.json").write_text(json.dumps({"env_steps": 4_000, "wall_s": 61.0}))
+    assert not is_finished(run_dir, RunSpec("t", 0, "t.toml"))  # 4000 of the config's 10000 steps, no budget
+    assert is_finished(run_dir, RunSpec("t", 0, "t.toml", time_budget_s=60.0))
+    assert not is_finished(run_dir, RunSpec("t", 0, "t.toml", time_budget_s=120.0))
+    assert is_finished(run_dir, RunSpec("t", 0, "t.toml", num_timesteps=4_000))
+    assert not is_finished(tmp_path / "never_started", RunSpec("t", 0, "t.toml", time_budget_s=1.0))
 
 
 @pytest.mark.slow

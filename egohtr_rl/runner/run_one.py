@@ -1,4 +1,5 @@
-"""One sweep run in its own process: noisy reference (if any), training, evaluation on the clean clip."""
+"""One queued run in its own process: noisy reference (if any), training under the spec's step goal
+and wall-clock budget, and for a noisy run an evaluation on the clean clip."""
 
 from __future__ import annotations
 
@@ -7,15 +8,15 @@ import json
 import sys
 from pathlib import Path
 
-from egohtr_rl.ablate.sweep import RunSpec
 from egohtr_rl.atomic import write_json
+from egohtr_rl.runner.spec import RunSpec, read_spec
 
 
-def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
+def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     import jax
 
-    from egohtr_rl.ablate.noise import noisy_reference
     from egohtr_rl.envs.setup import build_parts, make_env
+    from egohtr_rl.motion.noise import noisy_reference
     from egohtr_rl.motion.reference import load_reference
     from egohtr_rl.motion.robot_io import write_npz
     from egohtr_rl.train.config import load_run_config
@@ -24,8 +25,8 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
     from egohtr_rl.train.presets import merge
     from egohtr_rl.train.run import latest_checkpoint, load_checkpoint, train
 
-    overrides = merge(spec.overrides, {"ppo": {"num_timesteps": num_timesteps, "seed": spec.seed}})
-    cfg = load_run_config(spec.task, overrides)
+    ppo = {"seed": spec.seed} | ({} if spec.num_timesteps is None else {"num_timesteps": spec.num_timesteps})
+    cfg = load_run_config(spec.task, merge(spec.overrides, {"ppo": ppo}))
     clean_task = cfg.task
     train_env = None
     if spec.noise_sigma_m > 0:
@@ -37,7 +38,7 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(clean_task, reference=noisy_path))
         # Only the reference is noisy: terrain crop and contact pairs come from the clean clip.
         train_env = make_env(cfg.task, cfg.env, build_parts(cfg.task, world_motion=clean_motion))
-    final = train(cfg, run_dir, progress=False, env=train_env)
+    final = train(cfg, run_dir, progress=False, env=train_env, time_budget_s=spec.time_budget_s)
     if spec.noise_sigma_m > 0:  # does the policy still do the real motion on the real terrain?
         clean_cfg = dataclasses.replace(cfg, task=clean_task)
         env = make_env(clean_task, cfg.env)
@@ -52,9 +53,13 @@ def run_spec(run_dir: Path, num_timesteps: int, spec: RunSpec) -> Path:
 
 
 def main() -> int:
-    run_dir, steps = Path(sys.argv[1]), int(sys.argv[2])
-    spec = RunSpec(**json.loads((run_dir / "spec.json").read_text()))
-    run_spec(run_dir, steps, spec)
+    from egohtr_rl.cache import enable_jax_compilation_cache
+    from egohtr_rl.quiet import quiet_third_party
+
+    enable_jax_compilation_cache()
+    quiet_third_party()
+    run_dir = Path(sys.argv[1])
+    run_spec(run_dir, read_spec(run_dir))
     return 0
 
 

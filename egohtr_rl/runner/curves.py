@@ -11,15 +11,22 @@ def max_sr(sr: np.ndarray) -> float:
     return float(np.max(sr)) if len(sr) else float("nan")
 
 
-def conv_steps(steps: np.ndarray, sr: np.ndarray, window: int = 3, threshold: float = CONV_THRESHOLD) -> float | None:
-    """Env steps at the first evaluation where the mean SR over the last ``window`` evaluations
-    reaches ``threshold``; None for a run that never gets there (reported as such, not dropped)."""
-    steps, sr = np.asarray(steps, float), np.asarray(sr, float)
+def first_reaching(sr: np.ndarray, threshold: float = CONV_THRESHOLD, window: int = 3) -> int | None:
+    """Index of the first evaluation where the mean SR over the last ``window`` evaluations reaches
+    ``threshold`` (fewer evaluations than ``window``: all of them); None if none does."""
+    sr = np.asarray(sr, float)
     for i in range(len(sr)):
         lo = max(0, i - window + 1)
         if i + 1 >= min(window, len(sr)) and sr[lo : i + 1].mean() >= threshold:
-            return float(steps[i])
+            return i
     return None
+
+
+def conv_steps(steps: np.ndarray, sr: np.ndarray, window: int = 3, threshold: float = CONV_THRESHOLD) -> float | None:
+    """Env steps at ``first_reaching`` (the paper's Conv); None for a run that never gets there
+    (reported as such, not dropped)."""
+    i = first_reaching(sr, threshold, window)
+    return None if i is None else float(np.asarray(steps, float)[i])
 
 
 def summarize(values: list[float | None]) -> dict:

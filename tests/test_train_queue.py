@@ -1,0 +1,114 @@
+"""`egohtr-rl train TASK...`: the per-task summary against hand-made runs, and a CPU smoke queue of
+three tiny tasks, two at a time on two fake devices, killed mid-way and resumed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from egohtr_rl.runner.spec import RunSpec
+from egohtr_rl.suite.summary import task_result, write_summary
+from tests.conftest import DEMO, REPO
+
+SMOKE_STEPS = 2048
+
+
+def write_task(path: Path, name: str, mesh: str | None = None) -> Path:
+    terrain = f'\n[terrain]\nmesh = "{mesh}"\n' if mesh else ""
+    path.write_text(f'name = "{name}"\n[motion]\nreference = "{DEMO / "flat_cmu_01_01_g1.npz"}"\n{terrain}')
+    return path
+
+
+def fake_run(run_dir: Path, curve: list[tuple[int, float, float]], final: dict) -> None:
+    run_dir.mkdir(parents=True)
+    with open(run_dir / "metrics.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["env_steps", "wall_s", "success_rate"])
+        w.writerows(curve)
+    (run_dir / "eval.json").write_text(json.dumps(final))
+
+
+def test_summary_rows_come_from_each_runs_own_files(tmp_path):
+    task = write_task(tmp_path / "a.toml", "a", mesh=str(DEMO / "climb_boxes.obj"))
+    flat = write_task(tmp_path / "b.toml", "b")
+    runs = [RunSpec("a", 0, str(task), run_name="a"), RunSpec("b", 0, str(flat), run_name="b"), RunSpec("c", 0, str(flat), run_name="c")]
+    # SR 0, 0.4, 0.7, 0.6, 0.9: the mean of the last three first reaches 50 % at the fourth evaluation
+    curve = [(0, 0.0, 0.0), (100, 60.0, 0.4), (200, 120.0, 0.7), (300, 180.0, 0.6), (400, 240.0, 0.9)]
+    final = {"success_rate": 0.875, "env_steps": 400, "wall_s": 250.0, "clip_s": 12.0, "device": "NVIDIA H100 80GB HBM3",
+             "body_pos_error_mm": 41.5, "contact_agreement_pct": 88.0, "bins": [{"success_rate": 1.0}, {"success_rate": 0.5}]}  # fmt: skip
+    fake_run(tmp_path / "a", curve, final)
+    fake_run(tmp_path / "b", [(0, 0.0, 0.0), (100, 50.0, 0.2)], final | {"success_rate": 0.2})
+    row = task_result(tmp_path / "a", runs[0])
+    assert row["terrain"] == "climb_boxes.obj" and row["clip_s"] == 12.0 and row["success_rate"] == 0.875
+    assert (row["env_steps_to_sr50"], row["wall_s_to_sr50"]) == (300.0, 180.0)
+    assert (row["best_success_rate"], row["env_steps_to_best"], row["wall_s_to_best"]) == (0.9, 400.0, 240.0)
+    assert row["bin_success_rate"] == [1.0, 0.5] and row["device"] == "NVIDIA H100 80GB HBM3"
+    never = task_result(tmp_path / "b", runs[1])
+    assert never["terrain"] == "flat" and never["env_steps_to_sr50"] is None and never["wall_s_to_sr50"] is None
+    write_summary(tmp_path, runs)
+    summary = json.loads((tmp_path / "results.json").read_text())
+    assert [r["task"] for r in summary["tasks"]] == ["a", "b"] and summary["pending"] == ["c"]
+    md = (tmp_path / "results.md").read_text()
+    assert "| a | climb_boxes.obj | 12.0 | 88 | 100 50 | 0.0 M / 3.0 | 90 at 0.0 M / 4.0 |" in md
+    assert "| b | flat |" in md and "never / never" in md and "Pending: c" in md
+    with open(tmp_path / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows[0]["bin_success_rate"] == "1.000 0.500" and rows[1]["env_steps_to_sr50"] == ""
+    assert (tmp_path / "sr_curves.png").stat().st_size > 0
+
+
+def test_queue_refuses_two_tasks_with_one_name(tmp_path, capsys):
+    from egohtr_rl.cli import main
+
+    a, b = write_task(tmp_path / "a.toml", "same"), write_task(tmp_path / "b.toml", "same")
+    assert main(["train", str(a), str(b), "--smoke", "--out", str(tmp_path / "q")]) == 2
+    err = capsys.readouterr().err
+    assert "b.toml: field 'name': task name 'same' is also the name of" in err and "a.toml" in err
+    assert not (tmp_path / "q").exists()
+
+
+def _starts(run_dir: Path) -> list[str]:
+    return [line for line in (run_dir / "log.txt").read_text().splitlines() if line.startswith("--- ")]
+
+
+@pytest.mark.slow
+def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
+    tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in ("a", "b", "c")]  # one clip: one set of compiled programs
+    out = tmp_path / "queue"
+    cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", *tasks, "--smoke", "--out", str(out)]
+    env = dict(os.environ, CUDA_VISIBLE_DEVICES="0,1", PYTHONUNBUFFERED="1")  # two fake devices (JAX on CPU ignores the pin)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 1500
+    while time.time() < deadline and proc.poll() is None and not (out / "c" / "log.txt").is_file():
+        time.sleep(1)  # c starts when a or b has finished
+    assert proc.poll() is None, proc.stderr.read().decode()[-3000:]
+    os.killpg(proc.pid, signal.SIGKILL)  # the queue and its runs, mid-way
+    proc.wait()
+    finished = [n for n in "ab" if (out / n / "eval.json").is_file()]
+    assert len(finished) >= 1 and not (out / "c" / "eval.json").exists()
+    first_log = {n: (out / n / "log.txt").read_text() for n in finished}
+    assert {_starts(out / n)[0].split("CUDA_VISIBLE_DEVICES=")[1].rstrip(")") for n in "ab"} == {"0", "1"}
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1500)
+    assert done.returncode == 0, done.stderr[-3000:]
+    for n in finished:  # never retrained
+        assert (out / n / "log.txt").read_text() == first_log[n]
+    assert len(_starts(out / "c")) == 2  # killed, then resumed
+    summary = json.loads((out / "results.json").read_text())
+    assert [r["task"] for r in summary["tasks"]] == ["a", "b", "c"] and summary["pending"] == []
+    for row in summary["tasks"]:
+        final = json.loads((out / row["task"] / "eval.json").read_text())
+        assert row["env_steps"] == final["env_steps"] == SMOKE_STEPS
+        assert row["success_rate"] == final["success_rate"] and row["body_pos_error_mm"] == final["body_pos_error_mm"]
+        assert row["bin_success_rate"] == [b["success_rate"] for b in final["bins"]] and row["device"] == final["device"] == "cpu"
+        steps = [int(r["env_steps"]) for r in csv.DictReader(open(out / row["task"] / "metrics.csv"))]
+        assert steps == sorted(set(steps)) and steps[-1] == SMOKE_STEPS  # a resumed curve, no repeated rows
+    for name in ("results.csv", "results.md", "sr_curves.png"):
+        assert (out / name).stat().st_size > 0
