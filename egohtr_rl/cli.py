@@ -455,6 +455,10 @@ def _add_ablate(sub) -> None:
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
         q.add_argument("--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU")
         q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
+        q.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
+                       help="per run: training wall-clock (compilation included), summed over resumes")  # fmt: skip
+        q.add_argument("--store", type=Path, default=None, metavar="DIR",
+                       help="keep each finished run's results here (e.g. docs/results/ablations/NAME) and skip runs already in it")  # fmt: skip
         if name == "root-noise":
             q.add_argument("--sigmas", type=number_list(0, unit="m"), default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
             q.add_argument("--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset")
@@ -465,6 +469,7 @@ def _add_ablate(sub) -> None:
 
 def cmd_ablate(args) -> int:
     from egohtr_rl.ablate.results import run_result, write_results
+    from egohtr_rl.ablate.store import ResultStore
     from egohtr_rl.runner.queue import run_local, run_ray
     from egohtr_rl.runner.spec import RunSpec
     from egohtr_rl.train.config import load_run_config
@@ -476,29 +481,46 @@ def cmd_ablate(args) -> int:
     out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"
     check_output_dir(out, "--out")
     task = str(args.task.resolve())
+    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
+    if args.store is not None:
+        check_output_dir(args.store, "--store")
     if args.ablation == "root-noise":
         runs = [
-            RunSpec(f"sigma={s:g}", seed, task, overrides, s, args.noise, args.corr_time, num_timesteps=steps)
+            RunSpec(f"sigma={s:g}", seed, task, overrides, s, args.noise, args.corr_time, num_timesteps=steps, time_budget_s=budget_s)
             for s in args.sigmas for seed in range(args.seeds)
         ]  # fmt: skip
         title = f"root noise ({args.noise})"
     else:
         runs = [
-            RunSpec(arm, seed, task, merge(overrides, {"env": {"contact_reward": on}}), num_timesteps=steps)
+            RunSpec(arm, seed, task, merge(overrides, {"env": {"contact_reward": on}}), num_timesteps=steps, time_budget_s=budget_s)
             for arm, on in (("pi0 tracking only", False), ("pi1 + contact reward", True)) for seed in range(args.seeds)
         ]  # fmt: skip
         title = "contact reward"
     out.mkdir(parents=True, exist_ok=True)
-    if args.ray_address:
-        dirs = run_ray(runs, out, args.ray_address)
-    else:
-        dirs = run_local(runs, out, args.runs_per_device)
-    import jax
+    store = None if args.store is None else ResultStore(args.store)
+    stored = {r.name: store.get(r) for r in runs} if store else {}
 
-    device = jax.devices()[0].device_kind
-    results = [run_result(d, r) for d, r in zip(dirs, runs)]
-    for path in write_results(out, results, title, device):
+    def results() -> list[dict]:
+        got = [stored.get(r.name) or (run_result(out / r.name, r) if (out / r.name / "eval.json").is_file() else None) for r in runs]
+        return [g for g in got if g is not None]
+
+    def on_finish(spec, run_dir) -> None:  # the store grows as each run ends, so nothing is lost with the machine
+        stored[spec.name] = run_result(run_dir, spec)
+        store.put(spec, stored[spec.name])
+        write_results(store.root, results(), title)
+
+    todo = [r for r in runs if not stored.get(r.name)]
+    if len(todo) < len(runs):
+        print(f"{len(runs) - len(todo)} of {len(runs)} runs already in {args.store}: skipped")
+    finish = on_finish if store else None
+    if args.ray_address:
+        run_ray(todo, out, args.ray_address, on_finish=finish)
+    else:
+        run_local(todo, out, args.runs_per_device, on_finish=finish)
+    for path in write_results(out, results(), title):
         print(f"wrote {path}")
+    if store:
+        write_results(store.root, results(), title)
     print((out / "results.md").read_text())
     return 0
 

@@ -22,8 +22,8 @@ def run_result(run_dir: Path, spec: RunSpec) -> dict:
     return {
         "arm": spec.arm, "seed": spec.seed, "sigma_m": spec.noise_sigma_m, "noise": spec.noise_kind,
         "max_sr": max_sr(sr), "conv_steps": conv_steps(steps, sr), "final_sr": final.get("success_rate"),
-        "final_sr_clean": final.get("success_rate_clean"), "env_steps": final.get("env_steps"),
-        "curve_steps": steps.tolist(), "curve_sr": sr.tolist(),
+        "final_sr_clean": final.get("success_rate_clean"), "env_steps": final.get("env_steps"), "wall_s": final.get("wall_s"),
+        "device": final.get("device"), "curve_steps": steps.tolist(), "curve_sr": sr.tolist(),
     }  # fmt: skip
 
 
@@ -55,12 +55,13 @@ def markdown_table(arms: list[dict], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_results(out_dir: Path, results: list[dict], title: str, device: str) -> list[Path]:
+def write_results(out_dir: Path, results: list[dict], title: str) -> list[Path]:
     plt = pyplot()
 
+    device = ", ".join(sorted({str(r.get("device")) for r in results})) or "none"
     arms = aggregate(results)
     write_json(out_dir / "results.json", {"device": device, "runs": results, "arms": arms})
-    fields = ["arm", "seed", "sigma_m", "noise", "max_sr", "conv_steps", "final_sr", "final_sr_clean", "env_steps"]
+    fields = ["arm", "seed", "sigma_m", "noise", "max_sr", "conv_steps", "final_sr", "final_sr_clean", "env_steps", "wall_s", "device"]
     write_csv(out_dir / "results.csv", fields, results, extrasaction="ignore")
     table = markdown_table(arms, title)
     with atomic_open(out_dir / "results.md", "w") as f:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -121,22 +122,59 @@ def test_a_spent_budget_finishes_a_run_and_a_larger_one_resumes_it(tmp_path):
     assert not is_finished(tmp_path / "never_started", RunSpec("t", 0, "t.toml", time_budget_s=1.0))
 
 
+def test_store_keys_runs_by_their_arguments(tmp_path):
+    from egohtr_rl.ablate.store import ResultStore, run_key
+
+    spec = RunSpec("sigma=0.1", 2, "/here/tasks/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)
+    row = {"arm": "sigma=0.1", "seed": 2, "max_sr": 0.5, "curve_steps": [0, 50, 100], "curve_sr": [0.0, 0.25, 0.5]}
+    store = ResultStore(tmp_path)
+    assert store.get(spec) is None
+    store.put(spec, row)
+    assert store.get(spec) == row
+    assert json.loads((tmp_path / "runs" / "sigma_0.1__seed2.json").read_text())["key"] == run_key(spec)
+    moved = RunSpec("sigma=0.1", 2, "/elsewhere/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)
+    assert store.get(moved) is not None  # the same run from another clone
+    for changed in ({"num_timesteps": 200}, {"time_budget_s": 60.0}, {"overrides": {"ppo": {"num_envs": 16}}}):
+        assert store.get(dataclasses.replace(spec, **changed)) is None  # other arguments: trained again
+    lines = (tmp_path / "runs" / "sigma_0.1__seed2.csv").read_text().splitlines()
+    assert lines == ["env_steps,success_rate", "0,0.0", "50,0.25", "100,0.5"]
+
+
 @pytest.mark.slow
-def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path):
+def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path, monkeypatch):
     from egohtr_rl.cli import main
 
-    out = tmp_path / "sweep"
+    out, store = tmp_path / "sweep", tmp_path / "store"
     # two seeds of one arm: the same compiled programs (the persistent JAX cache) keep CI short
-    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2", "--runs-per-device", "2", "--out", str(out)]
+    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2",
+            "--runs-per-device", "2", "--out", str(out), "--store", str(store)]  # fmt: skip
     assert main(argv) == 0
     results = json.loads((out / "results.json").read_text())
     assert [(r["arm"], r["seed"]) for r in results["runs"]] == [("sigma=0", 0), ("sigma=0", 1)]
     for r in results["runs"]:
-        assert r["env_steps"] == 2048 and 0.0 <= r["max_sr"] <= 1.0 and r["final_sr_clean"] is not None
+        assert r["env_steps"] == 2048 and 0.0 <= r["max_sr"] <= 1.0 and r["final_sr_clean"] is not None and r["device"] == "cpu"
     assert results["arms"][0]["seeds"] == 2
     for name in ("results.csv", "results.md", "sr_curves.png"):
-        assert (out / name).is_file()
+        assert (out / name).is_file() and (store / name).is_file()
     assert "| sigma=0 | 2 |" in (out / "results.md").read_text()
+    assert json.loads((store / "results.json").read_text())["runs"] == results["runs"]
     mtime = (out / "sigma_0__seed0" / "eval.json").stat().st_mtime
     assert main(argv) == 0  # resumed sweep: both runs finished, nothing retrained
     assert (out / "sigma_0__seed0" / "eval.json").stat().st_mtime == mtime
+    # a later session on a fresh machine: no run directories, only the committed store
+    import shutil
+
+    shutil.rmtree(out)
+    spawned = []
+
+    class Failed:  # a run process that exits at once with an error
+        returncode = 1
+
+        def poll(self):
+            return 1
+
+    monkeypatch.setattr("egohtr_rl.runner.queue._spawn", lambda spec, *a: spawned.append(spec.name) or Failed())
+    assert main(argv) == 0 and spawned == []
+    assert json.loads((out / "results.json").read_text())["runs"] == results["runs"]
+    assert main(argv[:8] + ["3"] + argv[9:]) == 1  # a third seed is not stored: the one run started (and failed here)
+    assert spawned == ["sigma_0__seed2"]
