@@ -60,6 +60,14 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
 
     src, lifted = read_npz(DEMO / "flat_cmu_01_01_g1.npz"), read_npz(stones.reference)
     np.testing.assert_allclose(lifted.body_pos_w[:, 0, 2] - src.body_pos_w[:, 0, 2], 0.2, atol=1e-6)
+    # the env's terrain puts a stone under every landing of the lifted clip (the mesh is in the clip's world)
+    from egohtr_rl.envs.setup import build_parts
+    from egohtr_rl.scene.fitted import footholds
+
+    hm = build_parts(stones).heightmap
+    xy = np.array([f.pos_w[:2] for f in footholds(lifted)])
+    ij = np.round((xy - hm.origin_w) / hm.resolution_m).astype(int)
+    np.testing.assert_allclose(hm.heights_m[ij[:, 1], ij[:, 0]], 0.2, atol=0.01)
     mtime = (out / "climb.toml").stat().st_mtime_ns
     assert main(["suite", "build", "--manifest", str(manifest), "--out", str(out), "--wheel", str(wheel), "--only", "climb"]) == 0
     assert (out / "climb.toml").stat().st_mtime_ns == mtime  # built earlier: kept

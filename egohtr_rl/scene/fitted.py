@@ -42,8 +42,9 @@ def footholds(motion: RobotMotion, min_frames: int = 3) -> list[Foothold]:
 
 
 def lifted(motion: RobotMotion, dz_m: float) -> RobotMotion:
-    """The clip moved up by ``dz_m`` (joint angles and velocities unchanged)."""
-    return replace(motion, body_pos_w=motion.body_pos_w + np.array([0.0, 0.0, dz_m]))
+    """The clip moved up by ``dz_m`` (joint angles and velocities unchanged); the fitted terrain is
+    built in the clip's own world, so its ``terrain_transform_w`` is the identity."""
+    return replace(motion, body_pos_w=motion.body_pos_w + np.array([0.0, 0.0, dz_m]), terrain_transform_w=np.eye(4))
 
 
 def _merge_boxes(boxes: list[np.ndarray], min_gap_m: float) -> list[np.ndarray]:
@@ -110,9 +111,9 @@ def beam_under_path(
     return terrain, lifted(motion, height_m)
 
 
-def _stances(motion: RobotMotion) -> list[tuple[int, int, np.ndarray]]:
-    """Both-feet stances: (start, stop, mean foot position) of each run of frames with a foot in
-    contact; a run in which the feet stand at different places (walking) is refused."""
+def _stances(motion: RobotMotion) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
+    """Both-feet stances: (start, stop, mean foot position, (F, 3) footholds) of each run of frames
+    with a foot in contact; a run in which the feet stand at different places (walking) is refused."""
     holds = footholds(motion, min_frames=1)
     stances = []
     for a, b in contact_segments(motion.contact.any(axis=1)):
@@ -121,7 +122,7 @@ def _stances(motion: RobotMotion) -> list[tuple[int, int, np.ndarray]]:
         if np.linalg.norm(pos[:, :2] - pos[:, :2].mean(0), axis=1).max() > FOOT_LENGTH_M:
             raise InputError(motion.source, "contact", f"frames {a}-{b}: the feet stand apart along the path (walking); "
                              "stairs are fitted to a clip whose feet land together (hops)")  # fmt: skip
-        stances.append((a, b, pos.mean(0)))
+        stances.append((a, b, pos.mean(0), pos))
     return stances
 
 
@@ -138,7 +139,7 @@ def stairs_under_hops(motion: RobotMotion, rise_m: float = 0.12, width_m: float 
     if len(stances) < 2 or np.linalg.norm(axis) < min_tread_m:
         raise InputError(motion.source, "contact", "the clip has fewer than two landings that move along a path")
     axis /= np.linalg.norm(axis)
-    s = [float((p[:2] - origin) @ axis) for _, _, p in stances]
+    s = [float((p[:2] - origin) @ axis) for _, _, p, _ in stances]
     keep = 1
     while keep < len(stances) and s[keep] - s[keep - 1] >= min_tread_m:
         keep += 1
@@ -146,14 +147,15 @@ def stairs_under_hops(motion: RobotMotion, rise_m: float = 0.12, width_m: float 
     last = stances[-1][1]
     t = np.arange(last)
     dz = np.zeros(last)
-    for k, (a, b, _) in enumerate(stances):
+    for k, (a, b, _, _) in enumerate(stances):
         dz[a:b] = k * rise_m
         if k + 1 < len(stances):  # flight to the next landing: smoothstep from this step's height to the next
             n = stances[k + 1][0] - b
             u = (t[b : b + n] - b + 1) / (n + 1)
             dz[b : b + n] = rise_m * (k + u * u * (3 - 2 * u))
     normal = np.array([-axis[1], axis[0]])
-    edges = [(s[k - 1] + s[k]) / 2 for k in range(1, len(s))] + [s[-1] + 0.5]
+    top_end = float(((stances[-1][3][:, :2] - origin) @ axis).max()) + FOOT_LENGTH_M  # the whole last landing
+    edges = [(s[k - 1] + s[k]) / 2 for k in range(1, len(s))] + [top_end]
     steps = []
     for k in range(1, len(s)):
         lo, hi, h = edges[k - 1], edges[k], k * rise_m
@@ -165,7 +167,7 @@ def stairs_under_hops(motion: RobotMotion, rise_m: float = 0.12, width_m: float 
     cut = _first_frames(motion, last)
     pos = cut.body_pos_w + dz[:, None, None] * np.array([0.0, 0.0, 1.0])
     vel = cut.body_lin_vel_w + (np.gradient(dz, 1.0 / motion.fps)[:, None, None] * np.array([0.0, 0.0, 1.0]))
-    return trimesh.util.concatenate(steps), replace(cut, body_pos_w=pos, body_lin_vel_w=vel)
+    return trimesh.util.concatenate(steps), replace(cut, body_pos_w=pos, body_lin_vel_w=vel, terrain_transform_w=np.eye(4))
 
 
 def _first_frames(motion: RobotMotion, n: int) -> RobotMotion:

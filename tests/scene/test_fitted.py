@@ -66,10 +66,10 @@ def test_stairs_put_landing_k_on_step_k(jumps):
     n_steps = len(mesh.split(only_watertight=False))
     assert n_steps >= 2 and clip.num_frames == stances[n_steps][1]  # ends with the last landing going on
     ankles = [clip.body_index(b) for b in ("left_ankle_roll_link", "right_ankle_roll_link")]
-    for k, (a, b, pos) in enumerate(stances[: n_steps + 1]):
+    for k, (a, b, _, feet) in enumerate(stances[: n_steps + 1]):
         want = 0.0 if k == 0 else k * rise
-        if k:
-            assert top_height_at(mesh, pos[None, :2])[0] == pytest.approx(want)
+        if k:  # every foothold of the landing, not only their mean
+            np.testing.assert_allclose(top_height_at(mesh, feet[:, :2]), want, atol=1e-9)
         lift = clip.body_pos_w[a:b, ankles, 2] - jumps.body_pos_w[a:b, ankles, 2]
         np.testing.assert_allclose(lift, want, atol=1e-9)
     dz = clip.body_pos_w[:, 0, 2] - jumps.body_pos_w[: clip.num_frames, 0, 2]
