@@ -324,6 +324,8 @@ def _add_train(sub) -> None:
     p.add_argument("--runs-per-device", type=number(1, integer=True), default=None,
                    help="queue: runs trained at once on each visible GPU (default 1)")  # fmt: skip
     p.add_argument("--ray-address", default=None, help="queue: one Ray task (1 GPU) per run on this existing cluster")
+    p.add_argument("--store", type=Path, default=None, metavar="DIR",
+                   help="queue: keep each finished task's row and curve here (e.g. docs/results/suite) and skip tasks already in it")  # fmt: skip
     p.set_defaults(func=cmd_train)
 
 
@@ -348,7 +350,7 @@ def cmd_train(args) -> int:
         ppo["num_envs"] = args.num_envs
     cfgs = [load_run_config(task, overrides, "--set") for task in args.tasks]  # every file checked before anything runs
     budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
-    if len(cfgs) > 1 or args.runs_per_device is not None or args.ray_address is not None:
+    if len(cfgs) > 1 or args.runs_per_device is not None or args.ray_address is not None or args.store is not None:
         return _train_queue(args, cfgs, overrides, budget_s)
     from egohtr_rl.train.run import train
 
@@ -364,8 +366,9 @@ def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     """One run per task in ``args.out``; a finished run is skipped, a killed one resumes; the summary
     is rewritten as each run ends."""
     from egohtr_rl.runner.queue import run_local, run_ray
-    from egohtr_rl.runner.spec import RunSpec
-    from egohtr_rl.suite.summary import write_summary
+    from egohtr_rl.runner.spec import RunSpec, is_finished
+    from egohtr_rl.runner.store import ResultStore
+    from egohtr_rl.suite.summary import task_result, write_summary
 
     seen: dict[str, Path] = {}
     for task, cfg in zip(args.tasks, cfgs):
@@ -374,19 +377,44 @@ def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
         seen[cfg.task.name] = task
     out = args.out or Path("runs") / ("suite_smoke" if args.smoke else "suite")
     check_output_dir(out, "--out")
+    if args.store is not None:
+        check_output_dir(args.store, "--store")
     runs = [
         RunSpec(cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name)
         for task, cfg in zip(args.tasks, cfgs)
     ]  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    summarize = lambda *_: write_summary(out, runs)  # noqa: E731
+    store = None if args.store is None else ResultStore(args.store)
+    rows = {r.name: row for r in runs if store and (row := store.get(r)) is not None}
+
+    def add(spec, run_dir) -> None:
+        rows[spec.name] = row = task_result(run_dir, spec)
+        if store:
+            store.put(spec, row, {k: row[f"curve_{k}"] for k in ("env_steps", "wall_s", "success_rate")})
+
+    def summarize() -> list[Path]:
+        if store:
+            write_summary(store.root, runs, rows)
+        return write_summary(out, runs, rows)
+
+    for r in runs:  # finished here earlier, not stored yet
+        if r.name not in rows and is_finished(out / r.name, r):
+            add(r, out / r.name)
+
+    def on_finish(spec, run_dir) -> None:  # the table (and the store) grow as each run ends
+        add(spec, run_dir)
+        summarize()
+
+    todo = [r for r in runs if r.name not in rows]
+    if len(todo) < len(runs):
+        print(f"{len(runs) - len(todo)} of {len(runs)} tasks already finished: skipped")
     try:
         if args.ray_address:
-            run_ray(runs, out, args.ray_address, on_finish=summarize)
+            run_ray(todo, out, args.ray_address, on_finish=on_finish)
         else:
-            run_local(runs, out, args.runs_per_device or 1, on_finish=summarize)
+            run_local(todo, out, args.runs_per_device or 1, on_finish=on_finish)
     finally:
-        paths = write_summary(out, runs)  # also when some runs failed: the finished ones are kept
+        paths = summarize()  # also when some runs failed: the finished ones are kept
     print(f"wrote {', '.join(str(p) for p in paths)}")
     print((out / "results.md").read_text())
     return 0
@@ -469,7 +497,7 @@ def _add_ablate(sub) -> None:
 
 def cmd_ablate(args) -> int:
     from egohtr_rl.ablate.results import run_result, write_results
-    from egohtr_rl.ablate.store import ResultStore
+    from egohtr_rl.runner.store import ResultStore
     from egohtr_rl.runner.queue import run_local, run_ray
     from egohtr_rl.runner.spec import RunSpec
     from egohtr_rl.train.config import load_run_config
@@ -505,8 +533,8 @@ def cmd_ablate(args) -> int:
         return [g for g in got if g is not None]
 
     def on_finish(spec, run_dir) -> None:  # the store grows as each run ends, so nothing is lost with the machine
-        stored[spec.name] = run_result(run_dir, spec)
-        store.put(spec, stored[spec.name])
+        row = stored[spec.name] = run_result(run_dir, spec)
+        store.put(spec, row, {"env_steps": row["curve_steps"], "success_rate": row["curve_sr"]})
         write_results(store.root, results(), title)
 
     todo = [r for r in runs if not stored.get(r.name)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -53,7 +54,7 @@ def test_summary_rows_come_from_each_runs_own_files(tmp_path):
     assert row["bin_success_rate"] == [1.0, 0.5] and row["device"] == "NVIDIA H100 80GB HBM3"
     never = task_result(tmp_path / "b", runs[1])
     assert never["terrain"] == "flat" and never["env_steps_to_sr50"] is None and never["wall_s_to_sr50"] is None
-    write_summary(tmp_path, runs)
+    write_summary(tmp_path, runs, {"a": row, "b": never})
     summary = json.loads((tmp_path / "results.json").read_text())
     assert [r["task"] for r in summary["tasks"]] == ["a", "b"] and summary["pending"] == ["c"]
     md = (tmp_path / "results.md").read_text()
@@ -96,7 +97,8 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
     assert len(finished) >= 1 and not (out / "c" / "eval.json").exists()
     first_log = {n: (out / n / "log.txt").read_text() for n in finished}
     assert {_starts(out / n)[0].split("CUDA_VISIBLE_DEVICES=")[1].rstrip(")") for n in "ab"} == {"0", "1"}
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1500)
+    store = tmp_path / "store"  # what a GPU session commits (docs/results/suite)
+    done = subprocess.run(cmd + ["--store", str(store)], env=env, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-3000:]
     for n in finished:  # never retrained
         assert (out / n / "log.txt").read_text() == first_log[n]
@@ -111,4 +113,11 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
         steps = [int(r["env_steps"]) for r in csv.DictReader(open(out / row["task"] / "metrics.csv"))]
         assert steps == sorted(set(steps)) and steps[-1] == SMOKE_STEPS  # a resumed curve, no repeated rows
     for name in ("results.csv", "results.md", "sr_curves.png"):
-        assert (out / name).stat().st_size > 0
+        assert (out / name).stat().st_size > 0 and (store / name).stat().st_size > 0
+    assert sorted(p.name for p in (store / "runs").iterdir()) == ["a.csv", "a.json", "b.csv", "b.json", "c.csv", "c.json"]
+    # a later session on a fresh machine: only the store is left, and nothing is trained again
+    shutil.rmtree(out)
+    again = subprocess.run(cmd + ["--store", str(store)], env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "3 of 3 tasks already finished" in again.stdout, again.stderr[-3000:]
+    assert not any(p.is_dir() for p in out.iterdir())  # no run directory made
+    assert json.loads((out / "results.json").read_text()) == summary

@@ -101,18 +101,17 @@ def plot_curves(rows: list[dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def write_summary(out_dir: Path, runs: list[RunSpec]) -> list[Path]:
-    """The table of every run that has finished so far (the others are listed as pending)."""
-    rows, pending = [], []
-    for spec in runs:
-        row = task_result(out_dir / spec.name, spec)
-        (rows.append(row) if row is not None else pending.append(spec.arm))
+def write_summary(out_dir: Path, runs: list[RunSpec], rows: dict[str, dict]) -> list[Path]:
+    """The table of the runs that have a row (``rows``: run name -> ``task_result``), in queue order;
+    the others are listed as pending."""
+    done = [rows[r.name] for r in runs if r.name in rows]
+    pending = [r.arm for r in runs if r.name not in rows]
     paths = [out_dir / n for n in ("results.json", "results.csv", "results.md", "sr_curves.png")]
     with atomic_paths(*paths) as (json_tmp, csv_tmp, md_tmp, png_tmp):
-        write_json(json_tmp, {"tasks": rows, "pending": pending})
-        csv_rows = [r | {"bin_success_rate": " ".join(f"{b:.3f}" for b in r["bin_success_rate"])} for r in rows]
+        write_json(json_tmp, {"tasks": done, "pending": pending})
+        csv_rows = [r | {"bin_success_rate": " ".join(f"{b:.3f}" for b in r["bin_success_rate"])} for r in done]
         write_csv(csv_tmp, FIELDS, csv_rows, extrasaction="ignore")
-        text = markdown_table(rows) + (f"\nPending: {', '.join(pending)}\n" if pending else "")
+        text = markdown_table(done) + (f"\nPending: {', '.join(pending)}\n" if pending else "")
         md_tmp.write_text(text)
-        plot_curves(rows, png_tmp)
+        plot_curves(done, png_tmp)
     return paths

@@ -123,13 +123,13 @@ def test_a_spent_budget_finishes_a_run_and_a_larger_one_resumes_it(tmp_path):
 
 
 def test_store_keys_runs_by_their_arguments(tmp_path):
-    from egohtr_rl.ablate.store import ResultStore, run_key
+    from egohtr_rl.runner.store import ResultStore, run_key
 
     spec = RunSpec("sigma=0.1", 2, "/here/tasks/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)
     row = {"arm": "sigma=0.1", "seed": 2, "max_sr": 0.5, "curve_steps": [0, 50, 100], "curve_sr": [0.0, 0.25, 0.5]}
     store = ResultStore(tmp_path)
     assert store.get(spec) is None
-    store.put(spec, row)
+    store.put(spec, row, {"env_steps": row["curve_steps"], "success_rate": row["curve_sr"]})
     assert store.get(spec) == row
     assert json.loads((tmp_path / "runs" / "sigma_0.1__seed2.json").read_text())["key"] == run_key(spec)
     moved = RunSpec("sigma=0.1", 2, "/elsewhere/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)

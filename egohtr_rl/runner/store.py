@@ -1,8 +1,8 @@
-"""A sweep's results that outlive its run directories (a GPU machine's disk does not).
+"""Results of a queue's runs that outlive their run directories (a GPU machine's disk does not).
 
 One file pair per finished run in ``<store>/runs/``: ``<run>.json`` (its results row, keyed by the
-run's arguments) and ``<run>.csv`` (its SR curve). Meant to be committed (``docs/results/ablations/
-<sweep>/``): a later ``ablate`` with the same arguments skips every run stored here, and a run whose
+run's arguments) and ``<run>.csv`` (its SR curve). Meant to be committed (``docs/results/...``): a
+later ``train`` or ``ablate`` with the same arguments skips every run stored here, and a run whose
 arguments changed (steps, budget, overrides) is trained again.
 """
 
@@ -39,8 +39,8 @@ class ResultStore:
             return None
         return row
 
-    def put(self, spec: RunSpec, row: dict) -> None:
-        write_csv(self.runs_dir / f"{spec.name}.csv", ("env_steps", "success_rate"), [
-            {"env_steps": s, "success_rate": sr} for s, sr in zip(row["curve_steps"], row["curve_sr"])
-        ])  # fmt: skip
+    def put(self, spec: RunSpec, row: dict, curve: dict[str, list]) -> None:
+        """Store ``row`` and the SR ``curve`` (columns of equal length, e.g. env_steps, success_rate)."""
+        columns = list(curve)
+        write_csv(self.runs_dir / f"{spec.name}.csv", columns, [dict(zip(columns, values)) for values in zip(*curve.values())])
         write_json(self.runs_dir / f"{spec.name}.json", row | {"key": run_key(spec)})
