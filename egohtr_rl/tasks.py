@@ -33,7 +33,10 @@ TERRAIN_KEYS = ("mesh", "scale", "pair_margin_m")
 def load_task(path: str | Path) -> TaskSpec:
     """Relative paths in the file resolve against the task file's own directory."""
     path = Path(path)
-    raw = load_toml(path, "task file").only(TASK_KEYS)
+    raw = load_toml(path, "task file")
+    if "task" in raw and isinstance(raw.raw["task"], list):
+        raise raw.error("task", "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files")
+    raw = raw.only(TASK_KEYS)
     raw.number("seed", None, minimum=0, integer=True)
     raw.table("env")
     raw.table("ppo")

@@ -102,3 +102,10 @@ def test_unknown_only_name_and_bad_wheel(tmp_path, capsys):
     assert main(["suite", "build", "--manifest", str(manifest), "--out", str(tmp_path / "o"), "--wheel", str(bad)]) == 2
     assert "not a wheel (zip) file" in capsys.readouterr().err
     assert not (tmp_path / "o" / "a.toml").exists()
+
+
+def test_the_manifest_is_not_a_task_file(capsys):
+    from tests.conftest import REPO
+
+    assert main(["train", str(REPO / "tasks" / "suite.toml"), "--smoke"]) == 2
+    assert "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files" in capsys.readouterr().err
