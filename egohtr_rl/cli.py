@@ -365,10 +365,10 @@ def cmd_train(args) -> int:
 def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     """One run per task in ``args.out``; a finished run is skipped, a killed one resumes; the summary
     is rewritten as each run ends."""
-    from egohtr_rl.runner.queue import run_local, run_ray
-    from egohtr_rl.runner.spec import RunSpec, is_finished
+    from egohtr_rl.runner.queue import run_with_results
+    from egohtr_rl.runner.spec import RunSpec
     from egohtr_rl.runner.store import ResultStore
-    from egohtr_rl.suite.summary import task_result, write_summary
+    from egohtr_rl.suite.summary import SUMMARY_FILES, task_result, write_summary
 
     seen: dict[str, Path] = {}
     for task, cfg in zip(args.tasks, cfgs):
@@ -385,37 +385,18 @@ def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     ]  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     store = None if args.store is None else ResultStore(args.store)
-    rows = {r.name: row for r in runs if store and (row := store.get(r)) is not None}
 
-    def add(spec, run_dir) -> None:
-        rows[spec.name] = row = task_result(run_dir, spec)
-        if store:
-            store.put(spec, row, {k: row[f"curve_{k}"] for k in ("env_steps", "wall_s", "success_rate")})
+    def result(spec, run_dir) -> tuple[dict, dict]:
+        row = task_result(run_dir, spec)
+        return row, {k: row[f"curve_{k}"] for k in ("env_steps", "wall_s", "success_rate")}
 
-    def summarize() -> list[Path]:
+    def summarize(rows: dict) -> None:  # the table (and the store's) as each run ends
         if store:
             write_summary(store.root, runs, rows)
-        return write_summary(out, runs, rows)
+        write_summary(out, runs, rows)
 
-    for r in runs:  # finished here earlier, not stored yet
-        if r.name not in rows and is_finished(out / r.name, r):
-            add(r, out / r.name)
-
-    def on_finish(spec, run_dir) -> None:  # the table (and the store) grow as each run ends
-        add(spec, run_dir)
-        summarize()
-
-    todo = [r for r in runs if r.name not in rows]
-    if len(todo) < len(runs):
-        print(f"{len(runs) - len(todo)} of {len(runs)} tasks already finished: skipped")
-    try:
-        if args.ray_address:
-            run_ray(todo, out, args.ray_address, on_finish=on_finish)
-        else:
-            run_local(todo, out, args.runs_per_device or 1, on_finish=on_finish)
-    finally:
-        paths = summarize()  # also when some runs failed: the finished ones are kept
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    run_with_results(runs, out, result, store, summarize, args.runs_per_device or 1, args.ray_address, noun="tasks")
+    print(f"wrote {', '.join(str(out / n) for n in SUMMARY_FILES)}")
     print((out / "results.md").read_text())
     return 0
 
@@ -497,9 +478,9 @@ def _add_ablate(sub) -> None:
 
 def cmd_ablate(args) -> int:
     from egohtr_rl.ablate.results import run_result, write_results
-    from egohtr_rl.runner.store import ResultStore
-    from egohtr_rl.runner.queue import run_local, run_ray
+    from egohtr_rl.runner.queue import run_with_results
     from egohtr_rl.runner.spec import RunSpec
+    from egohtr_rl.runner.store import ResultStore
     from egohtr_rl.train.config import load_run_config
     from egohtr_rl.train.presets import merge
 
@@ -526,29 +507,22 @@ def cmd_ablate(args) -> int:
         title = "contact reward"
     out.mkdir(parents=True, exist_ok=True)
     store = None if args.store is None else ResultStore(args.store)
-    stored = {r.name: store.get(r) for r in runs} if store else {}
 
-    def results() -> list[dict]:
-        got = [stored.get(r.name) or (run_result(out / r.name, r) if (out / r.name / "eval.json").is_file() else None) for r in runs]
-        return [g for g in got if g is not None]
+    def result(spec, run_dir) -> tuple[dict, dict]:
+        row = run_result(run_dir, spec)
+        return row, {"env_steps": row["curve_steps"], "success_rate": row["curve_sr"]}
 
-    def on_finish(spec, run_dir) -> None:  # the store grows as each run ends, so nothing is lost with the machine
-        row = stored[spec.name] = run_result(run_dir, spec)
-        store.put(spec, row, {"env_steps": row["curve_steps"], "success_rate": row["curve_sr"]})
-        write_results(store.root, results(), title)
+    written: list[Path] = []
 
-    todo = [r for r in runs if not stored.get(r.name)]
-    if len(todo) < len(runs):
-        print(f"{len(runs) - len(todo)} of {len(runs)} runs already in {args.store}: skipped")
-    finish = on_finish if store else None
-    if args.ray_address:
-        run_ray(todo, out, args.ray_address, on_finish=finish)
-    else:
-        run_local(todo, out, args.runs_per_device, on_finish=finish)
-    for path in write_results(out, results(), title):
+    def tables(rows: dict) -> None:  # the store's tables grow as each run ends: nothing is lost with the machine
+        results = [rows[r.name] for r in runs if r.name in rows]
+        if store:
+            write_results(store.root, results, title)
+        written[:] = write_results(out, results, title)
+
+    run_with_results(runs, out, result, store, tables, args.runs_per_device, args.ray_address)
+    for path in written:
         print(f"wrote {path}")
-    if store:
-        write_results(store.root, results(), title)
     print((out / "results.md").read_text())
     return 0
 

@@ -11,13 +11,11 @@ from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.train.run import read_metrics
+from egohtr_rl.train.run import metric_columns
 
 
 def run_result(run_dir: Path, spec: RunSpec) -> dict:
-    rows = read_metrics(run_dir)
-    steps = np.array([float(r["env_steps"]) for r in rows])
-    sr = np.array([float(r["success_rate"]) for r in rows])
+    steps, sr = metric_columns(run_dir, "env_steps", "success_rate")
     final = json.loads((run_dir / "eval.json").read_text()) if (run_dir / "eval.json").is_file() else {}
     return {
         "arm": spec.arm, "seed": spec.seed, "sigma_m": spec.noise_sigma_m, "noise": spec.noise_kind,

@@ -4,7 +4,8 @@ A finished run (``spec.is_finished``) is never retrained; a killed run resumes f
 Each local run is a subprocess of ``python -m egohtr_rl.runner.run_one RUN_DIR`` pinned to one device
 (``CUDA_VISIBLE_DEVICES``), so runs never share GPU memory unless ``runs_per_device`` asks for it.
 ``on_finish(spec, run_dir)`` is called in this process as each run ends successfully, so summaries
-can be updated while the rest of the queue trains.
+can be updated while the rest of the queue trains. ``run_with_results`` adds the results rows of
+``train TASK...`` and ``ablate``: from a store, from runs finished earlier, and from each run as it ends.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def unfinished(runs: list[RunSpec], out_dir: Path) -> list[RunSpec]:
 
 def run_local(
     runs: list[RunSpec], out_dir: Path, runs_per_device: int = 1, devices: list[str] | None = None, on_finish: OnFinish | None = None
-) -> list[Path]:
+) -> None:
     """Run every unfinished run as a subprocess, ``runs_per_device`` at a time per device."""
     devices = devices or local_devices()
     todo = unfinished(runs, out_dir)
@@ -96,7 +97,6 @@ def run_local(
     bar.close()
     if failures:
         raise RunsFailed("runs failed: " + "; ".join(failures))
-    return [out_dir / r.name for r in runs]
 
 
 def _spawn(spec: RunSpec, out_dir: Path, device: str, runs_per_device: int = 1) -> subprocess.Popen:
@@ -111,7 +111,7 @@ def _spawn(spec: RunSpec, out_dir: Path, device: str, runs_per_device: int = 1) 
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
 
 
-def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinish | None = None) -> list[Path]:
+def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinish | None = None) -> None:
     """One Ray task (1 GPU) per unfinished run; the run directories live on a shared file system."""
     try:
         import ray
@@ -137,4 +137,45 @@ def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinis
             on_finish(spec, out_dir / spec.name)
     if failures:
         raise RunsFailed("runs failed: " + "; ".join(failures))
-    return [out_dir / r.name for r in runs]
+
+
+def run_with_results(
+    runs: list[RunSpec], out_dir: Path, result: Callable[[RunSpec, Path], tuple[dict, dict]], store=None,
+    on_change: Callable[[dict], None] | None = None, runs_per_device: int = 1, ray_address: str | None = None, noun: str = "runs",
+) -> dict[str, dict]:
+    """Run every run that has no results row yet; returns run name -> row.
+
+    Rows come from ``store`` (a ``runner.store.ResultStore``, if given), then from runs already
+    finished in ``out_dir``, then from each run as it ends: ``result(spec, run_dir)`` gives (row,
+    curve columns), which go into the store. ``on_change(rows)`` is called as each run ends and once
+    when the queue stops, also when runs failed (``RunsFailed`` is raised after it).
+    """
+    rows = {r.name: row for r in runs if store is not None and (row := store.get(r)) is not None}
+
+    def add(spec: RunSpec, run_dir: Path) -> None:
+        row, curve = result(spec, run_dir)
+        rows[spec.name] = row
+        if store is not None:
+            store.put(spec, row, curve)
+
+    for r in runs:  # finished here earlier, not stored yet
+        if r.name not in rows and is_finished(out_dir / r.name, r):
+            add(r, out_dir / r.name)
+
+    def on_finish(spec: RunSpec, run_dir: Path) -> None:
+        add(spec, run_dir)
+        if on_change is not None:
+            on_change(rows)
+
+    todo = [r for r in runs if r.name not in rows]
+    if len(todo) < len(runs):
+        print(f"{len(runs) - len(todo)} of {len(runs)} {noun} already finished: skipped")
+    try:
+        if ray_address:
+            run_ray(todo, out_dir, ray_address, on_finish=on_finish)
+        else:
+            run_local(todo, out_dir, runs_per_device, on_finish=on_finish)
+    finally:
+        if on_change is not None:
+            on_change(rows)  # also when some runs failed: the finished ones are kept
+    return rows

@@ -17,6 +17,7 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.retarget.contacts import contact_segments
 from egohtr_rl.robot.g1 import FOOT_BODIES
+from egohtr_rl.scene.procedural import box
 
 FOOT_LENGTH_M, FOOT_WIDTH_M = 0.22, 0.1  # G1 sole, with the ankle-roll body near its middle
 
@@ -67,11 +68,6 @@ def _merge_boxes(boxes: list[np.ndarray], min_gap_m: float) -> list[np.ndarray]:
     return boxes
 
 
-def _box(x0: float, y0: float, x1: float, y1: float, height_m: float) -> trimesh.Trimesh:
-    center = [(x0 + x1) / 2, (y0 + y1) / 2, height_m / 2]
-    return trimesh.creation.box(extents=[x1 - x0, y1 - y0, height_m], transform=trimesh.transformations.translation_matrix(center))
-
-
 def stones_under_footholds(
     motion: RobotMotion, height_m: float = 0.3, stone_m: float = 0.35, min_gap_m: float = 0.1
 ) -> tuple[trimesh.Trimesh, RobotMotion]:
@@ -82,7 +78,8 @@ def stones_under_footholds(
     boxes = _merge_boxes(boxes, min_gap_m)
     if len(boxes) < 2:
         raise InputError(motion.source, "contact", "every foothold falls on one stone: the clip does not step far enough for stepping stones")
-    terrain = trimesh.util.concatenate([_box(*b, height_m) for b in boxes])
+    stones = [box([(x0 + x1) / 2, (y0 + y1) / 2, height_m / 2], [x1 - x0, y1 - y0, height_m]) for x0, y0, x1, y1 in boxes]
+    terrain = trimesh.util.concatenate(stones)
     return terrain, lifted(motion, height_m)
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import trimesh
 
 
-def _box(center, size) -> trimesh.Trimesh:
+def box(center, size) -> trimesh.Trimesh:
+    """An axis-aligned box mesh: ``center`` (3,) and ``size`` (3,) extents, m."""
     return trimesh.creation.box(extents=size, transform=trimesh.transformations.translation_matrix(center))
 
 
@@ -21,13 +22,13 @@ def stepping_stones(
 ) -> trimesh.Trimesh:
     """Start platform, a row of square stones along +x with gaps, end platform; all ``height_m`` tall on z=0."""
     rng = np.random.default_rng(seed)
-    parts = [_box([-platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m])]
+    parts = [box([-platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m])]
     x = gap_m + stone_size_m / 2
     for _ in range(num_stones):
         y = rng.uniform(-lateral_jitter_m, lateral_jitter_m)
-        parts.append(_box([x, y, height_m / 2], [stone_size_m, stone_size_m, height_m]))
+        parts.append(box([x, y, height_m / 2], [stone_size_m, stone_size_m, height_m]))
         x += stone_size_m + gap_m
-    parts.append(_box([x - stone_size_m / 2 + platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]))
+    parts.append(box([x - stone_size_m / 2 + platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]))
     return trimesh.util.concatenate(parts)
 
 
@@ -35,9 +36,9 @@ def beam(length_m: float = 3.0, width_m: float = 0.15, height_m: float = 0.3, pl
     """A narrow beam between two platforms along +x, standing on z=0."""
     return trimesh.util.concatenate(
         [
-            _box([-platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]),
-            _box([length_m / 2, 0, height_m / 2], [length_m, width_m, height_m]),
-            _box([length_m + platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]),
+            box([-platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]),
+            box([length_m / 2, 0, height_m / 2], [length_m, width_m, height_m]),
+            box([length_m + platform_m / 2, 0, height_m / 2], [platform_m, 1.0, height_m]),
         ]
     )
 
@@ -67,7 +68,7 @@ def slab_and_ramp(
     """A thin ground slab (top at z = 0, ``slab_size_m`` square) and on it a ramp rising along +x into a
     platform at ``ramp_height_m`` (one convex trapezoidal prism): a scanned floor as a thin solid,
     larger than any clip's crop."""
-    slab = _box([0.0, 0.0, -slab_thickness_m / 2], [slab_size_m, slab_size_m, slab_thickness_m])
+    slab = box([0.0, 0.0, -slab_thickness_m / 2], [slab_size_m, slab_size_m, slab_thickness_m])
     x0, x1, x2, w, h = ramp_start_x_m, ramp_start_x_m + ramp_length_m, ramp_start_x_m + ramp_length_m + platform_m, ramp_width_m / 2, ramp_height_m
     profile = [(x0, 0.0), (x2, 0.0), (x2, h), (x1, h)]  # x, z
     ramp = trimesh.convex.convex_hull(np.array([(x, y, z) for x, z in profile for y in (-w, w)]))

@@ -16,18 +16,13 @@ from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.runner.curves import first_reaching
 from egohtr_rl.runner.spec import RunSpec
-from egohtr_rl.train.run import read_metrics
+from egohtr_rl.train.run import metric_columns
 
+SUMMARY_FILES = ("results.json", "results.csv", "results.md", "sr_curves.png")
 FIELDS = (
     "task", "terrain", "clip_s", "success_rate", "bin_success_rate", "env_steps_to_sr50", "wall_s_to_sr50", "best_success_rate",
     "env_steps_to_best", "wall_s_to_best", "body_pos_error_mm", "contact_agreement_pct", "env_steps", "wall_s", "device",
 )  # fmt: skip
-
-
-def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rows = read_metrics(run_dir)
-    col = lambda k: np.array([float(r[k]) for r in rows]) if rows else np.zeros(0)  # noqa: E731
-    return col("env_steps"), col("wall_s"), col("success_rate")
 
 
 def task_result(run_dir: Path, spec: RunSpec) -> dict | None:
@@ -39,7 +34,7 @@ def task_result(run_dir: Path, spec: RunSpec) -> dict | None:
     from egohtr_rl.tasks import load_task
 
     mesh = load_task(spec.task).terrain_mesh
-    steps, wall_s, sr = _curve(run_dir)
+    steps, wall_s, sr = metric_columns(run_dir, "env_steps", "wall_s", "success_rate")
     reach = first_reaching(sr)
     best = int(np.argmax(sr)) if len(sr) else None
     at = lambda a, i: None if i is None else float(a[i])  # noqa: E731
@@ -106,7 +101,7 @@ def write_summary(out_dir: Path, runs: list[RunSpec], rows: dict[str, dict]) -> 
     the others are listed as pending."""
     done = [rows[r.name] for r in runs if r.name in rows]
     pending = [r.arm for r in runs if r.name not in rows]
-    paths = [out_dir / n for n in ("results.json", "results.csv", "results.md", "sr_curves.png")]
+    paths = [out_dir / n for n in SUMMARY_FILES]
     with atomic_paths(*paths) as (json_tmp, csv_tmp, md_tmp, png_tmp):
         write_json(json_tmp, {"tasks": done, "pending": pending})
         csv_rows = [r | {"bin_success_rate": " ".join(f"{b:.3f}" for b in r["bin_success_rate"])} for r in done]

@@ -52,26 +52,31 @@ def save_checkpoint(run_dir: Path, step: int, params, extra: dict) -> Path:
 
 def write_curve(run_dir: Path) -> Path | None:
     """curve.png: success rate and body-position error against env steps (top) and wall-clock (bottom)."""
-    rows = read_metrics(run_dir)
-    if not rows:
+    steps, wall_s, sr, sr_bins, body_mm = metric_columns(run_dir, "env_steps", "wall_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm")
+    if not len(steps):
         return None
     plt = pyplot()
 
-    col = lambda k, scale=1.0: np.array([scale * float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows])  # noqa: E731
     fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
-    for row, (x, label) in enumerate(((col("env_steps"), "env steps"), (col("wall_s", 1 / 60), "training wall-clock (min)"))):
-        ax[row, 0].plot(x, col("success_rate", 100), "o-", label="from the first frame")
-        ax[row, 0].plot(x, col("success_rate_all_bins", 100), "s--", label="from every bin")
+    for row, (x, label) in enumerate(((steps, "env steps"), (wall_s / 60, "training wall-clock (min)"))):
+        ax[row, 0].plot(x, 100 * sr, "o-", label="from the first frame")
+        ax[row, 0].plot(x, 100 * sr_bins, "s--", label="from every bin")
         ax[row, 0].set_ylabel("success rate (%)")
         ax[row, 0].set_ylim(-2, 102)
         ax[row, 0].legend()
-        ax[row, 1].plot(x, col("body_pos_error_mm"), "o-")
+        ax[row, 1].plot(x, body_mm, "o-")
         ax[row, 1].set_ylabel("body position error (mm)")
         for a in ax[row]:
             a.set_xlabel(label)
             a.grid(alpha=0.3)
     fig.suptitle(run_dir.name)
     return save_figure(fig, run_dir / "curve.png")
+
+
+def metric_columns(run_dir: Path, *keys: str) -> list[np.ndarray]:
+    """Columns of ``metrics.csv`` as float arrays (NaN where a row has no value; empty without a file)."""
+    rows = read_metrics(run_dir)
+    return [np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys]
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
