@@ -76,6 +76,18 @@ def full_ppo(task: Path, overrides: dict, num_envs: int, steps: int) -> float:
     return max(float(r["interval_steps_per_s"]) for r in rows)
 
 
+def write_results(path: Path, device: str, rows: list[dict]) -> None:
+    """``path`` (JSON: device, rows) and ``path`` with suffix .md (one table), rewritten after each figure
+    so that a run cut short keeps what it measured. Peak memory is the process's peak so far."""
+    from egohtr_rl.atomic import atomic_open, write_json
+
+    write_json(path, {"device": device, "rows": rows})
+    lines = [f"Device: {device}", "", "| measured | task | variant | envs | env steps/s | peak GPU memory so far (GiB) |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['kind']} | {r['task']} | {r['variant']} | {r['envs']} | {r['env_steps_per_s']:,.0f} | {r['peak_memory_gib']:.1f} |" for r in rows]
+    with atomic_open(path.with_suffix(".md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=list(TASKS), help="flat ground and/or the demo terrain")
@@ -85,12 +97,22 @@ def main() -> None:
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=["default"], help="env variants, each measured in turn")
     parser.add_argument("--ppo-variants", nargs="*", choices=list(VARIANTS), default=None, help="variants for full PPO (default: --variants)")
+    parser.add_argument("--json", type=Path, default=None, help="also write every figure to this JSON file and a Markdown table beside it (.md)")
     args = parser.parse_args()
     for n in args.envs + [args.ppo_envs]:
         if n < 1:
             parser.error(f"env counts must be >= 1, got {n}")
     dev = jax.devices()[0]
-    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}", flush=True)
+    device = f"{dev.device_kind} ({dev.platform}), jax {jax.__version__}"
+    print(f"device: {device}", flush=True)
+    rows: list[dict] = []
+
+    def record(kind: str, name: str, variant: str, n: int, sps: float) -> None:
+        rows.append({"kind": kind, "task": name, "variant": variant, "envs": n, "env_steps_per_s": round(sps, 1), "peak_memory_gib": round(peak_memory_gb(), 2)})
+        print(f"{kind:9s} {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+        if args.json is not None:
+            write_results(args.json, device, rows)
+
     ppo_variants = args.variants if args.ppo_variants is None else args.ppo_variants
     for name in args.tasks:
         task = TASKS[name]
@@ -100,13 +122,11 @@ def main() -> None:
             cfg = load_run_config(task, VARIANTS[variant])
             env = make_env(cfg.task, cfg.env)
             for n in args.envs:
-                sps = env_only(env, n)
-                print(f"env-only  {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+                record("env-only", name, variant, n, env_only(env, n))
         if args.skip_ppo:
             continue
         for variant in ppo_variants:
-            sps = full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps)
-            print(f"full PPO  {name:5s} {variant:18s} {args.ppo_envs:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+            record("full PPO", name, variant, args.ppo_envs, full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps))
 
 
 if __name__ == "__main__":

@@ -404,10 +404,24 @@ def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
 def _add_eval(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a run's latest checkpoint; optionally render its rollout")
     p.add_argument("run", type=Path, help="run directory")
-    p.add_argument("--video", type=Path, default=None, help="also render the first env's rollout to this .mp4")
-    p.add_argument("--envs", type=number(2, integer=True), default=256, help="evaluation envs: half from the first frame, half over the bins")
-    p.add_argument("--reset-noise", action="store_true", help="start from the training reset noise instead of the reference state")
+    p.add_argument("--video", type=Path, default=None, help="also render the noise-free episode's rollout to this .mp4")
+    p.add_argument(
+        "--envs", type=number(2, integer=True), default=None,
+        help="evaluation episodes, half from the first frame, half over the bins (default: 2048 on a GPU, 64 on a CPU)",
+    )  # fmt: skip
+    p.add_argument(
+        "--noise-free", action="store_true",
+        help="start every episode from the reference state with a nominal robot (default: the training reset noise, "
+        "observation noise and randomisation without pushes, plus one noise-free episode)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_eval)
+
+
+def default_eval_envs() -> int:
+    """mjlab's 1024 first-frame episodes on a GPU; a CPU gets a number it can run in minutes."""
+    import jax
+
+    return 2048 if jax.default_backend() == "gpu" else 64
 
 
 def cmd_eval(args) -> int:
@@ -422,7 +436,8 @@ def cmd_eval(args) -> int:
         from egohtr_rl.render import check_renderer
 
         check_renderer()
-    result = evaluate_run(args.run, args.envs, args.video, reset_noise=args.reset_noise)
+    envs = args.envs if args.envs is not None else default_eval_envs()
+    result = evaluate_run(args.run, envs, args.video, noisy=not args.noise_free)
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:
         print(f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean frame reached {row['mean_end_frame']:.0f}")

@@ -142,9 +142,15 @@ class TrackingEnv(Env):
 
     # ------------------------------------------------------------------ reset
 
-    def reset_at(self, rng: jax.Array, frame: jax.Array, noise_scale: float | jax.Array = 1.0) -> State:
+    def reset_at(
+        self, rng: jax.Array, frame: jax.Array, noise_scale: float | jax.Array = 1.0,
+        hardware_scale: float | jax.Array = 1.0, push_scale: float | jax.Array = 1.0,
+    ) -> State:
         """An episode at reference ``frame``: the reference state plus the reset noise times
-        ``noise_scale`` (0: exactly the reference state, as evaluation starts)."""
+        ``noise_scale`` (0: exactly the reference state). With the hardware variant,
+        ``hardware_scale`` 1 draws the episode's randomisation and observation noise, 0 gives the
+        nominal robot with clean observations; ``push_scale`` multiplies the foot pushes (0: none,
+        as evaluation runs)."""
         n = self.cfg.reset_noise
         keys = jax.random.split(rng, 8)
         frame = jnp.asarray(frame, jnp.int32)
@@ -167,7 +173,7 @@ class TrackingEnv(Env):
         data = mjx.make_data(self.mx).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
         data = mjx.forward(self.mx, data)
         info = {
-            "dr": self._draw_randomisation(keys[7]),
+            "dr": self._draw_randomisation(keys[7], hardware_scale, push_scale),
             "rng": keys[5],
             "frame": frame,
             "start_frame": frame,
@@ -237,18 +243,24 @@ class TrackingEnv(Env):
 
     # ------------------------------------------------------------------ hardware randomisation
 
-    def _draw_randomisation(self, rng) -> dict:
+    def _draw_randomisation(self, rng, hardware_scale: float | jax.Array = 1.0, push_scale: float | jax.Array = 1.0) -> dict:
+        """One episode's hardware randomisation: the nominal robot plus ``hardware_scale`` times the
+        drawn deviation (observation noise scaled alike), foot pushes also times ``push_scale``."""
         hw = self.cfg.hardware
-        k = jax.random.split(rng, 5)
+        n = self.action_size
+        nominal = {"kp": jnp.ones(n), "kd": jnp.ones(n), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2)), "friction": jnp.ones(())}
         if not hw.enabled:
-            return {"kp": jnp.ones(29), "kd": jnp.ones(29), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2)), "friction": jnp.ones(())}
-        return {
-            "kp": jax.random.uniform(k[0], (29,), minval=hw.kp_scale[0], maxval=hw.kp_scale[1]),
-            "kd": jax.random.uniform(k[1], (29,), minval=hw.kd_scale[0], maxval=hw.kd_scale[1]),
+            return nominal | {"obs_noise": jnp.zeros(())}
+        k = jax.random.split(rng, 5)
+        drawn = {
+            "kp": jax.random.uniform(k[0], (n,), minval=hw.kp_scale[0], maxval=hw.kp_scale[1]),
+            "kd": jax.random.uniform(k[1], (n,), minval=hw.kd_scale[0], maxval=hw.kd_scale[1]),
             "mass_kg": jax.random.uniform(k[2], (), minval=hw.base_mass_kg[0], maxval=hw.base_mass_kg[1]),
-            "push_n": jax.random.uniform(k[3], (2, 2), minval=-hw.foot_push_n, maxval=hw.foot_push_n),
+            "push_n": push_scale * jax.random.uniform(k[3], (2, 2), minval=-hw.foot_push_n, maxval=hw.foot_push_n),
             "friction": jax.random.uniform(k[4], (), minval=hw.friction[0], maxval=hw.friction[1]),
         }
+        out = {name: nominal[name] + hardware_scale * (drawn[name] - nominal[name]) for name in nominal}
+        return out | {"obs_noise": hardware_scale * jnp.ones(())}
 
     def _sim_model(self, dr):
         """The MJX model one env steps: the shared one, or (hardware variant) with its drawn sliding
@@ -401,7 +413,8 @@ class TrackingEnv(Env):
             keys = jax.random.split(rng, len(noise))
             noisy = dict(parts)
             for (k, s), key in zip(noise.items(), keys):
-                noisy[k] = parts[k] + hw.obs_noise_scale * s * jax.random.uniform(key, parts[k].shape, minval=-1, maxval=1)
+                scale = hw.obs_noise_scale * info["dr"]["obs_noise"] * s
+                noisy[k] = parts[k] + scale * jax.random.uniform(key, parts[k].shape, minval=-1, maxval=1)
             actor = jnp.concatenate([v.ravel() for v in noisy.values()])
         else:
             actor = jnp.concatenate([clean, base_lin_b])

@@ -1,11 +1,16 @@
-"""Evaluation as the paper and mjlab's PLAY configuration measure it.
+"""Evaluation that estimates a success rate, as mjlab's tracking ``evaluate.py`` measures it.
 
 Success: an episode started at the clip's first (valid) frame reaches the clip's last frame without
-termination; the training episode cap does not apply. Starts are the reference state itself (no
-reset noise) unless asked otherwise. Half the envs start at the first frame; the other half at
-evenly spaced valid frames of every bin that has one (a bin without a valid start is never scored),
-each running to the clip's end, which gives the success rate per bin: where along the clip the
-policy fails.
+termination; the training episode cap does not apply. By default every episode keeps the training
+reset distribution (reset noise) and, for the hardware variant, its observation noise and per-episode
+randomisation, with the foot pushes removed: deterministic policy, random starts, so the success rate
+is a fraction of many different episodes rather than 0 or 1 of identical copies. Beside it runs one
+noise-free episode (the reference state itself, nominal robot, clean observations):
+``success_noise_free``, and its rollout is the one rendered.
+
+Half the envs start at the first frame; the other half at evenly spaced valid frames of every bin that
+has one (a bin without a valid start is never scored), each running to the clip's end under the same
+noise, which gives the success rate per bin: where along the clip the policy fails.
 """
 
 from __future__ import annotations
@@ -42,24 +47,30 @@ def eval_starts(valid_start: np.ndarray, frame_bins: np.ndarray, num_envs: int) 
     return np.array(frames, np.int32), np.array(groups, np.int32)
 
 
-def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, reset_noise: bool = False):
-    """A jitted ``eval(params, rng) -> dict`` (see the module docstring); ``reset_noise`` starts from
-    the training reset distribution instead of the reference state."""
+def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = True):
+    """A jitted ``eval(params, rng) -> dict`` (see the module docstring) over ``num_envs`` episodes
+    (half from the first frame) plus the noise-free one; ``noisy=False`` starts every episode noise-free."""
     starts_np, groups_np = eval_starts(np.asarray(env.valid_start), np.asarray(env.frame_bins), num_envs)
+    first_frame = starts_np[groups_np < 0][0]
+    starts_np = np.append(starts_np, first_frame)  # the last env: the noise-free episode
+    groups_np = np.append(groups_np, -2)
+    n = num_envs + 1
     starts = jnp.asarray(starts_np)
-    first = groups_np < 0  # concrete, for boolean indexing under jit
+    first = groups_np == -1  # concrete, for boolean indexing under jit
+    in_bins = groups_np >= 0
+    scale = np.where(groups_np == -2, 0.0, 1.0 if noisy else 0.0).astype(np.float32)
     last_frame = env.ref.num_frames - 1
     horizon = int(last_frame - starts_np.min())
     steps_needed = jnp.asarray(last_frame - starts_np, jnp.float32)
     num_bins = env.num_bins
     onehot = jnp.asarray((groups_np[:, None] == np.arange(num_bins)[None]).astype(np.float32))  # (N, B)
     per_bin = onehot.sum(0)
-    noise = 1.0 if reset_noise else 0.0
 
     def run(params, rng):
         policy = make_policy(params, deterministic=True)
         k_reset, k_run = jax.random.split(rng)
-        state = jax.vmap(lambda k, f: env.reset_at(k, f, noise))(jax.random.split(k_reset, num_envs), starts)
+        reset = jax.vmap(lambda k, f, s: env.reset_at(k, f, noise_scale=s, hardware_scale=s, push_scale=0.0))
+        state = reset(jax.random.split(k_reset, n), starts, jnp.asarray(scale))
 
         def body(carry, key):
             state, alive, success, end_frame = carry
@@ -72,13 +83,13 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, reset_noise: bool
                 "alive": alive,
                 "body_err": nstate.metrics["body_pos_error_m"],
                 "contact": nstate.metrics["contact_agreement"],
-                "qpos0": nstate.pipeline_state.qpos[0],
+                "qpos_noise_free": nstate.pipeline_state.qpos[-1],
             }
             end_frame = jnp.where(alive & term, frame, end_frame)
             alive = alive & ~term & (frame < last_frame)
             return (nstate, alive, success | reached, end_frame), out
 
-        carry = (state, jnp.ones(num_envs, bool), jnp.zeros(num_envs, bool), jnp.full(num_envs, last_frame))
+        carry = (state, jnp.ones(n, bool), jnp.zeros(n, bool), jnp.full(n, last_frame))
         (_, _, success, end_frame), out = jax.lax.scan(body, carry, jax.random.split(k_run, horizon))
         w = out["alive"] & jnp.asarray(first)[None]
         denom = jnp.maximum(w.sum(), 1)
@@ -86,14 +97,16 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, reset_noise: bool
         s = success.astype(jnp.float32)
         return {
             "success_rate": jnp.mean(s[first]),
-            "success_rate_all_bins": jnp.mean(s[~first]) if (~first).any() else jnp.mean(s),
+            "success_noise_free": s[-1],
+            "success_rate_all_bins": jnp.mean(s[in_bins]) if in_bins.any() else jnp.mean(s[first]),
             "body_pos_error_mm": 1e3 * jnp.sum(out["body_err"] * w) / denom,
             "contact_agreement_pct": 100.0 * jnp.sum(out["contact"] * w) / denom,
             "mean_episode_fraction": jnp.mean(fraction[first]),
             "mean_end_frame": jnp.mean(end_frame[first].astype(jnp.float32)),
+            "noise_free_end_frame": end_frame[-1].astype(jnp.float32),
             "bin_success_rate": jnp.where(per_bin > 0, s @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan),
             "bin_end_frame": jnp.where(per_bin > 0, end_frame.astype(jnp.float32) @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan),
-            "qpos_first_env": out["qpos0"],
+            "qpos_noise_free": out["qpos_noise_free"],
         }
 
     return jax.jit(run)

@@ -46,7 +46,7 @@ def make_inference(cfg, env):
     return ppo_networks.make_inference_fn(make_networks(cfg.ppo, env.observation_size, env.action_size))
 
 
-def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, reset_noise: bool = False) -> dict:
+def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, noisy: bool = True) -> dict:
     """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
     eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
     from egohtr_rl.envs.setup import make_env
@@ -55,12 +55,12 @@ def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, 
 
     cfg, ckpt = load_run(run_dir)
     env = make_env(cfg.task, cfg.env)
-    eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, reset_noise=reset_noise)
+    eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy)
     result = jax.device_get(eval_fn(ckpt["params"], jax.random.PRNGKey(123)))
-    extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "reset_noise": reset_noise}
+    extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
     out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
     if video is not None:
-        render_rollout(env, np.asarray(result["qpos_first_env"]), video)
+        render_rollout(env, np.asarray(result["qpos_noise_free"]), video)
         out["video"] = str(video)
     return out
 

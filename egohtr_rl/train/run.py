@@ -142,7 +142,7 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
         _append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
         save_checkpoint(run_dir, step, params, {"learner": state, "bin_failures": batched.failures(env_state), "metrics": row})
-        np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_first_env"]))
+        np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_noise_free"]))
         terms = {k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}" for k in MAIN_TERMS if f"episode/{k}" in train_metrics}
         bar.n = step
         bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{interval_sps:,.0f}", **terms)

@@ -163,6 +163,26 @@ def parts_env_default_model_is_shared(parts) -> bool:
     return env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
 
 
+def test_evaluation_randomisation_scales(parts):
+    """hardware_scale 0 is the nominal robot with clean observations; push_scale 0 removes only the
+    pushes (evaluation); the default keeps the training draw."""
+    from egohtr_rl.envs.config import HardwareConfig
+
+    hw = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True)))
+    key = jax.random.PRNGKey(9)
+    train, evaluation, nominal = (hw._draw_randomisation(key, h, p) for h, p in ((1.0, 1.0), (1.0, 0.0), (0.0, 0.0)))
+    assert float(jnp.abs(train["push_n"]).min()) > 0 and float(jnp.abs(evaluation["push_n"]).max()) == 0.0
+    for name in ("kp", "kd", "mass_kg", "friction", "obs_noise"):
+        np.testing.assert_allclose(np.asarray(evaluation[name]), np.asarray(train[name]), rtol=1e-6)
+    assert float(train["obs_noise"]) == 1.0 and float(nominal["obs_noise"]) == 0.0
+    np.testing.assert_array_equal(np.asarray(nominal["kp"]), 1.0)
+    assert float(nominal["mass_kg"]) == 0.0 and float(nominal["friction"]) == 1.0
+    # clean observations: two nominal resets with different keys observe the same state
+    s1, s2 = (jax.jit(hw.reset_at)(jax.random.PRNGKey(k), 10, 0.0, 0.0, 0.0) for k in (1, 2))
+    np.testing.assert_array_equal(np.asarray(s1.obs["state"]), np.asarray(s2.obs["state"]))
+    assert hw._sim_model(nominal).geom_friction[:, 0].tolist() == np.asarray(hw.mx.geom_friction[:, 0]).tolist()
+
+
 def test_hardware_variant_randomises_and_hides_base_velocity(parts):
     from egohtr_rl.envs.config import HardwareConfig
 

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from egohtr_rl.envs.config import EnvConfig, TerminationConfig
+from egohtr_rl.envs.config import EnvConfig, ResetNoise, TerminationConfig
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.motion.types import RobotMotion
@@ -22,6 +22,7 @@ from tests.conftest import REPO
 FRAMES = 151  # bins of 50 frames: 0, 1, 2 and bin 3 holding only the last frame (never a valid start)
 JUMP = slice(60, 63)  # reference frames lifted 10 m: out of reach of anything standing on the floor
 NUM_ENVS = 12
+NOISY_EPISODES = 16  # from the first frame, in the noisy-start test
 # only the anchor-height test can end an episode, and only when the reference is 10 m up
 NEVER_FALLS = TerminationConfig(anchor_height_m=5.0, gravity_z=3.0, end_effector_height_m=1e3)
 
@@ -70,7 +71,7 @@ def test_nothing_terminates_gives_success_over_the_whole_clip(flat_parts):
     result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS)(None, jax.random.PRNGKey(0)))
     assert result["success_rate"] == 1.0 and result["success_rate_all_bins"] == 1.0
     assert result["mean_episode_fraction"] == pytest.approx(1.0)
-    assert result["qpos_first_env"].shape[0] == FRAMES - 1  # the first-frame episode ran to the last frame
+    assert result["qpos_noise_free"].shape[0] == FRAMES - 1  # the noise-free episode ran to the last frame
     rows = bin_table(result, np.asarray(env.frame_bins), 50.0)
     assert [r["bin"] for r in rows] == [0, 1, 2]  # bin 3 (only the last frame) is never scored
     assert all(r["success_rate"] == 1.0 for r in rows)
@@ -82,7 +83,8 @@ def test_reference_out_of_reach_fails_every_episode_that_meets_it(flat_parts):
     lifted = motion.body_pos_w.copy()
     lifted[JUMP, :, 2] += 10.0
     env = make(flat_parts, replace(motion, body_pos_w=lifted))
-    result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS)(None, jax.random.PRNGKey(0)))
+    result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS, noisy=False)(None, jax.random.PRNGKey(0)))
+    assert result["success_noise_free"] == 0.0 and result["noise_free_end_frame"] == JUMP.start
     assert result["success_rate"] == 0.0
     assert result["mean_end_frame"] == JUMP.start  # terminated on the first lifted frame
     starts, groups = eval_starts(valid, np.asarray(env.frame_bins), NUM_ENVS)
@@ -102,3 +104,19 @@ def test_noise_free_start_is_the_reference_state(flat_parts):
     np.testing.assert_allclose(np.asarray(clean.qpos[:3]), motion.root_pos_w[40], atol=1e-6)
     np.testing.assert_allclose(np.asarray(clean.qpos[env.qadr]), motion.joint_pos[40][[motion.joint_names.index(n) for n in env.joint_names]], atol=1e-6)
     assert np.abs(np.asarray(noisy.qpos[:3]) - motion.root_pos_w[40]).max() > 1e-3
+
+
+@pytest.mark.slow
+def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
+    """Reset heights drawn within +-4 m against a 1.5 m anchor-height termination: an episode that
+    starts more than 1.5 m above the reference ends at the first step; one dropped from less than
+    that lies on the floor within 1.5 m of the reference pelvis, as the noise-free one ends up."""
+    parts, motion, valid = flat_parts
+    cfg = EnvConfig(
+        terminations=replace(NEVER_FALLS, anchor_height_m=1.5), reset_noise=ResetNoise(pos_z_m=4.0), max_episode_s=1.0,
+    )  # fmt: skip
+    env = TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
+    result = jax.device_get(make_eval_fn(env, zero_policy, 2 * NOISY_EPISODES)(None, jax.random.PRNGKey(0)))
+    assert result["success_noise_free"] == 1.0
+    assert 0.0 < result["success_rate"] < 1.0, result["success_rate"]
+    assert result["success_rate"] * NOISY_EPISODES == pytest.approx(round(result["success_rate"] * NOISY_EPISODES))

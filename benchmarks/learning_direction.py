@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Does PPO move the G1 in the right direction? The untrained policy against a short training.
+
+Trains the flat-ground clip (`tasks/flat_cmu_01_01.toml`) for a few CPU minutes with a small
+network and batch, evaluating (the default noisy whole-clip evaluation, plus the noise-free episode)
+before the first update and at the end, and prints, before and after: the fraction of the clip the
+first-frame episodes survive, the frame they reach, the body-position error while alive and the
+training episodes' mean length. Success is not expected in minutes; the direction is. Writes the
+figures as JSON (``--out``) with the machine they ran on.
+
+    python benchmarks/learning_direction.py [--minutes 4] [--out learning_direction.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from egohtr_rl.cache import enable_jax_compilation_cache
+
+REPO = Path(__file__).resolve().parent.parent
+TASK = REPO / "tasks" / "flat_cmu_01_01.toml"
+# A CPU-sized run: 64 envs (batches of 64 run on this 2-core machine's jaxlib), small networks.
+OVERRIDES = {
+    "ppo": {
+        "num_timesteps": 10_000_000, "num_envs": 64, "num_minibatches": 4, "unroll_length": 24, "num_updates_per_batch": 4,
+        "num_evals": 4, "eval_envs": 32, "policy_hidden": [128, 128], "value_hidden": [128, 128], "learning_rate": 1e-3,
+    },
+    "env": {"max_episode_s": 4.0},
+}  # fmt: skip
+FIELDS = ("mean_episode_fraction", "mean_end_frame", "body_pos_error_mm", "success_rate", "success_noise_free", "noise_free_end_frame")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--minutes", type=float, default=4.0, help="training wall-clock, compilation included")
+    parser.add_argument("--out", type=Path, default=None, help="also write the figures to this JSON file")
+    args = parser.parse_args()
+    if not args.minutes > 0:
+        parser.error(f"--minutes must be > 0, got {args.minutes}")
+    enable_jax_compilation_cache()
+    import jax
+
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.run import read_metrics, train
+
+    cfg = load_run_config(TASK, OVERRIDES)
+    t = time.perf_counter()
+    with tempfile.TemporaryDirectory() as d:
+        train(cfg, Path(d), progress=True, time_budget_s=60 * args.minutes)
+        rows = read_metrics(Path(d))
+    before, after = rows[0], rows[-1]
+    dev = jax.devices()[0]
+    out = {
+        "device": f"{dev.device_kind} ({dev.platform}), {platform.node()}, jax {jax.__version__}",
+        "task": TASK.name,
+        "overrides": OVERRIDES,
+        "wall_s": round(time.perf_counter() - t, 1),
+        "env_steps": int(float(after["env_steps"])),
+        "before": {k: float(before[k]) for k in FIELDS},
+        "after": {k: float(after[k]) for k in FIELDS} | {"train_episode_length": float(after["episode_length"])},
+        "first_train_episode_length": next((float(r["episode_length"]) for r in rows[1:] if r["episode_length"] not in ("", "nan")), None),
+    }
+    print(f"device: {out['device']}; {out['env_steps']:,} env steps in {out['wall_s']:.0f} s")
+    for k in FIELDS:
+        print(f"  {k:24s} before {out['before'][k]:10.3f}   after {out['after'][k]:10.3f}")
+    print(f"  training episode length  first evaluation {out['first_train_episode_length']}   last {out['after']['train_episode_length']:.1f} steps")
+    if args.out is not None:
+        from egohtr_rl.atomic import write_json
+
+        write_json(args.out, out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""The project's PPO learner learns a control task with a known optimum, and fails it when broken.
+
+Cart-pole balancing (``tests/train/cartpole.py``): the optimal return is the episode cap. The same
+``Learner`` as G1 training (brax's PPO loss and GAE, the running normaliser, the KL-adapted learning
+rate, the clipped value loss, the actor/critic observation keys) must bring the greedy policy to at
+least 95 % of the cap within 163,840 env steps (seed 0; about 15 s on a 2-core CPU). With the sign of
+the advantages flipped (a PPO bug) the same run must end no better than the untrained policy.
+"""
+
+from __future__ import annotations
+
+import jax
+import pytest
+from brax.training.agents.ppo import losses as ppo_losses
+
+from egohtr_rl.train.config import PPOConfig
+from egohtr_rl.train.learner import Learner
+from tests.train.cartpole import MAX_STEPS, CartPole, greedy_episode_length
+
+PPO = PPOConfig(
+    num_envs=128, num_minibatches=4, unroll_length=32, num_updates_per_batch=4, learning_rate=1e-3,
+    entropy_cost=1e-3, discounting=0.99, policy_hidden=(32, 32), value_hidden=(32, 32), init_noise_std=1.0,
+)  # fmt: skip
+ITERATIONS_PER_EPOCH = 10
+EPOCHS = 4  # 4 * 10 * 128 * 32 = 163,840 env steps
+SOLVED_FRACTION = 0.95
+
+
+def train(seed: int = 0) -> tuple[float, float, int]:
+    """(greedy mean episode length before, after, env steps) of a short cart-pole run."""
+    learner = Learner(CartPole(), PPO, steps_per_epoch=ITERATIONS_PER_EPOCH)
+    state = learner.init(seed)
+    env_state = learner.reset(jax.random.split(jax.random.PRNGKey(seed + 1), PPO.num_envs))
+    before = greedy_episode_length(learner.make_policy, learner.inference_params(state))
+    for _ in range(EPOCHS):
+        state, env_state, _ = learner.epoch(state, env_state)
+    after = greedy_episode_length(learner.make_policy, learner.inference_params(state))
+    return before, after, EPOCHS * learner.env_steps_per_epoch
+
+
+def test_ppo_balances_the_cart_pole():
+    before, after, steps = train()
+    assert steps == 163_840
+    assert before < 0.5 * MAX_STEPS, before  # the untrained policy does not already solve it
+    assert after >= SOLVED_FRACTION * MAX_STEPS, (before, after)
+
+
+def test_flipped_advantages_do_not_learn(monkeypatch):
+    """The test above can fail: with a sign error in the advantages PPO pushes away from good actions."""
+    gae = ppo_losses.compute_gae
+
+    def flipped(*args, **kwargs):
+        returns, advantages = gae(*args, **kwargs)
+        return returns, -advantages
+
+    monkeypatch.setattr(ppo_losses, "compute_gae", flipped)  # compute_ppo_loss looks it up at trace time
+    before, after, _ = train()
+    assert after <= before, (before, after)
+    assert after < SOLVED_FRACTION * MAX_STEPS
