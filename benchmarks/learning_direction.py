@@ -1,20 +1,19 @@
 #!/usr/bin/env python3
 """Does PPO move the G1 in the right direction? The untrained policy against a short training.
 
-Trains the flat-ground clip (`tasks/flat_cmu_01_01.toml`) for a few CPU minutes with a small
-network and batch, evaluating (the default noisy whole-clip evaluation, plus the noise-free episode)
+Trains the flat-ground clip (`tasks/flat_cmu_01_01.toml`) for ``--steps`` env steps (a few CPU
+minutes) with a small network and batch, evaluating (the default noisy whole-clip evaluation, plus the noise-free episode)
 before the first update and at the end, and prints, before and after: the fraction of the clip the
 first-frame episodes survive, the frame they reach, the body-position error while alive and the
 training episodes' mean length. Success is not expected in minutes; the direction is. Writes the
 figures as JSON (``--out``) with the machine they ran on.
 
-    python benchmarks/learning_direction.py [--minutes 4] [--out learning_direction.json]
+    python benchmarks/learning_direction.py [--steps 61440] [--out learning_direction.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import tempfile
 import time
@@ -27,8 +26,8 @@ TASK = REPO / "tasks" / "flat_cmu_01_01.toml"
 # A CPU-sized run: 64 envs (batches of 64 run on this 2-core machine's jaxlib), small networks.
 OVERRIDES = {
     "ppo": {
-        "num_timesteps": 10_000_000, "num_envs": 64, "num_minibatches": 4, "unroll_length": 24, "num_updates_per_batch": 4,
-        "num_evals": 4, "eval_envs": 32, "policy_hidden": [128, 128], "value_hidden": [128, 128], "learning_rate": 1e-3,
+        "num_timesteps": 61_440, "num_envs": 64, "num_minibatches": 4, "unroll_length": 24, "num_updates_per_batch": 4,
+        "num_evals": 2, "eval_envs": 16, "policy_hidden": [128, 128], "value_hidden": [128, 128], "learning_rate": 1e-3,
     },
     "env": {"max_episode_s": 4.0},
 }  # fmt: skip
@@ -37,21 +36,22 @@ FIELDS = ("mean_episode_fraction", "mean_end_frame", "body_pos_error_mm", "succe
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--minutes", type=float, default=4.0, help="training wall-clock, compilation included")
+    parser.add_argument("--steps", type=int, default=OVERRIDES["ppo"]["num_timesteps"], help="env steps of training")
     parser.add_argument("--out", type=Path, default=None, help="also write the figures to this JSON file")
     args = parser.parse_args()
-    if not args.minutes > 0:
-        parser.error(f"--minutes must be > 0, got {args.minutes}")
+    if args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
     enable_jax_compilation_cache()
     import jax
 
     from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.presets import merge
     from egohtr_rl.train.run import read_metrics, train
 
-    cfg = load_run_config(TASK, OVERRIDES)
+    cfg = load_run_config(TASK, merge(OVERRIDES, {"ppo": {"num_timesteps": args.steps}}))
     t = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
-        train(cfg, Path(d), progress=True, time_budget_s=60 * args.minutes)
+        train(cfg, Path(d), progress=True)
         rows = read_metrics(Path(d))
     before, after = rows[0], rows[-1]
     dev = jax.devices()[0]

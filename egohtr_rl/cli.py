@@ -53,6 +53,7 @@ def _add_view(sub) -> None:
 
 
 def cmd_retarget(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.atomic import atomic_paths, write_json
     from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
     from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
@@ -110,6 +111,7 @@ def _print_retarget_summary(out: Path, report_path: Path, r: dict) -> None:
 
 
 def cmd_view(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.motion.robot_io import read_npz
     from egohtr_rl.render import check_renderer, render_video
     from egohtr_rl.scene.mesh import load_mesh
@@ -139,8 +141,16 @@ def _add_metrics(sub) -> None:
 
 
 def cmd_metrics(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.metrics.motion_metrics import MetricOptions
-    from egohtr_rl.metrics.report import evaluate, format_table, load_joint_map, robot_vs_human, sequence_from_file, write_outputs
+    from egohtr_rl.metrics.report import (
+        evaluate,
+        format_table,
+        load_joint_map,
+        robot_vs_human,
+        sequence_from_file,
+        write_outputs,
+    )
 
     if args.out is not None:
         if args.out.suffix.lower() != ".json":
@@ -175,6 +185,7 @@ def _add_convert(sub) -> None:
 
 
 def cmd_convert(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.motion.convert import FORMATS, convert_g1_motion, warn_identity_transform
     from egohtr_rl.motion.robot_io import write_npz
     from egohtr_rl.scene.mesh import load_mesh, load_transform
@@ -209,6 +220,7 @@ def _add_task(sub) -> None:
 
 
 def cmd_task_new(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.task_new import new_task
 
     made = new_task(args.name, args.motion, args.out, args.skeleton, args.terrain, args.terrain_scale)
@@ -238,11 +250,12 @@ def _add_scene(sub) -> None:
 
 
 def cmd_scene(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     import numpy as np
     from tqdm import tqdm
 
-    from egohtr_rl.motion.robot_io import read_npz
     from egohtr_rl.atomic import write_json
+    from egohtr_rl.motion.robot_io import read_npz
     from egohtr_rl.scene.build import LowFidelityError, SceneOptions, build_cached, footprint_from_motion, save_terrain
     from egohtr_rl.scene.convex import ConvexOptions
     from egohtr_rl.scene.mesh import load_transform
@@ -297,6 +310,7 @@ def _add_suite(sub) -> None:
 
 
 def cmd_suite_build(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.suite.build import build_suite
 
     if args.wheel is not None and not args.wheel.is_file():
@@ -331,6 +345,7 @@ def _add_train(sub) -> None:
 
 def _overrides(args) -> dict:
     """Task-option overrides of a train/ablate command: the smoke preset, then each ``--set``."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.presets import SMOKE, merge, parse_set
 
     try:
@@ -340,6 +355,7 @@ def _overrides(args) -> dict:
 
 
 def cmd_train(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.config import load_run_config
 
     overrides = _overrides(args)
@@ -352,6 +368,7 @@ def cmd_train(args) -> int:
     budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
     if len(cfgs) > 1 or args.runs_per_device is not None or args.ray_address is not None or args.store is not None:
         return _train_queue(args, cfgs, overrides, budget_s)
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.run import train
 
     cfg = cfgs[0]
@@ -365,6 +382,7 @@ def cmd_train(args) -> int:
 def _train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     """One run per task in ``args.out``; a finished run is skipped, a killed one resumes; the summary
     is rewritten as each run ends."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.runner.queue import run_with_results
     from egohtr_rl.runner.spec import RunSpec
     from egohtr_rl.runner.store import ResultStore
@@ -419,12 +437,14 @@ def _add_eval(sub) -> None:
 
 def default_eval_envs() -> int:
     """mjlab's 1024 first-frame episodes on a GPU; a CPU gets a number it can run in minutes."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     import jax
 
     return 2048 if jax.default_backend() == "gpu" else 64
 
 
 def cmd_eval(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.evaluate_run import evaluate_run
 
     if args.video is not None and args.video.suffix.lower() != ".mp4":
@@ -433,6 +453,7 @@ def cmd_eval(args) -> int:
     if args.run.is_dir():
         check_output_file(args.run / "eval.json", "run")
     if args.video is not None:
+        # lazy: the subcommand's own stack, imported once its arguments have been checked
         from egohtr_rl.render import check_renderer
 
         check_renderer()
@@ -453,6 +474,7 @@ def _add_export(sub) -> None:
 
 
 def cmd_export(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.export.export_run import export_run
 
     out = args.out or args.run / "policy.onnx"
@@ -492,6 +514,7 @@ def _add_ablate(sub) -> None:
 
 
 def cmd_ablate(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.ablate.results import run_result, write_results
     from egohtr_rl.runner.queue import run_with_results
     from egohtr_rl.runner.spec import RunSpec
@@ -516,8 +539,9 @@ def cmd_ablate(args) -> int:
         title = f"root noise ({args.noise})"
     else:
         runs = [
-            RunSpec(arm, seed, task, merge(overrides, {"env": {"contact_reward": on}}), num_timesteps=steps, time_budget_s=budget_s)
-            for arm, on in (("pi0 tracking only", False), ("pi1 + contact reward", True)) for seed in range(args.seeds)
+            RunSpec(arm, seed, task, merge(overrides, arm_overrides), num_timesteps=steps, time_budget_s=budget_s)
+            for arm, arm_overrides in (("pi0 tracking only", {"env": {"rewards": {"contact": 0.0}}}), ("pi1 + contact reward", {}))
+            for seed in range(args.seeds)
         ]  # fmt: skip
         title = "contact reward"
     out.mkdir(parents=True, exist_ok=True)
@@ -551,6 +575,7 @@ def _add_play(sub) -> None:
 
 
 def cmd_play(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.export.sim2sim import play
     from egohtr_rl.tasks import load_task
 
@@ -559,6 +584,7 @@ def cmd_play(args) -> int:
     check_output_file(args.video, "--video")
     load_task(args.task)  # a bad task file fails before the policy is loaded
     if args.video is not None:
+        # lazy: the subcommand's own stack, imported once its arguments have been checked
         from egohtr_rl.render import check_renderer
 
         check_renderer()

@@ -9,10 +9,10 @@ from egohtr_rl.atomic import atomic_path
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend (no display needed); imported on first use."""
-    import matplotlib
+    import matplotlib  # lazy: ~0.5 s, only for commands that plot, and the backend is chosen first
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     return plt
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import pickle
 import zipfile
 import zlib
@@ -28,6 +29,31 @@ def head(path: str | Path, n: int = 16) -> bytes:
         raise InputError(path, None, f"cannot read: {err.strerror}") from None
 
 
+def read_bytes(path: str | Path, what: str) -> bytes:
+    """The whole file, read once (``InputError`` if it is missing, unreadable or empty)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "file not found" if not path.exists() else "expected a file, got a directory")
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise InputError(path, None, f"cannot read: {err.strerror}") from None
+    if not data:
+        raise InputError(path, None, f"empty file (expected a {what})")
+    return data
+
+
+def npz_arrays(data: bytes, src: str | Path, what: str = "npz archive") -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` archive held in ``data`` (the bytes of ``src``)."""
+    if not data.startswith(ZIP_MAGIC):
+        raise InputError(src, None, f"not an .npz archive (expected a {what})")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+            return {k: archive[k] for k in archive.files}
+    except _CORRUPT as err:
+        raise InputError(src, None, f"corrupt or truncated .npz archive: {err}") from None
+
+
 def load_npy(path: str | Path, what: str = "NumPy array") -> np.ndarray:
     """A ``.npy`` array, read whole."""
     magic = head(path)
@@ -43,16 +69,7 @@ def load_npy(path: str | Path, what: str = "NumPy array") -> np.ndarray:
 
 def load_npz(path: str | Path, what: str = "npz archive") -> dict[str, np.ndarray]:
     """Every array of a ``.npz`` archive, read whole (a truncated member fails here, not later)."""
-    magic = head(path)
-    if not magic:
-        raise InputError(path, None, f"empty file (expected a {what})")
-    if not magic.startswith(ZIP_MAGIC):
-        raise InputError(path, None, f"not an .npz archive (expected a {what})")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
-    except _CORRUPT as err:
-        raise InputError(path, None, f"corrupt or truncated .npz archive: {err}") from None
+    return npz_arrays(read_bytes(path, what), path, what)
 
 
 def npz_keys(path: str | Path) -> set[str] | None:
@@ -64,6 +81,32 @@ def npz_keys(path: str | Path) -> set[str] | None:
             return set(data.files)
     except _CORRUPT:
         return None
+
+
+# What a data pickle may reconstruct: NumPy arrays, dtypes and scalars (NumPy 1 and 2 module names).
+_DATA_GLOBALS = {
+    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"), ("numpy", "dtype"), ("collections", "OrderedDict"),
+}  # fmt: skip
+
+
+class _DataUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        if (module, name) in _DATA_GLOBALS:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only NumPy arrays, numbers, strings, lists and dicts are read")
+
+
+def data_pickle(data: bytes, src: str | Path, what: str) -> object:
+    """A pickle of plain data (dicts, lists, strings, numbers, NumPy arrays) held in ``data``: anything
+    else (a class, a function, code to run) is refused with an ``InputError`` before it is built."""
+    try:
+        return _DataUnpickler(io.BytesIO(data)).load()
+    except pickle.UnpicklingError as err:
+        raise InputError(src, None, f"not a plain-data {what}: {err}") from None
+    except Exception as err:  # unpickling garbage raises almost any type
+        raise InputError(src, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None
 
 
 def load_pickle(path: str | Path, what: str) -> object:

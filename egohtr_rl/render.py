@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
+import imageio.v2 as imageio
+import mujoco
 import numpy as np
 import trimesh
 from tqdm import tqdm
@@ -11,6 +14,10 @@ from tqdm import tqdm
 from egohtr_rl.atomic import atomic_path
 from egohtr_rl.errors import InputError
 from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import posed_frames, qpos_from_motion
+from egohtr_rl.scene.convex import convex_pieces
+from egohtr_rl.scene.mjcf import add_terrain
 
 # What each MUJOCO_GL backend needs, for the message when it cannot start.
 RENDERER_NEEDS = {
@@ -23,12 +30,9 @@ RENDERER_NEEDS = {
 def check_renderer() -> None:
     """Start MuJoCo's offscreen renderer on a one-geom model; an ``InputError`` naming the backend
     (``$MUJOCO_GL``) and what it needs if it cannot start. Call before any long work."""
-    import os
 
     backend = os.environ.get("MUJOCO_GL") or "glfw"
     try:
-        import mujoco
-
         model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=".1"/></worldbody></mujoco>')
         with mujoco.Renderer(model, 16, 16):
             pass
@@ -41,12 +45,6 @@ def check_renderer() -> None:
 
 
 def _scene_model(terrain_mesh_w: trimesh.Trimesh | None):
-    import mujoco
-
-    from egohtr_rl.robot import g1
-    from egohtr_rl.scene.convex import convex_pieces
-    from egohtr_rl.scene.mjcf import add_terrain
-
     spec = g1.base_spec()
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 720
@@ -69,7 +67,6 @@ def render_video(
 
     Shadows and reflections are off: software EGL renders ~4x faster without them.
     """
-    from egohtr_rl.robot.fk import qpos_from_motion
 
     model, _ = _scene_model(terrain_mesh_w)
     return render_qpos(model, qpos_from_motion(motion, model), motion.fps, out_path, width, height, video_fps, progress)
@@ -79,11 +76,6 @@ def render_qpos(
     model, qpos: np.ndarray, fps: float, out_path: str | Path, width: int = 480, height: int = 360, video_fps: float = 25.0, progress: bool = True
 ) -> Path:
     """MP4 of a qpos trajectory of ``model`` (e.g. a policy rollout), camera following the root."""
-    import imageio.v2 as imageio
-    import mujoco
-
-    from egohtr_rl.robot import g1
-    from egohtr_rl.robot.fk import posed_frames
 
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)

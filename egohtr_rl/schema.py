@@ -200,6 +200,10 @@ def _tuple(table: Table, key: str, hint) -> tuple:
     variable = len(args) == 2 and args[1] is Ellipsis
     element = args[0]
     v = table.raw[key]
+    if element is str:
+        if not isinstance(v, (list, tuple)) or not v or not all(isinstance(x, str) and x for x in v):
+            raise table.error(key, f"expected a non-empty list of names, got {v!r}")
+        return tuple(v)
     kind = "integers" if element is int else "numbers"
     expected = f"a list of {kind}" if variable else f"a list of {len(args)} {kind}"
     ok_element = (lambda x: isinstance(x, int) and not isinstance(x, bool)) if element is int else (lambda x: _is_number(x) and math.isfinite(x))

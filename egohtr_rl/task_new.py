@@ -14,8 +14,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from egohtr_rl.atomic import atomic_paths
+from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
 from egohtr_rl.motion.kinds import HUMAN_KINDS, file_kind
+from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
+from egohtr_rl.motion.robot_io import write_npz
+from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
+from egohtr_rl.scene.mesh import load_mesh
+from egohtr_rl.tasks import TaskSpec
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 
@@ -44,17 +51,13 @@ def task_toml(name: str, task_dir: Path, reference: Path, source: Path | None, s
 
 def _motion(motion_path: Path, skeleton: str, mesh_path: Path | None, terrain_scale: str, progress: bool):
     """(G1 motion, report, skeleton map name or None) from a human or G1 input file."""
-    from egohtr_rl.scene.mesh import load_mesh
 
     mesh = None if mesh_path is None else load_mesh(mesh_path)
     if file_kind(motion_path) in HUMAN_KINDS:
-        from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
-        from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
 
         smap = pick_skeleton_map(skeleton, motion_path)
         result = retarget(load_human(motion_path, smap, LoadOptions()), smap, mesh, RetargetOptions(terrain_scale=terrain_scale), progress=progress)
         return result.motion, dict(result.report), smap.name
-    from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
 
     converted = convert_g1_motion(motion_path, terrain_mesh=mesh)
     report = {"source": str(motion_path), "format": FORMATS[converted.format], "contacts_derived": converted.contacts_derived,
@@ -67,9 +70,6 @@ def new_task(
     terrain_scale: str = "scaled", progress: bool = True,
 ) -> NewTask:
     """Make ``out_path`` (default ``tasks/NAME.toml``) and ``NAME_g1.npz`` (+ ``.report.json``) beside it."""
-    from egohtr_rl.envs.setup import build_parts
-    from egohtr_rl.motion.robot_io import write_npz
-    from egohtr_rl.tasks import TaskSpec
 
     if not NAME_RE.match(name):
         raise InputError(None, "NAME", f"expected letters, digits, '_' or '-' (a file name), got {name!r}")

@@ -113,7 +113,10 @@ def f(tmp_path_factory) -> SimpleNamespace:
         "reference_int": "[motion]\nreference = 5\n",
         "seed_str": 'seed = "abc"\n' + _task(""),
         "scale_typo": _task('[terrain]\nscale = "scaledd"'),
-        "env_typo": _task("[env]\ncontact_rewrd = false"),
+        "env_typo": _task("[env]\nheigth_scan = false"),
+        "obs_unknown": _task('[env]\nobservations = ["base_ang_vel_b", "base_height"]'),
+        "obs_not_names": _task("[env]\nobservations = [1, 2]"),
+        "reward_unknown": _task('[env.rewards]\nterms = ["body_pos", "stay_alive"]'),
         "ppo_str": _task('[ppo]\nnum_envs = "many"'),
         "ppo_zero": _task("[ppo]\nnum_envs = 0"),
         "reward_str": _task('[env.rewards]\nbody_pos = "1"'),
@@ -171,7 +174,6 @@ def f(tmp_path_factory) -> SimpleNamespace:
 
 
 def _tiny_onnx() -> bytes:
-    import onnx
     from onnx import TensorProto, helper
 
     x = helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, 4])
@@ -232,7 +234,10 @@ CASES = [
     _task_case("reference_int", "motion.reference", "expected a string"),
     _task_case("seed_str", "'seed'", "expected an integer"),
     _task_case("scale_typo", "terrain.scale", "did you mean `scaled`?"),
-    _task_case("env_typo", "env.contact_rewrd", "did you mean `contact_reward`?"),
+    _task_case("env_typo", "env.heigth_scan", "did you mean `height_scan`?"),
+    _task_case("obs_unknown", "env.observations", "unknown term 'base_height'", "registered: base_ang_vel_b"),
+    _task_case("obs_not_names", "env.observations", "expected a non-empty list of names"),
+    _task_case("reward_unknown", "env.rewards.terms", "unknown term 'stay_alive'"),
     _task_case("ppo_str", "ppo.num_envs", "expected an integer"),
     _task_case("ppo_zero", "ppo.num_envs", ">= 1"),
     _task_case("reward_str", "env.rewards.body_pos", "expected a number"),

@@ -31,7 +31,8 @@ def test_bad_pair_margin_names_file_and_field(tmp_path, value):
 def test_zero_pair_margin_keeps_every_pair(tmp_path):
     import dataclasses
 
-    from egohtr_rl.envs.setup import TRAIN_CONTACT_GEOMS, build_parts
+    from egohtr_rl.envs.setup import build_parts
+    from egohtr_rl.robot.g1 import TRAIN_CONTACT_GEOMS
 
     assert load_task(write_task(tmp_path, "pair_margin_m = 0")).pair_margin_m == 0.0
     demo = dataclasses.replace(load_task(REPO / "tasks/climb_box_up.toml"), pair_margin_m=0.0)

@@ -17,7 +17,7 @@ import pytest
 
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.suite.summary import task_result, write_summary
-from tests.conftest import DEMO, REPO
+from tests.conftest import DEMO
 
 SMOKE_STEPS = 2048
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
-from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
+from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.train.run import metric_columns
 
 

@@ -6,21 +6,6 @@ from dataclasses import dataclass, field
 
 from egohtr_rl.envs.sampling import SamplingConfig
 
-# BeyondMimic / mjlab G1 tracking bodies (by name).
-TRACKED_BODIES = (
-    "pelvis", "left_hip_roll_link", "left_knee_link", "left_ankle_roll_link",
-    "right_hip_roll_link", "right_knee_link", "right_ankle_roll_link", "torso_link",
-    "left_shoulder_roll_link", "left_elbow_link", "left_wrist_yaw_link",
-    "right_shoulder_roll_link", "right_elbow_link", "right_wrist_yaw_link",
-)  # fmt: skip
-END_EFFECTORS = ("left_ankle_roll_link", "right_ankle_roll_link", "left_wrist_yaw_link", "right_wrist_yaw_link")
-FEET = ("left_ankle_roll_link", "right_ankle_roll_link")
-FOOT_GEOMS = (
-    ("left_foot1_collision", "left_foot2_collision", "left_foot3_collision"),
-    ("right_foot1_collision", "right_foot2_collision", "right_foot3_collision"),
-)
-ALLOWED_CONTACT_GEOMS = (*FOOT_GEOMS[0], *FOOT_GEOMS[1], "left_hand_collision", "right_hand_collision")
-
 
 @dataclass(frozen=True)
 class RewardConfig:
@@ -42,13 +27,18 @@ class RewardConfig:
     feet_pos_w_sigma_m: float = 0.2
     hands_pos_w: float = 0.5
     hands_pos_w_sigma_m: float = 0.3
-    contact: float = 0.5  # temporal foot-contact reward; 0 (or contact_reward = false) gives pi_0
+    contact: float = 0.5  # temporal foot-contact reward; 0 gives pi_0
     contact_window_steps: int = 3
     contact_load_fraction: float = 0.2  # of body weight: a foot carrying this much counts as loaded
     action_rate: float = -0.1
     joint_limit: float = -10.0
     undesired_contacts: float = -0.1  # per touching body that the reference does not touch with
     undesired_contacts_ref_margin_m: float = 0.03  # the reference "touches" within this of the terrain
+    # the reward terms (egohtr_rl/envs/terms.py), summed in this order; each weight is the field of its name
+    terms: tuple[str, ...] = (
+        "anchor_pos", "anchor_ori", "body_pos", "body_ori", "body_lin_vel", "body_ang_vel", "feet_pos_w", "hands_pos_w",
+        "contact", "action_rate", "joint_limit", "undesired_contacts",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -90,6 +80,7 @@ class HardwareConfig:
     base_mass_kg: tuple[float, float] = (-1.0, 3.0)
     foot_push_n: float = 20.0  # random horizontal force on each foot, redrawn per episode
     friction: tuple[float, float] = (0.3, 1.6)  # sliding friction range (BeyondMimic's static friction range)
+    actor_hidden: tuple[str, ...] = ("base_lin_vel_b",)  # observation terms the real robot cannot measure
 
 
 @dataclass(frozen=True)
@@ -103,7 +94,13 @@ class EnvConfig:
     scan_size_m: tuple[float, float] = (1.6, 1.0)
     scan_spacing_m: float = 0.1
     command_frames: int = 1  # future reference frames in the actor's joint command
-    contact_reward: bool = True
+    # observation terms (egohtr_rl/envs/terms.py) in vector order; each term says whether it feeds
+    # the actor, the critic or both; the height scan only with height_scan = true
+    observations: tuple[str, ...] = (
+        "base_ang_vel_b", "projected_gravity_b", "joint_pos_rel", "joint_vel", "last_action", "command", "anchor_pos_b",
+        "anchor_rot_b", "height_scan", "base_lin_vel_b", "body_pos_b", "body_rot_b", "body_lin_vel_w", "body_ang_vel_w",
+        "foot_loads",
+    )  # fmt: skip
     max_episode_s: float = 10.0  # episodes also end at the clip's last frame
     # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
     solver_iterations: int = 10

@@ -18,13 +18,6 @@ from egohtr_rl.scene.heightmap import Heightmap
 from egohtr_rl.scene.mjcf import FLOOR_GEOM, ContactOptions, add_terrain, min_terrain_distance_m, pair_min_distance_m
 from egohtr_rl.tasks import TaskSpec
 
-# Robot geoms paired with the terrain in training (a subset of the retargeter's, for MJX cost).
-TRAIN_CONTACT_GEOMS = (
-    "left_foot1_collision", "left_foot2_collision", "left_foot3_collision",
-    "right_foot1_collision", "right_foot2_collision", "right_foot3_collision",
-    "left_hand_collision", "right_hand_collision", "left_shin_collision", "right_shin_collision",
-    "pelvis_collision", "torso_collision",
-)  # fmt: skip
 PENETRATION_LIMIT_M = 0.01
 FLAT_MARGIN_M = 2.0
 
@@ -74,7 +67,7 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
     motion = load_reference(task.reference, task.terrain_mesh)
     world = motion if world_motion is None else world_motion
     spec = g1.training_spec()
-    contact = ContactOptions(robot_geoms=TRAIN_CONTACT_GEOMS)
+    contact = ContactOptions(robot_geoms=g1.TRAIN_CONTACT_GEOMS)
     if task.terrain_mesh is not None:
         terrain, _, _ = build_cached(task.terrain_mesh, world.terrain_transform_w, footprint_from_motion(world))
         names = add_terrain(spec, terrain.hulls, terrain.floor_z_m, contact, boxes=terrain.boxes)
@@ -86,7 +79,7 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
     model = spec.compile()
     if task.pair_margin_m > 0:
         model = prune_far_pairs(spec, model, qpos_from_motion(world, model), task.pair_margin_m)
-    valid = valid_start_frames(model, motion, names, TRAIN_CONTACT_GEOMS)
+    valid = valid_start_frames(model, motion, names, g1.TRAIN_CONTACT_GEOMS)
     return EnvParts(model, motion, heightmap, valid, terrain)
 
 

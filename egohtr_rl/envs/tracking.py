@@ -17,17 +17,16 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-from egohtr_rl.envs import jmath, rewards as R
+from egohtr_rl.envs import jmath
+from egohtr_rl.envs import rewards as R
+from egohtr_rl.envs import terms as T
+from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.contacts import penalised_contacts
-from egohtr_rl.envs.config import ALLOWED_CONTACT_GEOMS, END_EFFECTORS, FEET, FOOT_GEOMS, TRACKED_BODIES, EnvConfig
 from egohtr_rl.envs.sampling import bin_of_frames
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
-from egohtr_rl.scene.scan import ScanPattern, height_scan
 from egohtr_rl.scene.heightmap import Heightmap
-
-GRAVITY_W = jnp.array([0.0, 0.0, -1.0])
-HANDS = ("left_wrist_yaw_link", "right_wrist_yaw_link")
+from egohtr_rl.scene.scan import ScanPattern
 
 
 @dataclass(frozen=True)
@@ -46,7 +45,7 @@ class Reference:
 
 def reference_from_motion(motion: RobotMotion, joint_names: tuple[str, ...]) -> Reference:
     jidx = [motion.joint_names.index(n) for n in joint_names]
-    bidx = [motion.body_index(b) for b in TRACKED_BODIES]
+    bidx = [motion.body_index(b) for b in g1.TRACKED_BODIES]
     f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
     return Reference(
         joint_pos=f32(motion.joint_pos[:, jidx]),
@@ -71,6 +70,7 @@ class TrackingEnv(Env):
         valid_start: np.ndarray,
         config: EnvConfig = EnvConfig(),
     ):
+        T.check_terms(config)
         self.cfg = config
         self.mj_model = with_solver_options(mj_model, config)
         self.mx = mjx.put_model(self.mj_model)
@@ -83,11 +83,11 @@ class TrackingEnv(Env):
         if targets != list(self.joint_names):
             raise ValueError(f"actuators must drive the joints in MuJoCo order; got {targets}")
         self.ref = reference_from_motion(motion, self.joint_names)
-        self.body_ids = jnp.array([mj_model.body(b).id for b in TRACKED_BODIES])
-        self.anchor = TRACKED_BODIES.index(g1.ANCHOR_BODY)
-        self.feet = jnp.array([TRACKED_BODIES.index(b) for b in FEET])
-        self.hands = jnp.array([TRACKED_BODIES.index(b) for b in HANDS])
-        self.ee = jnp.array([TRACKED_BODIES.index(b) for b in END_EFFECTORS])
+        self.body_ids = jnp.array([mj_model.body(b).id for b in g1.TRACKED_BODIES])
+        self.anchor = g1.TRACKED_BODIES.index(g1.ANCHOR_BODY)
+        self.feet = tuple(g1.TRACKED_BODIES.index(b) for b in g1.FOOT_BODIES)
+        self.hands = tuple(g1.TRACKED_BODIES.index(b) for b in g1.HAND_BODIES)
+        self.ee = jnp.array([g1.TRACKED_BODIES.index(b) for b in g1.END_EFFECTOR_BODIES])
         self.root_body = mj_model.body(g1.ROOT_BODY).id
         self.qadr = jnp.array(g1.joint_qpos_indices(mj_model, self.joint_names))
         self.vadr = jnp.array(g1.joint_dof_indices(mj_model, self.joint_names))
@@ -95,14 +95,14 @@ class TrackingEnv(Env):
         self.default_joint_pos = jnp.asarray(g1.default_joint_pos(self.joint_names), jnp.float32)
         self.action_scale = jnp.asarray(gains.action_scale, jnp.float32)
         self.kd = jnp.asarray(gains.damping, jnp.float32)
-        self.foot_body_ids = [mj_model.body(b).id for b in FEET]
+        self.foot_body_ids = [mj_model.body(b).id for b in g1.FOOT_BODIES]
         jr = np.array([mj_model.jnt_range[mj_model.joint(n).id] for n in self.joint_names])
         mid, half = jr.mean(1), (jr[:, 1] - jr[:, 0]) / 2
         self.soft_lower = jnp.asarray(mid - 0.9 * half, jnp.float32)  # soft limits at 90 % of the range
         self.soft_upper = jnp.asarray(mid + 0.9 * half, jnp.float32)
         self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
-        self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in FOOT_GEOMS]
-        self.penalised = penalised_contacts(mj_model, motion, ALLOWED_CONTACT_GEOMS, config.rewards.undesired_contacts_ref_margin_m)
+        self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in g1.FOOT_GEOMS]
+        self.penalised = penalised_contacts(mj_model, motion, g1.SUPPORT_GEOMS, config.rewards.undesired_contacts_ref_margin_m)
         self.geom_penalised_body = jnp.asarray(self.penalised.geom_body)
         self.reference_touch = jnp.asarray(self.penalised.reference_touch)
         self.heights = jnp.asarray(heightmap.heights_m, jnp.float32)
@@ -114,7 +114,11 @@ class TrackingEnv(Env):
         self.frame_bins = jnp.asarray(bin_of_frames(motion.num_frames, motion.fps, config.sampling.bin_s))
         self.num_bins = int(self.frame_bins.max()) + 1
         self.max_episode_steps = int(round(config.max_episode_s / self.dt_s))
+        self.actor_terms = T.observation_terms(config, T.ACTOR)
+        self.critic_terms = T.observation_terms(config, T.CRITIC)
+        self.reward_terms = T.active_rewards(config.rewards)
         self._obs_sizes = None
+        self._term_sizes = None
 
     # ------------------------------------------------------------------ brax interface
 
@@ -154,7 +158,7 @@ class TrackingEnv(Env):
         n = self.cfg.reset_noise
         keys = jax.random.split(rng, 8)
         frame = jnp.asarray(frame, jnp.int32)
-        root = TRACKED_BODIES.index(g1.ROOT_BODY)
+        root = g1.TRACKED_BODIES.index(g1.ROOT_BODY)
         pos = self.ref.body_pos_w[frame, root]
         quat = self.ref.body_quat_w[frame, root]
         def noise(key, shape, scale):
@@ -163,7 +167,7 @@ class TrackingEnv(Env):
         pos = pos + noise(keys[0], (3,), jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m]))
         rpy = noise(keys[1], (3,), jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
         quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
-        joints = jnp.clip(self.ref.joint_pos[frame] + noise(keys[2], (29,), n.joint_pos_rad), self.soft_lower, self.soft_upper)
+        joints = jnp.clip(self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad), self.soft_lower, self.soft_upper)
         lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), n.lin_vel_m_s)
         ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
@@ -178,7 +182,7 @@ class TrackingEnv(Env):
             "frame": frame,
             "start_frame": frame,
             "steps": jnp.zeros((), jnp.float32),
-            "last_action": jnp.zeros(29),
+            "last_action": jnp.zeros(self.action_size),
             "load_history": jnp.zeros((self.cfg.rewards.contact_window_steps, 2)),
             "truncation": jnp.zeros(()),
             "terminated": jnp.zeros(()),
@@ -201,7 +205,8 @@ class TrackingEnv(Env):
         loads = self._foot_loads(data)
         loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
         history = jnp.concatenate([info["load_history"][1:], loaded[None]], axis=0)
-        terms, quantities = self._reward_terms(data, frame, action, info["last_action"], history)
+        inputs, quantities = self._reward_inputs(data, frame, action, info["last_action"], history)
+        terms = {t.name: t.fn(inputs, self.cfg.rewards) for t in self.reward_terms}
         reward = sum(self._weight(k) * v for k, v in terms.items()) * self.dt_s
         terminated = self._terminated(quantities)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
@@ -233,10 +238,8 @@ class TrackingEnv(Env):
         return names + ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
 
     def _term_names(self) -> list[str]:
-        names = ["anchor_pos", "anchor_ori", "body_pos", "body_ori", "body_lin_vel", "body_ang_vel", "feet_pos_w", "hands_pos_w"]
-        if self.cfg.contact_reward and self.cfg.rewards.contact != 0:
-            names.append("contact")
-        return names + ["action_rate", "joint_limit", "undesired_contacts"]
+        """The active reward terms (non-zero weight), in the config's order."""
+        return [t.name for t in self.reward_terms]
 
     def _weight(self, name: str) -> float:
         return float(getattr(self.cfg.rewards, name))
@@ -294,12 +297,7 @@ class TrackingEnv(Env):
     # ------------------------------------------------------------------ quantities
 
     def _body_states(self, data):
-        pos = data.xpos[self.body_ids]
-        quat = data.xquat[self.body_ids]
-        ang = data.cvel[self.body_ids, :3]
-        com = data.subtree_com[self.root_body]
-        lin = data.cvel[self.body_ids, 3:] + jnp.cross(ang, pos - com)
-        return pos, quat, lin, ang
+        return T.tracked_body_states(data.xpos, data.xquat, data.cvel, data.subtree_com[self.root_body], self.body_ids)
 
     def _relative_targets(self, pos, quat, frame):
         """Reference bodies re-anchored at the robot's anchor (its xy, the reference's height) and yaw."""
@@ -330,111 +328,75 @@ class TrackingEnv(Env):
         c = data._impl.contact
         return R.undesired_body_count(c.geom, c.dist, self.geom_penalised_body, self.reference_touch[frame])
 
-    def _reward_terms(self, data, frame, action, last_action, history):
-        cfg = self.cfg.rewards
+    def _reward_inputs(self, data, frame, action, last_action, history):
+        """What the reward terms read after a step at reference ``frame``, and the quantities that
+        terminations and metrics use."""
         pos, quat, lin, ang = self._body_states(data)
         ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
-        a = self.anchor
         t_pos, t_quat = self._relative_targets(pos, quat, frame)
-        body_ori_err = jmath.quat_error_angle(quat, t_quat)
-        anchor_err = jmath.quat_error_angle(quat[a], ref_quat[a])
-        agreement = R.reward_contact(self.ref.contact[frame], history.mean(axis=0))  # logged even for pi_0
-        terms = {
-            "anchor_pos": R.reward_anchor_pos(pos[a], ref_pos[a], cfg.anchor_pos_sigma_m),
-            "anchor_ori": R.reward_anchor_ori(anchor_err, cfg.anchor_ori_sigma_rad),
-            "body_pos": R.reward_body_pos(pos, t_pos, cfg.body_pos_sigma_m),
-            "body_ori": R.reward_body_ori(body_ori_err, cfg.body_ori_sigma_rad),
-            "body_lin_vel": R.reward_body_vel(lin, self.ref.body_lin_vel_w[frame], cfg.body_lin_vel_sigma_m_s),
-            "body_ang_vel": R.reward_body_vel(ang, self.ref.body_ang_vel_w[frame], cfg.body_ang_vel_sigma_rad_s),
-            "feet_pos_w": R.reward_body_pos(pos[self.feet], ref_pos[self.feet], cfg.feet_pos_w_sigma_m),
-            "hands_pos_w": R.reward_body_pos(pos[self.hands], ref_pos[self.hands], cfg.hands_pos_w_sigma_m),
-        }
-        if "contact" in self._term_names():
-            terms["contact"] = agreement
-        terms["action_rate"] = R.penalty_action_rate(action, last_action)
-        terms["joint_limit"] = R.penalty_joint_limit(data.qpos[self.qadr], self.soft_lower, self.soft_upper)
-        terms["undesired_contacts"] = R.penalty_undesired_contacts(self._undesired_contacts(data, frame))
+        load_fraction = history.mean(axis=0)
+        inputs = T.RewardInputs(
+            body_pos_w=pos, body_quat_w=quat, body_lin_vel_w=lin, body_ang_vel_w=ang, target_pos_w=t_pos, target_quat_w=t_quat,
+            ref_pos_w=ref_pos, ref_quat_w=ref_quat, ref_lin_vel_w=self.ref.body_lin_vel_w[frame], ref_ang_vel_w=self.ref.body_ang_vel_w[frame],
+            ref_contact=self.ref.contact[frame], load_fraction=load_fraction, joint_pos=data.qpos[self.qadr],
+            joint_soft_lower=self.soft_lower, joint_soft_upper=self.soft_upper, action=action, last_action=last_action,
+            undesired_contacts=self._undesired_contacts(data, frame), anchor=self.anchor, feet=self.feet, hands=self.hands,
+        )  # fmt: skip
         quantities = {
             "pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat,
             "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),
-            "contact_agreement": agreement,
+            "contact_agreement": R.reward_contact(self.ref.contact[frame], load_fraction),  # logged even for pi_0
         }  # fmt: skip
-        return terms, quantities
+        return inputs, quantities
 
     def _terminated(self, q) -> jnp.ndarray:
         t = self.cfg.terminations
         a = self.anchor
         anchor_h = jnp.abs(q["pos"][a, 2] - q["ref_pos"][a, 2]) > t.anchor_height_m
-        g_robot = jmath.quat_rotate_inv(q["quat"][a], GRAVITY_W)[2]
-        g_ref = jmath.quat_rotate_inv(q["ref_quat"][a], GRAVITY_W)[2]
+        g_robot = jmath.quat_rotate_inv(q["quat"][a], T.GRAVITY_W)[2]
+        g_ref = jmath.quat_rotate_inv(q["ref_quat"][a], T.GRAVITY_W)[2]
         gravity = jnp.abs(g_robot - g_ref) > t.gravity_z
         ee = jnp.any(jnp.abs(q["pos"][self.ee, 2] - q["ref_pos"][self.ee, 2]) > t.end_effector_height_m)
         return anchor_h | gravity | ee
 
     # ------------------------------------------------------------------ observations
 
-    def _observe(self, data, info, rng) -> dict:
+    def _obs_inputs(self, data, info) -> T.ObsInputs:
         # every reference term is of the frame the next step is rewarded against (as BeyondMimic's command)
         target = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         pos, quat, lin, ang = self._body_states(data)
-        a = self.anchor
-        root_quat = data.qpos[3:7]
-        base_ang_b = data.qvel[3:6]
-        base_lin_b = jmath.quat_rotate_inv(root_quat, data.qvel[0:3])
-        gravity_b = jmath.quat_rotate_inv(root_quat, GRAVITY_W)
-        joint_pos = data.qpos[self.qadr] - self.default_joint_pos
-        joint_vel = data.qvel[self.vadr]
         cmd_frames = jnp.minimum(target + jnp.arange(self.cfg.command_frames), self.ref.num_frames - 1)
-        command = jnp.concatenate([self.ref.joint_pos[cmd_frames].ravel(), self.ref.joint_vel[cmd_frames].ravel()])
-        ref_pos, ref_quat = self.ref.body_pos_w[target], self.ref.body_quat_w[target]
-        anchor_pos_b = jmath.quat_rotate_inv(quat[a], ref_pos[a] - pos[a])
-        anchor_rot = jmath.quat_to_mat(jmath.quat_mul(jmath.quat_conj(quat[a]), ref_quat[a]))[:, :2].ravel()
-        parts = {
-            "base_ang_vel_b": base_ang_b,
-            "projected_gravity_b": gravity_b,
-            "joint_pos_rel": joint_pos,
-            "joint_vel": joint_vel,
-            "last_action": info["last_action"],
-            "command": command,
-            "anchor_pos_b": anchor_pos_b,
-            "anchor_rot_b": anchor_rot,
-        }
-        if self.cfg.height_scan:
-            parts["height_scan"] = height_scan(
-                self.heights, self.hm_origin, self.hm_res, data.qpos[0:3], jmath.yaw(root_quat), self.scan_offsets
-            )
-        clean = jnp.concatenate([v.ravel() for v in parts.values()])
+        return T.ObsInputs(
+            qpos=data.qpos, qvel=data.qvel, joint_pos=data.qpos[self.qadr], joint_vel=data.qvel[self.vadr],
+            default_joint_pos=self.default_joint_pos, last_action=info["last_action"], body_pos_w=pos, body_quat_w=quat,
+            body_lin_vel_w=lin, body_ang_vel_w=ang, command_joint_pos=self.ref.joint_pos[cmd_frames],
+            command_joint_vel=self.ref.joint_vel[cmd_frames], ref_anchor_pos_w=self.ref.body_pos_w[target, self.anchor],
+            ref_anchor_quat_w=self.ref.body_quat_w[target, self.anchor], heights_m=self.heights, heightmap_origin_w=self.hm_origin,
+            scan_offsets_b=self.scan_offsets, foot_load_fraction=self._foot_loads(data) / self.body_weight_n,
+            anchor=self.anchor, heightmap_resolution_m=self.hm_res,
+        )  # fmt: skip
+
+    def _observe(self, data, info, rng) -> dict:
+        inputs = self._obs_inputs(data, info)
+        clean = {t.name: t.fn(inputs) for t in {t.name: t for t in self.actor_terms + self.critic_terms}.values()}
+        actor = dict((t.name, clean[t.name]) for t in self.actor_terms)
         hw = self.cfg.hardware
-        if hw.enabled:
-            noise = {
-                "base_ang_vel_b": hw.gyro_noise, "projected_gravity_b": hw.gravity_noise,
-                "joint_pos_rel": hw.joint_pos_noise, "joint_vel": hw.joint_vel_noise,
-            }  # fmt: skip
-            keys = jax.random.split(rng, len(noise))
-            noisy = dict(parts)
-            for (k, s), key in zip(noise.items(), keys):
-                scale = hw.obs_noise_scale * info["dr"]["obs_noise"] * s
-                noisy[k] = parts[k] + scale * jax.random.uniform(key, parts[k].shape, minval=-1, maxval=1)
-            actor = jnp.concatenate([v.ravel() for v in noisy.values()])
-        else:
-            actor = jnp.concatenate([clean, base_lin_b])
-        body_pos_b = jmath.quat_rotate_inv(jnp.broadcast_to(quat[a], quat.shape), pos - pos[a])
-        body_rot_b = jmath.quat_to_mat(jmath.quat_mul(jnp.broadcast_to(jmath.quat_conj(quat[a]), quat.shape), quat))[..., :2]
-        loads = self._foot_loads(data) / self.body_weight_n
-        privileged = jnp.concatenate([clean, base_lin_b, body_pos_b.ravel(), body_rot_b.ravel(), lin.ravel(), ang.ravel(), loads])
-        return {"state": actor, "privileged_state": privileged}
+        noisy = [t for t in self.actor_terms if t.noise is not None] if hw.enabled else []
+        for t, key in zip(noisy, jax.random.split(rng, max(len(noisy), 1))):
+            scale = hw.obs_noise_scale * info["dr"]["obs_noise"] * float(getattr(hw, t.noise))
+            actor[t.name] = clean[t.name] + scale * jax.random.uniform(key, clean[t.name].shape, minval=-1, maxval=1)
+        return {
+            "state": jnp.concatenate([v.ravel() for v in actor.values()]),
+            "privileged_state": jnp.concatenate([clean[t.name].ravel() for t in self.critic_terms]),
+        }
 
     def observation_names(self) -> list[tuple[str, int]]:
-        """Actor observation terms and sizes, in order (for export)."""
-        sizes = [
-            ("base_ang_vel_b", 3), ("projected_gravity_b", 3), ("joint_pos_rel", 29), ("joint_vel", 29),
-            ("last_action", 29), ("command", 58 * self.cfg.command_frames), ("anchor_pos_b", 3), ("anchor_rot_b", 6),
-        ]  # fmt: skip
-        if self.cfg.height_scan:
-            sizes.append(("height_scan", self.scan.num_points))
-        if not self.cfg.hardware.enabled:
-            sizes.append(("base_lin_vel_b", 3))
-        return sizes
+        """Actor observation terms and sizes, in order (for export): sizes from the terms' outputs."""
+        if self._term_sizes is None:
+            state = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)))
+            shapes = jax.eval_shape(lambda s: {t.name: t.fn(self._obs_inputs(s.pipeline_state, s.info)) for t in self.actor_terms}, state)
+            self._term_sizes = [(t.name, int(np.prod(shapes[t.name].shape))) for t in self.actor_terms]
+        return list(self._term_sizes)
 
 
 def with_solver_options(model: mujoco.MjModel, config: EnvConfig) -> mujoco.MjModel:

@@ -10,12 +10,16 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import onnxruntime as ort
 
 from egohtr_rl import __version__
 from egohtr_rl.atomic import atomic_paths
-from egohtr_rl.envs.config import TRACKED_BODIES
+from egohtr_rl.envs.setup import make_env
+from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, weights_from_brax
+from egohtr_rl.export.sim2sim import play
 from egohtr_rl.robot import g1
+from egohtr_rl.train.evaluate_run import load_run, make_inference
 
 PARITY_SAMPLES = 1000
 PARITY_TOLERANCE = 1e-5
@@ -35,8 +39,9 @@ def metadata(cfg, env) -> dict[str, str]:
         "default_joint_pos": _csv(np.asarray(env.default_joint_pos)),
         "action_scale": _csv(np.asarray(env.action_scale)),
         "anchor_body_name": g1.ANCHOR_BODY,
-        "body_names": _csv(TRACKED_BODIES),
+        "body_names": _csv(g1.TRACKED_BODIES),
         "observation_names": _csv(f"{n}:{s}" for n, s in env.observation_names()),
+        "command_frames": str(cfg.env.command_frames),
         "control_dt": f"{env.dt_s:g}",
         "task": cfg.task.name,
         "motion": str(cfg.task.reference),
@@ -55,7 +60,6 @@ def metadata(cfg, env) -> dict[str, str]:
 
 def record_observations(env, make_policy, params, n: int, seed: int = 0) -> np.ndarray:
     """``n`` actor observations from JAX rollouts of the policy (batched, from adaptive starts)."""
-    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 
     wrapped = AdaptiveStartWrapper(env)
     num_envs = 16
@@ -85,10 +89,6 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> di
 
 def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool) -> dict:
     """The ONNX file at ``onnx_tmp``, then its checks (parity, latency, sim-to-sim); the report."""
-    import onnxruntime as ort
-
-    from egohtr_rl.envs.setup import make_env
-    from egohtr_rl.train.evaluate_run import load_run, make_inference
 
     cfg, ckpt = load_run(run_dir)
     env = make_env(cfg.task, cfg.env)
@@ -115,7 +115,6 @@ def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch
         t = time.perf_counter()
         session.run(None, feed)
         latency.append(time.perf_counter() - t)
-    from egohtr_rl.export.sim2sim import play
 
     sim = play(onnx_tmp, Path(cfg.task.path))
     report = {

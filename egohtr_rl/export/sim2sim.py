@@ -7,24 +7,25 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import jax
 import mujoco
 import numpy as np
+import onnx
+import onnxruntime as ort
 
+from egohtr_rl.envs import terms as T
+from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.rotations import matrix_from_quat, quat_conj, quat_mul
-from egohtr_rl.scene.heightmap import Heightmap, sample_np
+from egohtr_rl.motion.rotations import matrix_from_quat
+from egohtr_rl.readers import head
+from egohtr_rl.render import render_qpos
+from egohtr_rl.scene.heightmap import Heightmap
 from egohtr_rl.scene.scan import ScanPattern
-
-GRAVITY_W = np.array([0.0, 0.0, -1.0])
+from egohtr_rl.tasks import load_task
 
 
 def _rotate_inv(q, v):
     return matrix_from_quat(q).T @ v
-
-
-def _yaw(q) -> float:
-    w, x, y, z = q
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
 @dataclass
@@ -32,6 +33,7 @@ class OnnxPolicy:
     session: object
     meta: dict[str, str]
     reference: dict[str, np.ndarray]  # (T, ...) every output but actions
+    path: Path | None = None  # the file, named in errors
 
     @property
     def num_frames(self) -> int:
@@ -51,11 +53,6 @@ class OnnxPolicy:
 
 
 def load_onnx_policy(path: Path) -> OnnxPolicy:
-    import onnx
-    import onnxruntime as ort
-
-    from egohtr_rl.readers import head
-
     if not head(path):
         raise InputError(path, None, "empty file (expected a policy .onnx)")
     try:
@@ -78,11 +75,13 @@ def load_onnx_policy(path: Path) -> OnnxPolicy:
         out = session.run(names, {"obs": np.zeros((1, n_obs), np.float32), "time_step": np.array([[t]], np.float32)})
         for n, v in zip(names, out):
             ref[n].append(v[0])
-    return OnnxPolicy(session, meta, {n: np.stack(v) for n, v in ref.items()})
+    return OnnxPolicy(session, meta, {n: np.stack(v) for n, v in ref.items()}, path)
 
 
 class Observer:
-    """The actor observation of ``TrackingEnv._observe`` (no noise), computed from MjData in NumPy."""
+    """The actor observation of ``TrackingEnv`` without noise, from ``mujoco.MjData``: the same term
+    functions (``egohtr_rl/envs/terms.py``), named by the file's ``observation_names``, on inputs
+    gathered from plain MuJoCo and the reference baked into the policy file."""
 
     def __init__(self, model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None):
         self.model = model
@@ -91,40 +90,54 @@ class Observer:
         self.qadr = np.array([model.joint(n).qposadr[0] for n in joints])
         self.vadr = np.array([model.joint(n).dofadr[0] for n in joints])
         bodies = policy.names("body_names")
+        self.body_ids = np.array([model.body(b).id for b in bodies])
         self.anchor_ref = bodies.index(policy.meta["anchor_body_name"])
         self.anchor_id = model.body(policy.meta["anchor_body_name"]).id
+        self.root_id = int(model.body_rootid[self.anchor_id])  # the free-floating base, whose subtree COM cvel refers to
         self.default = policy.floats("default_joint_pos")
         by_joint = {model.joint(model.actuator_trnid[i, 0]).name: i for i in range(model.nu)}
         self.act_ids = np.array([by_joint[n] for n in joints])
+        layout = policy.obs_layout()
+        unknown = [name for name, _ in layout if name not in T.OBSERVATIONS]
+        if unknown:
+            raise InputError(policy.path, "metadata.observation_names", f"unknown observation term(s) {', '.join(unknown)} (registered: {', '.join(T.OBSERVATIONS)})")
+        if "command_frames" in policy.meta:
+            self.command_frames = int(policy.meta["command_frames"])
+        else:  # files exported before the metadata carried it: positions and velocities of every joint per frame
+            self.command_frames = dict(layout).get("command", 2 * len(joints)) // (2 * len(joints))
+        if heightmap is None:
+            heightmap = Heightmap(np.zeros((2, 2)), np.zeros(2), 1.0)
         self.heightmap = heightmap
-        self.scan_offsets = None if scan is None else scan.offsets_b()
+        self.scan_offsets = np.zeros((1, 2)) if scan is None else scan.offsets_b()
+        fns = [T.OBSERVATIONS[name].fn for name, _ in layout]
+        self._observe = jax.jit(lambda inputs: [fn(inputs) for fn in fns])
+        self._sizes = [size for _, size in layout]
 
-    def __call__(self, data: mujoco.MjData, t: int, last_action: np.ndarray) -> np.ndarray:
+    def inputs(self, data: mujoco.MjData, t: int, last_action: np.ndarray):
+        """The terms' inputs at control step ``t`` (the reference of frame t + 1, as the env)."""
         ref = self.policy.reference
         last = self.policy.num_frames - 1
-        root_quat = data.qpos[3:7]
-        parts = {
-            "base_ang_vel_b": data.qvel[3:6],
-            "projected_gravity_b": _rotate_inv(root_quat, GRAVITY_W),
-            "joint_pos_rel": data.qpos[self.qadr] - self.default,
-            "joint_vel": data.qvel[self.vadr],
-            "last_action": last_action,
-        }
-        n_cmd = dict(self.policy.obs_layout())["command"] // 58
         target = min(t + 1, last)  # the frame the next step is tracked against, for every reference term
-        frames = np.minimum(target + np.arange(n_cmd), last)
-        parts["command"] = np.concatenate([ref["joint_pos"][frames].ravel(), ref["joint_vel"][frames].ravel()])
-        a_pos, a_quat = data.xpos[self.anchor_id], data.xquat[self.anchor_id]
-        r_pos, r_quat = ref["body_pos_w"][target, self.anchor_ref], ref["body_quat_w"][target, self.anchor_ref]
-        parts["anchor_pos_b"] = _rotate_inv(a_quat, r_pos - a_pos)
-        parts["anchor_rot_b"] = matrix_from_quat(quat_mul(quat_conj(a_quat), r_quat))[:, :2].ravel()
-        if self.scan_offsets is not None:
-            yaw = _yaw(root_quat)
-            c, s = np.cos(yaw), np.sin(yaw)
-            xy = data.qpos[:2] + self.scan_offsets @ np.array([[c, s], [-s, c]])
-            parts["height_scan"] = data.qpos[2] - sample_np(self.heightmap, xy)
-        parts["base_lin_vel_b"] = _rotate_inv(root_quat, data.qvel[0:3])
-        return np.concatenate([parts[name] for name, _ in self.policy.obs_layout()])
+        frames = np.minimum(target + np.arange(self.command_frames), last)
+        pos, quat, lin, ang = T.tracked_body_states(data.xpos, data.xquat, data.cvel, data.subtree_com[self.root_id], self.body_ids)
+        f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731
+        return T.ObsInputs(
+            qpos=f32(data.qpos), qvel=f32(data.qvel), joint_pos=f32(data.qpos[self.qadr]), joint_vel=f32(data.qvel[self.vadr]),
+            default_joint_pos=f32(self.default), last_action=f32(last_action), body_pos_w=f32(pos), body_quat_w=f32(quat),
+            body_lin_vel_w=f32(lin), body_ang_vel_w=f32(ang), command_joint_pos=f32(ref["joint_pos"][frames]),
+            command_joint_vel=f32(ref["joint_vel"][frames]), ref_anchor_pos_w=f32(ref["body_pos_w"][target, self.anchor_ref]),
+            ref_anchor_quat_w=f32(ref["body_quat_w"][target, self.anchor_ref]), heights_m=f32(self.heightmap.heights_m),
+            heightmap_origin_w=f32(self.heightmap.origin_w), scan_offsets_b=f32(self.scan_offsets),
+            foot_load_fraction=np.zeros(2, np.float32),  # a critic input; no actor term reads it
+            anchor=self.anchor_ref, heightmap_resolution_m=float(self.heightmap.resolution_m),
+        )  # fmt: skip
+
+    def __call__(self, data: mujoco.MjData, t: int, last_action: np.ndarray) -> np.ndarray:
+        parts = [np.asarray(p, np.float64).ravel() for p in self._observe(self.inputs(data, t, last_action))]
+        for (name, size), part in zip(self.policy.obs_layout(), parts):
+            if part.size != size:
+                raise InputError(self.policy.path, "metadata.observation_names", f"term {name!r} is {part.size} values here, the file says {size}")
+        return np.concatenate(parts)
 
 
 def rollout(model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None, substeps: int = 4, max_anchor_err_m: float = 0.25):
@@ -161,9 +174,6 @@ def rollout(model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | No
 
 def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
     """Sim-to-sim rollout of ``policy_path`` on the task's terrain; optional MP4."""
-    from egohtr_rl.envs.setup import build_parts
-    from egohtr_rl.render import render_qpos
-    from egohtr_rl.tasks import load_task
 
     policy = load_onnx_policy(policy_path)
     # Plain MuJoCo has a broadphase: keep every robot-terrain pair, as the robot's world would.

@@ -10,10 +10,15 @@ import numpy as np
 
 from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.errors import InputError
-from egohtr_rl.schema import load_toml
 from egohtr_rl.metrics.motion_metrics import JointSet, MetricOptions, apply_lag, compute_metrics, estimate_lag_frames
+from egohtr_rl.motion.load import LoadOptions, detect_format, load_human, pick_skeleton_map
 from egohtr_rl.motion.resample import lerp_frames, sample_times
+from egohtr_rl.motion.robot_io import read_npz
+from egohtr_rl.motion.skeleton_map import load_skeleton_map, mean_joint
 from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.readers import npz_keys
+from egohtr_rl.retarget.scaling import apply_transform
+from egohtr_rl.schema import load_toml
 
 # Fewest overlapping frames the metrics are defined on (jitter: a third difference needs 4).
 MIN_FRAMES = 4
@@ -35,9 +40,6 @@ class Sequence:
 
 
 def sequence_from_file(path: Path, skeleton: str = "auto", unit: str = "auto", up: str = "auto", smplx_model=None) -> Sequence:
-    from egohtr_rl.motion.load import LoadOptions, detect_format, load_human, pick_skeleton_map
-    from egohtr_rl.motion.robot_io import read_npz
-
     if not path.is_file():
         raise InputError(path, None, "file not found")
     if path.suffix == ".npz" and detect_format(path) == "robot_npz":
@@ -163,10 +165,6 @@ def _plot(plt, result: dict, png: Path) -> None:
 def robot_vs_human(pred: Sequence, gt: Sequence, skeleton: str, pred_path: Path, gt_path: Path):
     """A G1 motion against the human it came from: bodies paired by the skeleton map, and the human
     moved into the robot's world by the motion's own transform (the scaled human)."""
-    from egohtr_rl.motion.robot_io import read_npz
-    from egohtr_rl.motion.skeleton_map import load_skeleton_map, mean_joint
-    from egohtr_rl.readers import npz_keys
-    from egohtr_rl.retarget.scaling import apply_transform
 
     robot_side = [s for s, path in ((pred, pred_path), (gt, gt_path)) if "pelvis" in s.names and path.suffix == ".npz"]
     if len(robot_side) != 1:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.joint_positions import check_finite
 from egohtr_rl.motion.rotations import axis_angle_matrix, quat_from_matrix
 from egohtr_rl.motion.types import HumanMotion
 from egohtr_rl.motion.units import METRES_PER_UNIT, check_height, check_unit, detect_unit, detect_up, up_matrix
@@ -151,7 +152,6 @@ def rest_positions(skel: BvhSkeleton) -> np.ndarray:
 def load_bvh(path: str | Path, unit: str = "auto", up: str = "auto", fill_nan: bool = False) -> HumanMotion:
     """Read a BVH as a z-up, metre ``HumanMotion`` with world rotations; ``fill_nan`` interpolates
     non-finite channel values over frames (else they are an ``InputError``)."""
-    from egohtr_rl.motion.joint_positions import check_finite
 
     src = str(path)
     skel, fps, data = parse_bvh(path)

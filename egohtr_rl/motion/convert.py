@@ -7,6 +7,7 @@ from the file are derived from the feet (``foot_contacts``).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -15,12 +16,12 @@ import trimesh
 
 from egohtr_rl.errors import InputError
 from egohtr_rl.motion.foot_contacts import derive_foot_contacts
-from egohtr_rl.motion.kinds import HUMAN_KINDS, file_kind, not_robot_motion
-from egohtr_rl.motion.peer_formats import holosoma_qpos, is_holosoma_npz, read_gmr_pickle
+from egohtr_rl.motion.kinds import HUMAN_KINDS, kind_of, not_robot_motion
+from egohtr_rl.motion.peer_formats import gmr_from_bytes, holosoma_qpos, is_holosoma_npz
 from egohtr_rl.motion.resample import resample_qpos, sample_times
-from egohtr_rl.motion.robot_io import read_lafan_csv, read_npz
+from egohtr_rl.motion.robot_io import lafan_from_bytes, motion_from_npz_arrays
 from egohtr_rl.motion.types import RobotMotion
-from egohtr_rl.readers import ZIP_MAGIC, head, load_npz, npz_keys
+from egohtr_rl.readers import ZIP_MAGIC, npz_arrays, read_bytes
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import motion_from_qpos, qpos_from_motion
 
@@ -44,62 +45,80 @@ class Converted:
 
 def warn_identity_transform(command: str, motion_path: str | Path, mesh_path: str | Path) -> None:
     """The one-line warning for a motion without ``terrain_transform_w`` used with a terrain mesh."""
-    import sys
 
     print(f"egohtr-rl {command}: warning: {motion_path} has no terrain_transform_w; the identity is assumed for {mesh_path}", file=sys.stderr)
 
 
-def detect_format(path: str | Path) -> str:
-    """A key of ``FORMATS`` from the file's bytes and array shapes; a human or unknown file is an ``InputError``."""
-    start = head(path, 16)
-    if start.startswith(PICKLE_MAGIC):
-        return "gmr_pickle"
-    kind = file_kind(path)
+@dataclass(frozen=True)
+class G1File:
+    """A G1 motion file read once: its layout, its bytes and, for an npz, its arrays."""
+
+    path: Path
+    format: str  # a key of FORMATS
+    data: bytes
+    arrays: dict[str, np.ndarray] | None  # npz layouts only
+
+
+def read_g1_file(path: str | Path, command: str = "convert") -> G1File:
+    """The file at ``path`` and its layout, from its bytes and array shapes; a human or unknown file is
+    an ``InputError`` (naming ``command``)."""
+    path = Path(path)
+    data = read_bytes(path, "G1 motion file")
+    if data.startswith(PICKLE_MAGIC):
+        return G1File(path, "gmr_pickle", data, None)
+    arrays = npz_arrays(data, path, "G1 motion npz") if data.startswith(ZIP_MAGIC) else None
+    kind = kind_of(data[:16], None if arrays is None else set(arrays))
     if kind in HUMAN_KINDS:
-        raise InputError(path, None, not_robot_motion(path, kind, "convert"))
-    if start.startswith(ZIP_MAGIC):
-        data = load_npz(path, "G1 motion npz")
-        if is_holosoma_npz(data):
-            return "holosoma_npz"
-        if "joint_pos" in data and "body_pos_w" in data:
-            return "project_npz"
-        raise InputError(path, "joint_pos", f"expected joint_pos of 29 (this project) or 7 + 29 (holosoma) columns; arrays {sorted(data)}")
-    return "lafan_csv"
+        raise InputError(path, None, not_robot_motion(path, kind, command))
+    if arrays is None:
+        return G1File(path, "lafan_csv", data, None)
+    if is_holosoma_npz(arrays):
+        return G1File(path, "holosoma_npz", data, arrays)
+    if "joint_pos" in arrays and "body_pos_w" in arrays:
+        return G1File(path, "project_npz", data, arrays)
+    raise InputError(path, "joint_pos", f"expected joint_pos of 29 (this project) or 7 + 29 (holosoma) columns; arrays {sorted(arrays)}")
 
 
-def _qpos(path: Path, fmt: str, fps: float | None) -> tuple[np.ndarray, float, RobotMotion | None]:
+def detect_format(path: str | Path) -> str:
+    """A key of ``FORMATS`` (see ``read_g1_file``)."""
+    return read_g1_file(path).format
+
+
+def _qpos(f: G1File, fps: float | None) -> tuple[np.ndarray, float, RobotMotion | None]:
     model = g1.kinematic_model()
-    if fmt == "project_npz":
-        own = read_npz(path, "convert")
+    src = str(f.path)
+    if f.format == "project_npz":
+        own = motion_from_npz_arrays(f.arrays, src)
         return qpos_from_motion(own, model), fps or own.fps, own
-    if fmt == "holosoma_npz":
-        qpos, file_fps = holosoma_qpos(load_npz(path, "holosoma npz"), str(path))
-    elif fmt == "gmr_pickle":
-        qpos, file_fps = read_gmr_pickle(path)
+    if f.format == "holosoma_npz":
+        qpos, file_fps = holosoma_qpos(f.arrays, src)
+    elif f.format == "gmr_pickle":
+        qpos, file_fps = gmr_from_bytes(f.data, f.path)
     else:
-        lafan = read_lafan_csv(path, fps)
+        lafan = lafan_from_bytes(f.data, src, fps)
         return qpos_from_motion(lafan, model), lafan.fps, None
     return qpos, fps or file_fps, None
 
 
 def convert_g1_motion(
-    path: str | Path, fps: float | None = None, terrain_mesh: trimesh.Trimesh | None = None, fps_out: float = TRAIN_FPS,
+    source: str | Path | G1File, fps: float | None = None, terrain_mesh: trimesh.Trimesh | None = None, fps_out: float = TRAIN_FPS,
     terrain_transform_w: np.ndarray | None = None,
 ) -> Converted:
-    """Read any G1 layout, resample to ``fps_out`` and recompute bodies by FK.
+    """Read any G1 layout (a path, or a file ``read_g1_file`` has read), resample to ``fps_out`` and
+    recompute bodies by FK.
 
     fps: the input's frame rate if it differs from the file's (LAFAN1 CSV: 30 unless given).
     terrain_mesh: the terrain in its own frame (the file's terrain_transform_w, else identity, maps it into
     the motion's world), for deriving missing contact labels; without one the floor is z = 0.
     terrain_transform_w: the 4x4 terrain mesh -> motion world transform, replacing the file's own.
     """
-    path = Path(path)
-    fmt = detect_format(path)
-    qpos, fps_in, own = _qpos(path, fmt, fps)
+    f = source if isinstance(source, G1File) else read_g1_file(source)
+    path, fmt = f.path, f.format
+    qpos, fps_in, own = _qpos(f, fps)
     model = g1.kinematic_model()
     adr = model.joint(g1.ROOT_JOINT).qposadr[0]
     qpos_out = resample_qpos(qpos, slice(adr + 3, adr + 7), fps_in, fps_out)
-    keys = (npz_keys(path) or set()) if own is not None else set()
+    keys = set(f.arrays) if own is not None else set()
     has_contact = "contact" in keys
     transform = own.terrain_transform_w if own is not None else np.eye(4)
     if terrain_transform_w is not None:

@@ -1,6 +1,6 @@
 """Foot-contact labels derived from a G1 motion's own feet (for motions that carry none).
 
-Same rule and thresholds as the retargeter (``retarget.contacts``): a foot is in contact while its
+Same rule and thresholds as the retargeter (``motion.contact_labels``): a foot is in contact while its
 ankle is within ``max_height_m`` of its flat-foot height above the terrain and moves slowly.
 """
 
@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import trimesh
 
+from egohtr_rl.motion.contact_labels import ContactOptions, foot_contact_labels
 from egohtr_rl.motion.types import RobotMotion
-from egohtr_rl.retarget.contacts import ContactOptions, foot_contact_labels
 from egohtr_rl.robot import g1
 from egohtr_rl.scene.heights import top_heights
 

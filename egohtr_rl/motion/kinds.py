@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from egohtr_rl.readers import NPY_MAGIC, head, npz_keys
+from egohtr_rl.readers import NPY_MAGIC, ZIP_MAGIC, head, npz_keys
 
 SMPLX_KEYS = {"poses", "pose_body", "mocap_frame_rate", "mocap_framerate"}
 HUMAN_KINDS = ("bvh", "joint_positions", "smplx")
@@ -21,11 +21,15 @@ DESCRIPTIONS = {
 def file_kind(path: str | Path) -> str:
     """One of ``DESCRIPTIONS``' keys, from the file's first bytes (and an npz's array names)."""
     start = head(path, 16)
+    return kind_of(start, npz_keys(path) if start.startswith(ZIP_MAGIC) else None)
+
+
+def kind_of(start: bytes, keys: set[str] | None) -> str:
+    """One of ``DESCRIPTIONS``' keys from a file's first bytes and, for an npz, its array names."""
     if start.lstrip().startswith(b"HIERARCHY"):
         return "bvh"
     if start.startswith(NPY_MAGIC):
         return "joint_positions"
-    keys = npz_keys(path)
     if keys is None:
         return "unknown"
     if {"joint_pos", "body_pos_w"} <= keys:

@@ -5,12 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.bvh import load_bvh
+from egohtr_rl.motion.bvh import load_bvh, parse_bvh
 from egohtr_rl.motion.joint_positions import load_joint_positions
 from egohtr_rl.motion.kinds import ROBOT_MOTION_FOR_RETARGET
-from egohtr_rl.motion.skeleton_map import SkeletonMap
+from egohtr_rl.motion.skeleton_map import SkeletonMap, load_skeleton_map, shipped_maps
 from egohtr_rl.motion.smplx_npz import FPS_KEYS, SmplxKeys, load_smplx_npz
 from egohtr_rl.motion.types import HumanMotion
 from egohtr_rl.readers import load_npy, load_npz
@@ -59,8 +58,6 @@ def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadO
 
 def pick_skeleton_map(name: str, input_path: Path) -> SkeletonMap:
     """A map by name or file, or (``auto``) the shipped map that fits the file's joints."""
-    from egohtr_rl.motion.bvh import parse_bvh
-    from egohtr_rl.motion.skeleton_map import load_skeleton_map, shipped_maps
 
     if name != "auto":
         return load_skeleton_map(name)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.errors import InputError
-from egohtr_rl.readers import load_pickle
+from egohtr_rl.readers import data_pickle, read_bytes
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_root_joints
 
@@ -85,8 +85,14 @@ def gmr_qpos(obj: dict, src: str) -> tuple[np.ndarray, float]:
 
 
 def read_gmr_pickle(path: str | Path) -> tuple[np.ndarray, float]:
-    """A GMR pickle (pickles can run code: open only files you trust)."""
-    obj = load_pickle(path, "GMR motion pickle")
+    """A GMR pickle file; see ``gmr_from_bytes``."""
+    return gmr_from_bytes(read_bytes(path, "GMR motion pickle"), path)
+
+
+def gmr_from_bytes(data: bytes, path: str | Path) -> tuple[np.ndarray, float]:
+    """(qpos, fps) of a GMR pickle held in ``data``, unpickled as plain data only: a pickle that would
+    build any other object (and so could run code) is refused."""
+    obj = data_pickle(data, path, "GMR motion pickle")
     if not isinstance(obj, dict):
         raise InputError(path, None, f"not a GMR motion pickle: expected a dict with {list(GMR_KEYS)}, got {type(obj).__name__}")
     return gmr_qpos(obj, str(path))

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from egohtr_rl.atomic import atomic_open
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.kinds import HUMAN_KINDS, file_kind, not_robot_motion
-from egohtr_rl.readers import load_npz
+from egohtr_rl.motion.kinds import HUMAN_KINDS, kind_of, not_robot_motion
 from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.readers import ZIP_MAGIC, npz_arrays, read_bytes
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import motion_from_qpos, qpos_from_root_joints
 
 NPZ_ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w")
 LAFAN_FPS = 30.0
@@ -40,12 +43,21 @@ def _check_shapes(data: dict, src: str) -> None:
 
 
 def read_npz(path: str | Path, command: str = "this command") -> RobotMotion:
-    """A G1 motion npz; a human motion file or a broken archive is an ``InputError`` naming ``command``."""
+    """A G1 motion npz, read once; a human motion file or a broken archive is an ``InputError``
+    naming ``command``."""
     src = str(path)
-    kind = file_kind(path)
+    raw = read_bytes(path, "G1 motion npz")
+    data = npz_arrays(raw, src, "G1 motion npz") if raw.startswith(ZIP_MAGIC) else None
+    kind = kind_of(raw[:16], None if data is None else set(data))
     if kind in HUMAN_KINDS:
         raise InputError(src, None, not_robot_motion(src, kind, command))
-    data = load_npz(path, "G1 motion npz")
+    if data is None:
+        raise InputError(src, None, "not an .npz archive (expected a G1 motion npz)")
+    return motion_from_npz_arrays(data, src)
+
+
+def motion_from_npz_arrays(data: dict, src: str) -> RobotMotion:
+    """This project's G1 npz layout, already read into ``data`` (``src`` names the file in errors)."""
     for key in ("fps", *NPZ_ARRAYS, "joint_names", "body_names"):
         if key not in data:
             raise InputError(src, key, "missing (BeyondMimic npz written by other tools must name joints and bodies)")
@@ -69,7 +81,6 @@ def read_npz(path: str | Path, command: str = "this command") -> RobotMotion:
 
 def write_lafan_csv(path: str | Path, motion: RobotMotion) -> None:
     """No header; per row ``x y z qx qy qz qw`` then 29 joint angles in Unitree SDK order."""
-    from egohtr_rl.robot import g1
 
     joints = g1.reorder(motion.joint_pos, motion.joint_names, g1.SDK_JOINT_ORDER)
     q = motion.root_quat_w
@@ -80,13 +91,14 @@ def write_lafan_csv(path: str | Path, motion: RobotMotion) -> None:
 
 def read_lafan_csv(path: str | Path, fps: float | None = None) -> RobotMotion:
     """LAFAN1-G1 CSV (30 fps unless given) -> RobotMotion, body states by FK."""
-    from egohtr_rl.robot import g1
-    from egohtr_rl.robot.fk import motion_from_qpos, qpos_from_root_joints
+    return lafan_from_bytes(read_bytes(path, "LAFAN1-G1 CSV"), str(path), fps)
 
-    src = str(path)
+
+def lafan_from_bytes(data: bytes, src: str, fps: float | None = None) -> RobotMotion:
+    """A LAFAN1-G1 CSV held in ``data`` (the bytes of ``src``)."""
     try:
-        rows = np.loadtxt(path, delimiter=",", ndmin=2)
-    except (OSError, ValueError) as err:
+        rows = np.loadtxt(io.StringIO(data.decode("utf-8")), delimiter=",", ndmin=2)
+    except (UnicodeDecodeError, ValueError) as err:
         raise InputError(src, None, f"cannot read CSV: {err}") from None
     if rows.shape[1] != 7 + len(g1.SDK_JOINT_ORDER) or rows.shape[0] < 2:
         raise InputError(src, "columns", f"expected >=2 rows of 36 columns (x y z qx qy qz qw + 29 joints), got {rows.shape}")

@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.joint_positions import check_finite
 from egohtr_rl.motion.rotations import quat_from_matrix, rotvec_to_matrix
 from egohtr_rl.motion.types import HumanMotion
+from egohtr_rl.readers import load_npz
 
 NUM_JOINTS = 55  # body 22 + jaw + 2 eyes + 2 x 15 hand joints
 FPS_KEYS = ("mocap_frame_rate", "mocap_framerate")
@@ -58,9 +60,6 @@ def load_smplx_npz(
     fps: float | None = None,
     fill_nan: bool = False,
 ) -> HumanMotion:
-    from egohtr_rl.motion.joint_positions import check_finite
-    from egohtr_rl.readers import load_npz
-
     src = str(path)
     data = load_npz(path, "SMPL-X npz")
     poses = _full_pose(data, keys, src)
@@ -81,7 +80,7 @@ def load_smplx_npz(
     gender = gender or (str(np.asarray(data[keys.gender]).reshape(-1)[0]) if keys.gender in data else "neutral")
     if model_path is None:
         raise InputError(src, "model_path", "SMPL-X input needs the SMPL-X model files: pass --smplx-model DIR")
-    try:
+    try:  # lazy: smplx and PyTorch are the optional [smplx] extra
         import smplx
         import torch
     except ImportError:
@@ -110,6 +109,6 @@ def load_smplx_npz(
     rot_w = np.zeros_like(rot_local)
     for j in range(NUM_JOINTS):
         rot_w[:, j] = rot_local[:, j] if parents[j] < 0 else rot_w[:, parents[j]] @ rot_local[:, j]
-    from smplx.joint_names import JOINT_NAMES
+    from smplx.joint_names import JOINT_NAMES  # lazy: the optional [smplx] extra
 
     return HumanMotion(fps=fps, joint_names=tuple(JOINT_NAMES[:NUM_JOINTS]), pos_w=joints, quat_w=quat_from_matrix(rot_w), source=src)

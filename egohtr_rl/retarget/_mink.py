@@ -9,7 +9,7 @@ def _import_mink():
     blocked = [m for m in ("jax", "jaxopt") if m not in sys.modules]
     for m in blocked:
         sys.modules[m] = None  # `import jax` raises ImportError, which qpsolvers' probes skip
-    try:
+    try:  # lazy: with JAX hidden from qpsolvers' probes (see the module docstring)
         import mink
     finally:
         for m in blocked:

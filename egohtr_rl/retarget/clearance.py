@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from egohtr_rl.retarget._mink import mink
 
 compute_contact_normal_jacobian = mink.limits.collision_avoidance_limit.compute_contact_normal_jacobian

@@ -12,8 +12,6 @@ from egohtr_rl.retarget._mink import mink
 from egohtr_rl.retarget.clearance import TerrainClearanceLimit
 from egohtr_rl.robot import g1
 
-
-
 ROBOT_COLLISION_BIT = 2  # IK-only collision flags: robot geoms collide with terrain geoms, nothing else
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import trimesh
 from scipy.ndimage import median_filter
 
+from egohtr_rl.motion import contact_labels as contact_mod
 from egohtr_rl.motion.resample import resample_human
 from egohtr_rl.motion.skeleton_map import SkeletonMap, check_joints, mean_joint, validate_robot_bodies
 from egohtr_rl.motion.types import HumanMotion, RobotMotion
-from egohtr_rl.retarget import contacts as contact_mod
 from egohtr_rl.retarget.frames import build_frames, frame_from_forward
 from egohtr_rl.retarget.ik import BodyTargets, IkOptions, Solver, ik_model
 from egohtr_rl.retarget.report import quality_report
@@ -23,7 +23,7 @@ from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import motion_from_qpos
 from egohtr_rl.scene.convex import ConvexOptions, convex_pieces
 from egohtr_rl.scene.heights import top_heights
-from egohtr_rl.scene.mjcf import DEFAULT_CONTACT_GEOMS, add_terrain
+from egohtr_rl.scene.mjcf import add_terrain
 
 FEET = (("left", g1.FOOT_BODIES[0], g1.FOOT_SITES[0]), ("right", g1.FOOT_BODIES[1], g1.FOOT_SITES[1]))
 
@@ -37,7 +37,7 @@ class RetargetOptions:
     lock_feet: bool = True  # hold each foot still and flat on the terrain during its contacts
     contact: contact_mod.ContactOptions = field(default_factory=contact_mod.ContactOptions)
     ik: IkOptions = field(default_factory=IkOptions)
-    collision_geoms: tuple[str, ...] = DEFAULT_CONTACT_GEOMS
+    collision_geoms: tuple[str, ...] = g1.TERRAIN_CONTACT_GEOMS
     convex: ConvexOptions = field(default_factory=ConvexOptions)
 
 

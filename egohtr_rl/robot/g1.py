@@ -29,6 +29,26 @@ FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
 HAND_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
 FOOT_SITES = ("left_foot", "right_foot")
 HAND_SITES = ("left_palm", "right_palm")
+END_EFFECTOR_BODIES = (*FOOT_BODIES, *HAND_BODIES)
+# BeyondMimic / mjlab G1 tracking bodies; the root body first
+TRACKED_BODIES = (
+    "pelvis", "left_hip_roll_link", "left_knee_link", "left_ankle_roll_link",
+    "right_hip_roll_link", "right_knee_link", "right_ankle_roll_link", "torso_link",
+    "left_shoulder_roll_link", "left_elbow_link", "left_wrist_yaw_link",
+    "right_shoulder_roll_link", "right_elbow_link", "right_wrist_yaw_link",
+)  # fmt: skip
+# collision geoms (g1_mjx.xml names): each foot's, the hands', and those that may touch the terrain
+FOOT_GEOMS = (
+    ("left_foot1_collision", "left_foot2_collision", "left_foot3_collision"),
+    ("right_foot1_collision", "right_foot2_collision", "right_foot3_collision"),
+)
+HAND_GEOMS = ("left_hand_collision", "right_hand_collision")
+SUPPORT_GEOMS = (*FOOT_GEOMS[0], *FOOT_GEOMS[1], *HAND_GEOMS)  # terrain contact with these is never penalised
+TERRAIN_CONTACT_GEOMS = (
+    *SUPPORT_GEOMS, "left_shin_collision", "right_shin_collision", "left_linkage_brace_collision",
+    "right_linkage_brace_collision", "pelvis_collision", "torso_collision",
+)  # fmt: skip  # the retargeter's clearance geoms
+TRAIN_CONTACT_GEOMS = (*SUPPORT_GEOMS, "left_shin_collision", "right_shin_collision", "pelvis_collision", "torso_collision")
 
 # Unitree SDK motor order (unitree_sdk2 G1 29-DoF "JointIndex"), by name.
 SDK_JOINT_ORDER = (

@@ -20,6 +20,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from egohtr_rl.errors import InputError
+from egohtr_rl.runner.run_one import run_spec
 from egohtr_rl.runner.spec import RunSpec, is_finished, write_spec
 
 OnFinish = Callable[[RunSpec, Path], None]
@@ -113,15 +115,11 @@ def _spawn(spec: RunSpec, out_dir: Path, device: str, runs_per_device: int = 1) 
 
 def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinish | None = None) -> None:
     """One Ray task (1 GPU) per unfinished run; the run directories live on a shared file system."""
-    try:
+    try:  # lazy: Ray is the optional [ray] extra
         import ray
     except ImportError:
-        from egohtr_rl.errors import InputError
-
         raise InputError(None, "--ray-address", "Ray is not installed: pip install 'egohtr-rl[ray]'") from None
     ray.init(address=address)
-    from egohtr_rl.runner.run_one import run_spec
-
     remote = ray.remote(num_gpus=1)(lambda d, s: str(run_spec(Path(d), RunSpec(**s))))
     pending = {remote.remote(str(out_dir / r.name), asdict(r)): r for r in unfinished(runs, out_dir)}
     failures = []

@@ -9,10 +9,13 @@ import sys
 from pathlib import Path
 
 from egohtr_rl.atomic import write_json
+from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.quiet import quiet_third_party
 from egohtr_rl.runner.spec import RunSpec, read_spec
 
 
 def run_spec(run_dir: Path, spec: RunSpec) -> Path:
+    # lazy: JAX and the stacks above it only once main() has configured the compilation cache
     import jax
 
     from egohtr_rl.envs.setup import build_parts, make_env
@@ -53,8 +56,6 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
 
 
 def main() -> int:
-    from egohtr_rl.cache import enable_jax_compilation_cache
-    from egohtr_rl.quiet import quiet_third_party
 
     enable_jax_compilation_cache()
     quiet_third_party()

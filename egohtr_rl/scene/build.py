@@ -10,15 +10,21 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import fast_simplification
+import mujoco
 import numpy as np
 import trimesh
+from scipy.optimize import linprog
+from scipy.spatial import HalfspaceIntersection
 
 from egohtr_rl.atomic import write_json
 from egohtr_rl.cache import cache_base
 from egohtr_rl.errors import InputError
+from egohtr_rl.robot import g1
 from egohtr_rl.scene.convex import ConvexOptions, convex_pieces
 from egohtr_rl.scene.heightmap import Heightmap, bake, sample_np
 from egohtr_rl.scene.heights import top_heights
+from egohtr_rl.scene.mesh import load_mesh
 from egohtr_rl.scene.mjcf import BoxGeom
 
 CACHE_VERSION = "1+cut-slabs"
@@ -64,8 +70,6 @@ class Terrain:
 
 
 def footprint_from_motion(motion) -> Footprint:
-    from egohtr_rl.robot import g1
-
     idx = [motion.body_index(b) for b in (g1.ROOT_BODY, *g1.FOOT_BODIES)]
     pts = motion.body_pos_w[:, idx].reshape(-1, 3)
     feet = motion.body_pos_w[:, idx[1:]].reshape(-1, 3)
@@ -110,7 +114,6 @@ def crop(mesh: trimesh.Trimesh, fp: Footprint | None, options: CropOptions) -> t
     kept = [mesh.submesh([np.flatnonzero(keep)], append=True)] if keep.any() else []
     out = trimesh.util.concatenate(kept + [c for c in cut_solids if len(c.faces)])
     if len(out.faces) > options.max_faces:
-        import fast_simplification
 
         v, f = fast_simplification.simplify(out.vertices, out.faces, target_reduction=1 - options.max_faces / len(out.faces))
         out = trimesh.Trimesh(v, f)
@@ -120,8 +123,6 @@ def crop(mesh: trimesh.Trimesh, fp: Footprint | None, options: CropOptions) -> t
 def cut_to_box(solid: trimesh.Trimesh, xy_lo: np.ndarray, xy_hi: np.ndarray) -> trimesh.Trimesh | None:
     """A closed convex mesh cut to the vertical prism over [xy_lo, xy_hi] (halfspace intersection),
     or None when the mesh is not convex or the cut is empty."""
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection
 
     if not solid.is_convex:
         return None
@@ -300,7 +301,6 @@ def load_terrain(directory: Path) -> Terrain:
 
 def terrain_mjcf(terrain: Terrain) -> str:
     """Stand-alone MJCF of the terrain (hull vertices inline); include it beside the G1."""
-    import mujoco
 
     spec = mujoco.MjSpec()
     spec.modelname = "terrain"
@@ -338,7 +338,6 @@ def build_cached(
     """(terrain, cache_hit, cache_dir). The key covers mesh bytes, transform, footprint and options.
     A terrain whose volume IoU is below ``min_volume_iou`` raises ``LowFidelityError`` (it is cached,
     so its report can be read)."""
-    from egohtr_rl.scene.mesh import load_mesh
 
     transform = np.eye(4) if transform is None else transform
     if not Path(mesh_path).is_file():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import coacd
 import numpy as np
 import trimesh
 
@@ -28,8 +29,6 @@ def is_convex_piece(mesh: trimesh.Trimesh) -> bool:
 
 
 def coacd_pieces(mesh: trimesh.Trimesh, options: ConvexOptions, max_hulls: int) -> list[trimesh.Trimesh]:
-    import coacd
-
     coacd.set_log_level("error")
     parts = coacd.run_coacd(
         coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),

@@ -14,8 +14,8 @@ import numpy as np
 import trimesh
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.contact_labels import contact_segments
 from egohtr_rl.motion.types import RobotMotion
-from egohtr_rl.retarget.contacts import contact_segments
 from egohtr_rl.robot.g1 import FOOT_BODIES
 from egohtr_rl.scene.procedural import box
 

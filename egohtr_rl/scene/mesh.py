@@ -9,6 +9,7 @@ import numpy as np
 import trimesh
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.readers import head, load_npy
 
 SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
 # Scene extents that suggest the mesh is not in metres.
@@ -28,7 +29,6 @@ def check_transform(transform: np.ndarray, source: str, field: str = "transform"
 
 def load_transform(path: str | Path) -> np.ndarray:
     """A 4x4 alignment from a ``.npy`` array or a whitespace-separated ``.txt``."""
-    from egohtr_rl.readers import head, load_npy
 
     suffix = Path(path).suffix.lower()
     if suffix == ".npy":

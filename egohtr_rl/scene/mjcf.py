@@ -8,23 +8,15 @@ import mujoco
 import numpy as np
 import trimesh
 
+from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import posed_frames
 
-# Robot collision geoms that may touch the terrain (g1_mjx.xml names).
-DEFAULT_CONTACT_GEOMS = (
-    "left_foot1_collision", "left_foot2_collision", "left_foot3_collision",
-    "right_foot1_collision", "right_foot2_collision", "right_foot3_collision",
-    "left_hand_collision", "right_hand_collision",
-    "left_shin_collision", "right_shin_collision",
-    "left_linkage_brace_collision", "right_linkage_brace_collision",
-    "pelvis_collision", "torso_collision",
-)  # fmt: skip
 FLOOR_GEOM = "floor"
 
 
 @dataclass(frozen=True)
 class ContactOptions:
-    robot_geoms: tuple[str, ...] = DEFAULT_CONTACT_GEOMS
+    robot_geoms: tuple[str, ...] = g1.TERRAIN_CONTACT_GEOMS
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
     condim: int = 3
     solref: tuple[float, float] = (0.008, 1.0)

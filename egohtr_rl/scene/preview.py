@@ -5,13 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
 
 
 def write_preview(path: Path, hm: Heightmap, motion=None) -> Path:
     plt = pyplot()
-
-    from egohtr_rl.robot import g1
 
     ny, nx = hm.shape
     extent = [hm.origin_w[0], hm.origin_w[0] + (nx - 1) * hm.resolution_m, hm.origin_w[1], hm.origin_w[1] + (ny - 1) * hm.resolution_m]

@@ -17,9 +17,13 @@ from pathlib import Path
 from tqdm import tqdm
 
 from egohtr_rl.atomic import atomic_open, atomic_path
+from egohtr_rl.cache import cache_base
 from egohtr_rl.errors import InputError
+from egohtr_rl.motion.reference import load_reference
+from egohtr_rl.motion.robot_io import write_npz
+from egohtr_rl.scene import fitted
 from egohtr_rl.schema import load_toml
-from egohtr_rl.task_new import NAME_RE
+from egohtr_rl.task_new import NAME_RE, new_task, task_toml
 
 HOLOSOMA = "holosoma-retargeting==0.1.0"
 HOLOSOMA_CLIMB = "holosoma_retargeting/demo_data/climb/mocap_climb_seq_{}/"
@@ -99,9 +103,6 @@ def extract_holosoma(wheel: Path, seq: int, dest: Path) -> tuple[Path, Path]:
 
 def _fitted(entry: SuiteEntry, dest: Path) -> tuple[Path, Path]:
     """(lifted clip .npz, terrain .obj) of a fitted entry, written into ``dest``."""
-    from egohtr_rl.motion.reference import load_reference
-    from egohtr_rl.motion.robot_io import write_npz
-    from egohtr_rl.scene import fitted
 
     motion = load_reference(entry.reference, None)
     if entry.fit == "stones":
@@ -119,15 +120,12 @@ def _fitted(entry: SuiteEntry, dest: Path) -> tuple[Path, Path]:
 
 
 def _plain_task(entry: SuiteEntry, task_path: Path) -> None:
-    from egohtr_rl.task_new import task_toml
-
     with atomic_open(task_path, "w") as f:
         f.write(task_toml(entry.name, task_path.parent, entry.reference, None, None, None, "scaled"))
 
 
 def build_suite(manifest: Path, out_dir: Path, wheel: Path | None = None, only: tuple[str, ...] = (), cache_dir: Path | None = None) -> list[Path]:
     """Task files of the manifest's entries (``only`` these names, if given) in ``out_dir``."""
-    from egohtr_rl.task_new import new_task
 
     entries = load_manifest(manifest)
     unknown = sorted(set(only) - {e.name for e in entries})
@@ -143,7 +141,6 @@ def build_suite(manifest: Path, out_dir: Path, wheel: Path | None = None, only: 
         data = out_dir / "data" / entry.name
         if entry.holosoma is not None:
             if wheel is None:
-                from egohtr_rl.cache import cache_base
 
                 wheel = holosoma_wheel(cache_dir or cache_base() / "wheels")
             human, boxes = extract_holosoma(wheel, entry.holosoma, data)

@@ -16,6 +16,7 @@ from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.runner.curves import first_reaching
 from egohtr_rl.runner.spec import RunSpec
+from egohtr_rl.tasks import load_task
 from egohtr_rl.train.run import metric_columns
 
 SUMMARY_FILES = ("results.json", "results.csv", "results.md", "sr_curves.png")
@@ -31,7 +32,6 @@ def task_result(run_dir: Path, spec: RunSpec) -> dict | None:
     if not path.is_file():
         return None
     final = json.loads(path.read_text())
-    from egohtr_rl.tasks import load_task
 
     mesh = load_task(spec.task).terrain_mesh
     steps, wall_s, sr = metric_columns(run_dir, "env_steps", "wall_s", "success_rate")

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
+from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
 from egohtr_rl.schema import Table, load_toml, override_dataclass
 from egohtr_rl.tasks import TaskSpec, load_task
@@ -73,6 +74,16 @@ def _check_ppo(ppo: PPOConfig, source: str) -> PPOConfig:
     return ppo
 
 
+def _check_env(env: EnvConfig, source: str) -> EnvConfig:
+    """Every observation and reward term named is registered (``egohtr_rl/envs/terms.py``)."""
+
+    try:
+        check_terms(env)
+    except TermError as err:
+        raise InputError(source, err.field, err.message) from None
+    return env
+
+
 def load_run_config(path: str | Path, overrides: dict | None = None, overrides_source: str = "<overrides>") -> RunConfig:
     """A task file's [env] and [ppo] tables over the defaults, then ``overrides`` (same layout) read
     from ``overrides_source`` (named in errors); unknown keys and wrong types are ``InputError``s."""
@@ -83,8 +94,9 @@ def load_run_config(path: str | Path, overrides: dict | None = None, overrides_s
     if "seed" in raw:
         ppo = dataclasses.replace(ppo, seed=raw.number("seed", integer=True, minimum=0))
     ppo = _check_ppo(ppo, str(path))
+    env = _check_env(env, str(path))
     over = Table(overrides or {}, overrides_source).only(("env", "ppo"))
-    env = override_dataclass(env, over.table("env"))
+    env = _check_env(override_dataclass(env, over.table("env")), overrides_source)
     ppo = _check_ppo(override_dataclass(ppo, over.table("ppo")), overrides_source)
     return RunConfig(task, env, ppo)
 

@@ -7,18 +7,34 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from brax.training.agents.ppo import networks as ppo_networks
 
+from egohtr_rl.envs.setup import make_env
 from egohtr_rl.errors import InputError
+from egohtr_rl.readers import load_pickle
+from egohtr_rl.render import render_qpos
+from egohtr_rl.schema import load_json_object
+from egohtr_rl.tasks import TaskSpec
+from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.eval_report import write_eval_outputs
+from egohtr_rl.train.evaluate import make_eval_fn
+from egohtr_rl.train.learner import make_networks
+from egohtr_rl.train.run import latest_checkpoint
+
+
+def migrate_env(env: dict) -> dict:
+    """A run's recorded ``env`` table in today's layout: runs before the declared terms had a second
+    switch for the contact reward (``contact_reward = false``, now ``rewards.contact = 0``)."""
+    env = dict(env)
+    if "contact_reward" in env:
+        if not env.pop("contact_reward"):
+            env["rewards"] = {**env.get("rewards", {}), "contact": 0.0}
+    return env
 
 
 def load_run(run_dir: Path):
     """(RunConfig, checkpoint dict) of a run directory; a missing, empty or corrupt config.json or
     checkpoint is an ``InputError``."""
-    from egohtr_rl.readers import load_pickle
-    from egohtr_rl.schema import load_json_object
-    from egohtr_rl.tasks import TaskSpec
-    from egohtr_rl.train.config import load_run_config
-    from egohtr_rl.train.run import latest_checkpoint
 
     if not run_dir.is_dir():
         raise InputError(run_dir, None, "run directory not found" if not run_dir.exists() else "expected a run directory, got a file")
@@ -27,7 +43,8 @@ def load_run(run_dir: Path):
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
     raw = load_json_object(cfg_path, "run config").only(("task", "env", "ppo"))
     task = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
-    cfg = load_run_config(task.string("path"), {"env": raw.table("env", required=True).raw, "ppo": raw.table("ppo", required=True).raw}, str(cfg_path))
+    env = migrate_env(raw.table("env", required=True).raw)
+    cfg = load_run_config(task.string("path"), {"env": env, "ppo": raw.table("ppo", required=True).raw}, str(cfg_path))
     ckpt_path = latest_checkpoint(run_dir)
     if ckpt_path is None:
         raise InputError(run_dir, "checkpoints", "no checkpoint in this run directory (train it first)")
@@ -39,9 +56,6 @@ def load_run(run_dir: Path):
 
 def make_inference(cfg, env):
     """brax's make_policy for this run's networks and the env's observation sizes."""
-    from brax.training.agents.ppo import networks as ppo_networks
-
-    from egohtr_rl.train.learner import make_networks
 
     return ppo_networks.make_inference_fn(make_networks(cfg.ppo, env.observation_size, env.action_size))
 
@@ -49,9 +63,6 @@ def make_inference(cfg, env):
 def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, noisy: bool = True) -> dict:
     """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
     eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
-    from egohtr_rl.envs.setup import make_env
-    from egohtr_rl.train.eval_report import write_eval_outputs
-    from egohtr_rl.train.evaluate import make_eval_fn
 
     cfg, ckpt = load_run(run_dir)
     env = make_env(cfg.task, cfg.env)
@@ -67,6 +78,5 @@ def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, 
 
 def render_rollout(env, qpos: np.ndarray, path: Path) -> Path:
     """MP4 of a rollout's qpos (the env's model, terrain included)."""
-    from egohtr_rl.render import render_qpos
 
     return render_qpos(env.mj_model, qpos, 1.0 / env.dt_s, path)

@@ -1,5 +1,7 @@
 """Named override sets for ``egohtr-rl train``."""
 
+import tomllib
+
 # A CPU smoke run: compiles the whole pipeline and takes a few PPO updates (CI).
 SMOKE = {
     "ppo": {
@@ -12,7 +14,6 @@ SMOKE = {
 
 def parse_set(items: list[str]) -> dict:
     """``section.key=value`` pairs (value as TOML) -> nested overrides."""
-    import tomllib
 
     out: dict = {}
     for item in items:

@@ -29,8 +29,9 @@ from egohtr_rl.train.evaluate import make_eval_fn
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
-CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm",
-              "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "episode_reward", "episode_length")  # fmt: skip
+CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_noise_free", "success_rate_all_bins",
+              "body_pos_error_mm", "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "noise_free_end_frame",
+              "episode_reward", "episode_length")  # fmt: skip
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
@@ -210,7 +211,7 @@ def _log(writer, step: int, scalars: dict) -> None:
 
 
 def _tensorboard(run_dir: Path):
-    try:
+    try:  # lazy: TensorBoard events are optional (without tensorboardX a run writes none)
         from tensorboardX import SummaryWriter
     except ImportError:
         return None

@@ -9,7 +9,13 @@ import pytest
 
 from egohtr_rl.envs import rewards as R
 from egohtr_rl.envs.sampling import (
-    SamplingConfig, bin_bounds, bin_failure_counts, bin_of_frames, bin_probabilities, sample_frames, update_failures,
+    SamplingConfig,
+    bin_bounds,
+    bin_failure_counts,
+    bin_of_frames,
+    bin_probabilities,
+    sample_frames,
+    update_failures,
 )  # fmt: skip
 
 

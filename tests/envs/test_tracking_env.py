@@ -108,7 +108,7 @@ def test_interpenetration_filter(parts):
     sunk = m.body_pos_w.copy()
     sunk[5:8] -= [0.0, 0.0, 0.3]  # push three frames 30 cm into the floor
     moved = replace(m, body_pos_w=sunk)
-    from egohtr_rl.envs.setup import TRAIN_CONTACT_GEOMS
+    from egohtr_rl.robot.g1 import TRAIN_CONTACT_GEOMS
 
     names = [parts.model.geom(i).name for i in range(parts.model.ngeom) if parts.model.geom(i).name.startswith(("floor", "terrain"))]
     valid = valid_start_frames(parts.model, moved, names, TRAIN_CONTACT_GEOMS)
@@ -117,7 +117,7 @@ def test_interpenetration_filter(parts):
 
 def test_demo_keeps_only_pairs_the_clip_comes_near(parts):
     """The third demo box stays > 0.59 m from every robot contact geom along the clip: its 12 pairs go."""
-    from egohtr_rl.envs.setup import TRAIN_CONTACT_GEOMS
+    from egohtr_rl.robot.g1 import TRAIN_CONTACT_GEOMS
 
     pair_names = [parts.model.pair(i).name for i in range(parts.model.npair)]
     assert not [n for n in pair_names if n.endswith("terrain_box_002")]

@@ -84,3 +84,53 @@ def test_metrics_warns_for_a_g1_npz_without_a_transform(tmp_path, capsys):
     assert main(["metrics", str(without), str(human), "--skeleton", "holosoma_mocap"]) == 0
     err = capsys.readouterr().err
     assert "no terrain_transform_w" in err and str(without) in err
+
+
+def count_opens(monkeypatch, path: Path) -> list:
+    """Every open() of ``path`` from now on (builtins and pathlib both go through io.open)."""
+    import builtins
+    import io
+
+    opened, real = [], io.open
+
+    def counting(file, *args, **kwargs):
+        if isinstance(file, (str, Path)) and Path(file).resolve() == path.resolve():
+            opened.append(file)
+        return real(file, *args, **kwargs)
+
+    monkeypatch.setattr(io, "open", counting)
+    monkeypatch.setattr(builtins, "open", counting)
+    return opened
+
+
+def test_a_reference_file_is_read_once(tmp_path, flat_csv, monkeypatch):
+    own = tmp_path / "own.npz"
+    own.write_bytes((DEMO / "flat_cmu_01_01_g1.npz").read_bytes())
+    opened = count_opens(monkeypatch, own)
+    load_reference(own)
+    assert len(opened) == 1
+    opened_csv = count_opens(monkeypatch, flat_csv)
+    load_reference(flat_csv)  # converted and cached: still one read of the source
+    assert len(opened_csv) == 1
+
+
+class _RunsCode:
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_gmr_pickle_that_would_run_code_is_refused(tmp_path, capsys):
+    import pickle
+
+    marker = tmp_path / "ran"
+    evil = tmp_path / "evil.pkl"
+    evil.write_bytes(pickle.dumps({"fps": 30.0, "root_pos": _RunsCode(marker)}))
+    assert main(["convert", str(evil), "--out", str(tmp_path / "out.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "refusing to load" in err and "system" in err and str(evil) in err and "Traceback" not in err
+    assert not marker.exists() and not (tmp_path / "out.npz").exists()

@@ -120,3 +120,10 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
     assert result["success_noise_free"] == 1.0
     assert 0.0 < result["success_rate"] < 1.0, result["success_rate"]
     assert result["success_rate"] * NOISY_EPISODES == pytest.approx(round(result["success_rate"] * NOISY_EPISODES))
+
+
+def test_a_run_recorded_before_the_declared_terms_still_loads():
+    from egohtr_rl.train.evaluate_run import migrate_env
+
+    assert migrate_env({"contact_reward": False, "rewards": {"body_pos": 1.0}}) == {"rewards": {"body_pos": 1.0, "contact": 0.0}}
+    assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True}

@@ -10,7 +10,6 @@ the advantages flipped (a PPO bug) the same run must end no better than the untr
 from __future__ import annotations
 
 import jax
-import pytest
 from brax.training.agents.ppo import losses as ppo_losses
 
 from egohtr_rl.train.config import PPOConfig

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from egohtr_rl.retarget.contacts import ContactOptions, contact_segments, foot_contact_labels
+from egohtr_rl.motion.contact_labels import ContactOptions, contact_segments, foot_contact_labels
 
 
 def test_constructed_step_cycle():

@@ -1,4 +1,6 @@
-"""Per-frame foot-contact labels from height above the terrain and foot speed."""
+"""Per-frame foot-contact labels from height above the terrain and foot speed (a motion concept:
+the retargeter labels the scaled human, the G1 motion readers label robot clips, the terrain fitter
+reads the stances)."""
 
 from __future__ import annotations
 

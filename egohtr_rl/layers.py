@@ -1,0 +1,39 @@
+"""The package's layers, bottom to top: a module imports only from its own layer or the ones below.
+
+Each entry names modules and packages (a package covers its submodules); a module belongs to the
+layer of its longest matching name. ``tests/test_layers.py`` walks every import, function-level
+ones included, and fails on one that goes up a layer.
+"""
+
+from __future__ import annotations
+
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("foundation", ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "cli_args", "layers")),
+    (
+        "geometry and motion types",
+        ("motion", "motion.types", "motion.rotations", "motion.units", "motion.resample", "motion.noise", "motion.contact_labels",
+         "motion.kinds", "motion.skeleton_map", "skeletons", "motion.joint_positions", "motion.bvh", "motion.smplx_npz", "motion.load"),
+    ),  # fmt: skip
+    ("robot", ("robot",)),
+    ("scene", ("scene",)),
+    ("G1 motion files and tasks", ("motion.robot_io", "motion.convert", "motion.peer_formats", "motion.foot_contacts", "motion.reference", "tasks")),
+    ("retarget, metrics and rendering", ("retarget", "metrics", "render")),
+    ("envs", ("envs",)),
+    ("train", ("train",)),
+    ("export", ("export",)),
+    ("queues and task building", ("runner", "ablate", "task_new", "suite")),
+    ("cli", ("cli",)),
+)
+
+
+def layer_of(module: str) -> int:
+    """Index into ``LAYERS`` of a module (``egohtr_rl.x.y``): its longest listed name or package."""
+    name = module.removeprefix("egohtr_rl").removeprefix(".") or "egohtr_rl"
+    best, best_len = None, -1
+    for i, (_, names) in enumerate(LAYERS):
+        for n in names:
+            if (name == n or name.startswith(n + ".")) and len(n) > best_len:
+                best, best_len = i, len(n)
+    if best is None:
+        raise KeyError(f"{module} is in no layer of egohtr_rl/layers.py")
+    return best
