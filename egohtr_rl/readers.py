@@ -107,14 +107,3 @@ def data_pickle(data: bytes, src: str | Path, what: str) -> object:
         raise InputError(src, None, f"not a plain-data {what}: {err}") from None
     except Exception as err:  # unpickling garbage raises almost any type
         raise InputError(src, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None
-
-
-def load_pickle(path: str | Path, what: str) -> object:
-    """A pickle written by this tool (trusted content), any decoding failure an ``InputError``."""
-    if not head(path):
-        raise InputError(path, None, f"empty file (expected a {what})")
-    try:
-        with open(path, "rb") as f:
-            return pickle.load(f)
-    except Exception as err:  # unpickling garbage raises almost any type
-        raise InputError(path, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None

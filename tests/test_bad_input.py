@@ -18,6 +18,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Callable
 
+import flax.serialization
 import numpy as np
 import pytest
 
@@ -68,14 +69,24 @@ def _run_config() -> dict:
     return json.loads(json.dumps(to_dict(load_run_config(FLAT_TASK))))
 
 
-def _run_dir(root: Path, name: str, config: str | None, checkpoint: bytes | None) -> Path:
+def _run_dir(root: Path, name: str, config: str | None, checkpoint: bytes | None, suffix: str = ".pkl") -> Path:
     d = root / name
     (d / "checkpoints").mkdir(parents=True)
     if config is not None:
         (d / "config.json").write_text(config)
     if checkpoint is not None:
-        (d / "checkpoints" / "step_000000000001.pkl").write_bytes(checkpoint)
+        (d / "checkpoints" / f"step_000000000001{suffix}").write_bytes(checkpoint)
     return d
+
+
+class _RunsCode:
+    """A pickle of this runs a shell command when loaded."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +173,10 @@ def f(tmp_path_factory) -> SimpleNamespace:
     n.run_empty_ckpt = _run_dir(root, "run_empty_ckpt", json.dumps(cfg), b"")
     n.run_list_ckpt = _run_dir(root, "run_list_ckpt", json.dumps(cfg), pickle.dumps([1, 2]))
     n.run_no_ckpt = _run_dir(root, "run_no_ckpt", json.dumps(cfg), None)
+    n.code_marker = root / "code_ran"
+    n.run_code_ckpt = _run_dir(root, "run_code_ckpt", json.dumps(cfg), pickle.dumps({"step": 1, "params": _RunsCode(n.code_marker)}))
+    n.run_msgpack_garbage = _run_dir(root, "run_msgpack_garbage", json.dumps(cfg), b"\xc1\xc1 not msgpack", ".msgpack")
+    n.run_msgpack_other = _run_dir(root, "run_msgpack_other", json.dumps(cfg), flax.serialization.msgpack_serialize({"step": 1}), ".msgpack")
     n.run_ok = _run_dir(root, "run_ok", json.dumps(cfg), good_ckpt)
     # policies
     (root / "text.onnx").write_text("I am a policy\n")
@@ -286,6 +301,10 @@ CASES = [
     C("corrupt", "ckpt_empty", lambda f, o: ["eval", f.run_empty_ckpt], "step_000000000001.pkl", "empty file"),
     C("corrupt", "ckpt_not_dict", lambda f, o: ["eval", f.run_list_ckpt], "step_000000000001.pkl", "not an egohtr-rl checkpoint"),
     C("corrupt", "ckpt_missing", lambda f, o: ["eval", f.run_no_ckpt], "run_no_ckpt", "no checkpoint"),
+    C("corrupt", "ckpt_runs_code", lambda f, o: ["eval", f.run_code_ckpt], "step_000000000001.pkl", "refusing to load", "system"),
+    C("corrupt", "export_ckpt_runs_code", lambda f, o: ["export", f.run_code_ckpt, "--out", o / "p.onnx"], "refusing to load"),
+    C("corrupt", "ckpt_msgpack_garbage", lambda f, o: ["eval", f.run_msgpack_garbage], "step_000000000001.msgpack", "corrupt or truncated checkpoint"),
+    C("corrupt", "ckpt_msgpack_other", lambda f, o: ["eval", f.run_msgpack_other], "step_000000000001.msgpack", "field 'format'", "egohtr-rl checkpoint 1"),
     C("corrupt", "export_ckpt_truncated", lambda f, o: ["export", f.run_trunc_ckpt, "--out", o / "p.onnx"], "step_000000000001.pkl", "corrupt"),
     C("corrupt", "onnx_text", lambda f, o: ["play", f.root / "text.onnx", "--task", FLAT_TASK], "text.onnx", "not a readable ONNX"),
     C("corrupt", "onnx_truncated", lambda f, o: ["play", f.root / "truncated.onnx", "--task", FLAT_TASK], "truncated.onnx", "ONNX"),

@@ -11,12 +11,14 @@ import subprocess
 import sys
 import time
 
+import flax.serialization
 import numpy as np
 import pytest
 
-from egohtr_rl.train.learner import adam_step_counts, episode_means, episode_sums, steps_per_epoch
+from egohtr_rl.train.checkpoint import load_checkpoint
+from egohtr_rl.train.learner import episode_means, episode_sums, steps_per_epoch
 from egohtr_rl.train.presets import SMOKE
-from egohtr_rl.train.run import load_checkpoint, read_metrics
+from egohtr_rl.train.run import read_metrics
 from tests.conftest import REPO
 
 TOTAL_STEPS = 2048
@@ -30,21 +32,22 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 1500
     while time.time() < deadline and proc.poll() is None:
-        if any(p.name.endswith("000000001024.pkl") for p in (run / "checkpoints").glob("*.pkl")):
+        if (run / "checkpoints" / "step_000000001024.msgpack").is_file():
             break
         time.sleep(1)
     assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (run / "eval.json").exists()  # killed before the end
+    halfway = flax.serialization.msgpack_restore((run / "checkpoints" / "step_000000001024.msgpack").read_bytes())
     # a time budget already spent starts no new epoch: the run stays at its checkpoint and says so
     spent = subprocess.run(cmd + ["--time-budget-min", "1e-6"], env=env, capture_output=True, text=True, timeout=1500)
     assert spent.returncode == 0 and "time budget" in spent.stderr + spent.stdout, spent.stderr[-2000:]
     assert json.loads((run / "eval.json").read_text())["env_steps"] == 1024
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-2000:]
-    steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("step_*.pkl"))
-    assert steps[-1] == TOTAL_STEPS
+    steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").iterdir())
+    assert steps == [TOTAL_STEPS]  # only the newest checkpoint is kept
     rows = read_metrics(run)
     assert list(rows[0])[0] == "env_steps" and rows[-1]["env_steps"] == str(TOTAL_STEPS)
     wall_s = [float(r["wall_s"]) for r in rows]
@@ -57,10 +60,13 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     ppo = SMOKE["ppo"]
     iterations = TOTAL_STEPS // (ppo["num_envs"] * ppo["unroll_length"])
     updates = iterations * ppo["num_updates_per_batch"] * ppo["num_minibatches"]
-    first, last = (load_checkpoint(run / "checkpoints" / f"step_{s:012d}.pkl") for s in (1024, TOTAL_STEPS))
-    assert adam_step_counts(last["learner"].optimizer_state) == [updates] * 2
-    assert adam_step_counts(first["learner"].optimizer_state) == [updates // 2] * 2
-    assert last["bin_failures"].shape == first["bin_failures"].shape and np.all(last["bin_failures"] >= 0)
+    last_path = run / "checkpoints" / f"step_{TOTAL_STEPS:012d}.msgpack"
+    last = flax.serialization.msgpack_restore(last_path.read_bytes())
+    assert last["format"] == "egohtr-rl checkpoint 1" and last["step"] == TOTAL_STEPS
+    assert optimizer_counts(last["learner"]["optimizer_state"]) == [updates] * 2
+    assert optimizer_counts(halfway["learner"]["optimizer_state"]) == [updates // 2] * 2
+    assert last["bin_failures"].shape == halfway["bin_failures"].shape and np.all(last["bin_failures"] >= 0)
+    assert load_checkpoint(last_path)["step"] == TOTAL_STEPS
     # the finished run exports: the ONNX file and its report appear together, parity within 1e-5
     from egohtr_rl.cli import main
 
@@ -69,6 +75,13 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert (run / "policy.onnx").stat().st_size > 0 and report["parity_ok"] and report["parity_samples"] == 1000
     assert report["checkpoint_step"] == TOTAL_STEPS and report["latency_ms_median"] > 0
     assert not [p.name for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left behind
+
+
+def optimizer_counts(tree) -> list[int]:
+    """Every ``count`` in a checkpoint's optimiser state dict (Adam's update count per optax stage)."""
+    if not isinstance(tree, dict):
+        return []
+    return [int(v) for k, v in sorted(tree.items()) if k == "count"] + [c for k, v in sorted(tree.items()) for c in optimizer_counts(v)]
 
 
 def test_episode_means_weigh_ended_episodes_only():

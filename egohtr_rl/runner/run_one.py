@@ -22,11 +22,12 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     from egohtr_rl.motion.noise import noisy_reference
     from egohtr_rl.motion.reference import load_reference
     from egohtr_rl.motion.robot_io import write_npz
+    from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
     from egohtr_rl.train.config import load_run_config
     from egohtr_rl.train.evaluate import make_eval_fn
     from egohtr_rl.train.evaluate_run import make_inference
     from egohtr_rl.train.presets import merge
-    from egohtr_rl.train.run import latest_checkpoint, load_checkpoint, train
+    from egohtr_rl.train.run import train
 
     ppo = {"seed": spec.seed} | ({} if spec.num_timesteps is None else {"num_timesteps": spec.num_timesteps})
     cfg = load_run_config(spec.task, merge(spec.overrides, {"ppo": ppo}))

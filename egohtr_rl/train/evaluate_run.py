@@ -11,15 +11,14 @@ from brax.training.agents.ppo import networks as ppo_networks
 
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.errors import InputError
-from egohtr_rl.readers import load_pickle
 from egohtr_rl.render import render_qpos
 from egohtr_rl.schema import load_json_object
 from egohtr_rl.tasks import TaskSpec
+from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
 from egohtr_rl.train.config import load_run_config
 from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import make_eval_fn
 from egohtr_rl.train.learner import make_networks
-from egohtr_rl.train.run import latest_checkpoint
 
 
 def migrate_env(env: dict) -> dict:
@@ -48,10 +47,7 @@ def load_run(run_dir: Path):
     ckpt_path = latest_checkpoint(run_dir)
     if ckpt_path is None:
         raise InputError(run_dir, "checkpoints", "no checkpoint in this run directory (train it first)")
-    ckpt = load_pickle(ckpt_path, "checkpoint")
-    if not isinstance(ckpt, dict) or "params" not in ckpt or "step" not in ckpt:
-        raise InputError(ckpt_path, None, "not an egohtr-rl checkpoint (expected a dict with 'step' and 'params')")
-    return cfg, ckpt
+    return cfg, load_checkpoint(ckpt_path)
 
 
 def make_inference(cfg, env):

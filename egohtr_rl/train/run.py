@@ -2,7 +2,8 @@
 
 run_dir/config.json (resolved), metrics.csv, events.* (TensorBoard), curve.png, checkpoints/, eval.json,
 eval_bins.csv / eval_bins.png (success per start bin of the last evaluation).
-A checkpoint holds the whole learner state (optimiser moments and adapted learning rate, network and
+A checkpoint (``egohtr_rl.train.checkpoint``: data, never code; the newest ``keep_checkpoints`` are
+kept) holds the whole learner state (optimiser moments and adapted learning rate, network and
 normaliser parameters, RNG), the step count and the adaptive-start failure counts: a resumed run
 continues the same optimisation; only the envs restart from fresh reference-state starts.
 """
@@ -10,7 +11,6 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import csv
-import pickle
 import time
 from pathlib import Path
 
@@ -19,36 +19,20 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from egohtr_rl.atomic import atomic_open, write_csv, write_json
+from egohtr_rl.atomic import write_csv, write_json
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import RunConfig, to_dict
 from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import make_eval_fn
-from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch
+from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
 CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_noise_free", "success_rate_all_bins",
               "body_pos_error_mm", "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "noise_free_end_frame",
               "episode_reward", "episode_length")  # fmt: skip
-
-
-def latest_checkpoint(run_dir: Path) -> Path | None:
-    ckpts = sorted((run_dir / "checkpoints").glob("step_*.pkl"))
-    return ckpts[-1] if ckpts else None
-
-
-def load_checkpoint(path: Path) -> dict:
-    with open(path, "rb") as f:
-        return pickle.load(f)
-
-
-def save_checkpoint(run_dir: Path, step: int, params, extra: dict) -> Path:
-    path = run_dir / "checkpoints" / f"step_{step:012d}.pkl"
-    with atomic_open(path) as f:
-        pickle.dump({"step": step, "params": jax.device_get(params), **jax.device_get(extra)}, f)
-    return path
 
 
 def write_curve(run_dir: Path) -> Path | None:
@@ -92,7 +76,9 @@ def _append_metrics(run_dir: Path, row: dict) -> None:
     write_csv(run_dir / "metrics.csv", CSV_FIELDS, read_metrics(run_dir) + [row], extrasaction="ignore")
 
 
-def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None) -> dict:
+def train(
+    cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None, keep_checkpoints: int = 1
+) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
     Evaluates and checkpoints every ``steps_per_epoch`` PPO iterations (``ppo.num_evals`` times over
@@ -110,9 +96,10 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
     batched = AdaptiveStartWrapper(env)
     learner = Learner(batched, p, steps_per_epoch(p))
     ckpt_path = latest_checkpoint(run_dir)
-    ckpt = load_checkpoint(ckpt_path) if ckpt_path else None
+    fresh = learner.init(p.seed)
+    ckpt = load_checkpoint(ckpt_path, learner_template=fresh) if ckpt_path else None
     step = int(ckpt["step"]) if ckpt else 0
-    state = jax.device_put(ckpt["learner"]) if ckpt else learner.init(p.seed)
+    state = strip_weak_types(jax.device_put(ckpt["learner"])) if ckpt else fresh
     env_state = learner.reset(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs))
     if ckpt:
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
@@ -142,7 +129,7 @@ def train(cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_b
         )  # fmt: skip
         _append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
-        save_checkpoint(run_dir, step, params, {"learner": state, "bin_failures": batched.failures(env_state), "metrics": row})
+        save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)
         np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_noise_free"]))
         terms = {k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}" for k in MAIN_TERMS if f"episode/{k}" in train_metrics}
         bar.n = step

@@ -1,0 +1,128 @@
+"""Checkpoints as data: arrays, numbers and strings in flax's msgpack encoding, never code.
+
+``checkpoints/step_<N>.msgpack`` holds ``format``, ``step``, the inference ``params`` (normaliser,
+policy, value), the whole ``learner`` state (restored into the structure of a freshly initialised
+one, so a resumed run continues the same optimisation), the adaptive-start ``bin_failures`` and the
+evaluation row ``metrics``. Reading one builds nothing but arrays and dicts, so evaluating or
+exporting a run directory someone shared runs none of its content.
+
+Checkpoints written before this format (``step_<N>.pkl``) are still read for one release, through an
+unpickler that admits only the classes such checkpoints hold (NumPy and JAX arrays, brax's
+normaliser state and network parameters, optax's Adam states, this project's learner state).
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+from pathlib import Path
+
+import flax.serialization
+import jax
+import numpy as np
+from brax.training.acme import running_statistics
+
+from egohtr_rl.atomic import atomic_open
+from egohtr_rl.errors import InputError
+from egohtr_rl.readers import read_bytes
+
+FORMAT = "egohtr-rl checkpoint 1"
+SUFFIX = ".msgpack"
+LEGACY_SUFFIX = ".pkl"
+# what a legacy checkpoint pickle may reconstruct (module, name)
+_LEGACY_GLOBALS = {
+    ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"), ("jax._src.array", "_reconstruct_array"),
+    ("brax.training.acme.running_statistics", "RunningStatisticsState"), ("brax.training.acme.running_statistics", "NormalizationMode"),
+    ("brax.training.types", "UInt64"), ("brax.training.agents.ppo.losses", "PPONetworkParams"),
+    ("egohtr_rl.train.learner", "LearnerState"), ("optax._src.base", "EmptyState"), ("optax._src.transform", "ScaleByAdamState"),
+    ("optax.schedules._inject", "InjectStatefulHyperparamsState"), ("optax._src.transform", "ScaleByScheduleState"),
+}  # fmt: skip
+
+
+def checkpoint_step(path: Path) -> int:
+    return int(path.stem.split("_")[1])
+
+
+def all_checkpoints(run_dir: Path) -> list[Path]:
+    """The run's checkpoints, oldest first (both formats)."""
+    found = [p for suffix in (SUFFIX, LEGACY_SUFFIX) for p in (run_dir / "checkpoints").glob(f"step_*{suffix}")]
+    return sorted(found, key=lambda p: (checkpoint_step(p), p.suffix == SUFFIX))
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    found = all_checkpoints(run_dir)
+    return found[-1] if found else None
+
+
+def save_checkpoint(run_dir: Path, step: int, params, learner_state, bin_failures, metrics: dict, keep: int = 1) -> Path:
+    """Writes ``step_<step>.msgpack`` (atomically), then removes all but the newest ``keep``."""
+    path = run_dir / "checkpoints" / f"step_{step:012d}{SUFFIX}"
+    content = {
+        "format": FORMAT, "step": int(step), "params": flax.serialization.to_state_dict(jax.device_get(params)),
+        "learner": flax.serialization.to_state_dict(jax.device_get(learner_state)), "bin_failures": np.asarray(bin_failures),
+        "metrics": {k: float(v) for k, v in metrics.items()},
+    }  # fmt: skip
+    with atomic_open(path) as f:
+        f.write(flax.serialization.msgpack_serialize(content))
+    for old in all_checkpoints(run_dir)[:-keep] if keep > 0 else []:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def load_checkpoint(path: Path, learner_template=None) -> dict:
+    """``step``, ``params`` (normaliser, policy, value), ``bin_failures``, ``metrics`` and, given
+    ``learner_template`` (a freshly initialised learner state), ``learner``. A file that is not an
+    egohtr-rl checkpoint is an ``InputError`` naming it."""
+    data = read_bytes(path, "checkpoint")
+    raw = _legacy(data, path) if path.suffix == LEGACY_SUFFIX else _restore(data, path)
+    if not isinstance(raw, dict) or "params" not in raw or "step" not in raw:
+        raise InputError(path, None, "not an egohtr-rl checkpoint (expected 'step' and 'params')")
+    if path.suffix == LEGACY_SUFFIX:
+        return raw
+    try:
+        out = {
+            "step": int(raw["step"]), "params": _params(raw["params"]), "bin_failures": np.asarray(raw.get("bin_failures", [])),
+            "metrics": dict(raw.get("metrics", {})),
+        }  # fmt: skip
+        if learner_template is not None:
+            out["learner"] = flax.serialization.from_state_dict(learner_template, raw["learner"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError(path, None, f"checkpoint does not match this run's networks: {type(err).__name__}: {err}") from None
+    return out
+
+
+def _restore(data: bytes, path: Path) -> dict:
+    try:
+        raw = flax.serialization.msgpack_restore(data)
+    except Exception as err:  # msgpack raises its own types for garbage
+        raise InputError(path, None, f"corrupt or truncated checkpoint: {type(err).__name__}") from None
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise InputError(path, "format", f"expected {FORMAT!r}")
+    return raw
+
+
+def _params(d: dict) -> tuple:
+    """(normaliser, policy, value) from their state dicts: brax's normaliser state (restored into one
+    initialised for the recorded observation shapes), flax parameter dicts."""
+    norm = d["0"]
+    spec = jax.tree_util.tree_map(lambda v: jax.ShapeDtypeStruct(np.shape(v), np.asarray(v).dtype), norm["mean"])
+    normalizer = flax.serialization.from_state_dict(running_statistics.init_state(spec), norm)
+    return normalizer, d["1"], d["2"]
+
+
+class _LegacyUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        if (module, name) in _LEGACY_GLOBALS:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"refusing to load {module}.{name}: not a class an egohtr-rl checkpoint holds")
+
+
+def _legacy(data: bytes, path: Path) -> object:
+    """A checkpoint pickle of an earlier release, unpickled through the allowlist above."""
+    try:
+        return _LegacyUnpickler(io.BytesIO(data)).load()
+    except pickle.UnpicklingError as err:
+        raise InputError(path, None, f"not an egohtr-rl checkpoint: {err}") from None
+    except Exception as err:  # unpickling garbage raises almost any type
+        raise InputError(path, None, f"corrupt or truncated checkpoint: {type(err).__name__}: {err}") from None
