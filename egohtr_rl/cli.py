@@ -432,6 +432,10 @@ def _add_eval(sub) -> None:
         help="start every episode from the reference state with a nominal robot (default: the training reset noise, "
         "observation noise and randomisation without pushes, plus one noise-free episode)",
     )  # fmt: skip
+    p.add_argument(
+        "--allow-changed-reference", action="store_true",
+        help="use the run's input files even if their bytes changed since it trained (config.json records their sha256)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_eval)
 
 
@@ -458,7 +462,7 @@ def cmd_eval(args) -> int:
 
         check_renderer()
     envs = args.envs if args.envs is not None else default_eval_envs()
-    result = evaluate_run(args.run, envs, args.video, noisy=not args.noise_free)
+    result = evaluate_run(args.run, envs, args.video, noisy=not args.noise_free, allow_changed_reference=args.allow_changed_reference)
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:
         print(f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean frame reached {row['mean_end_frame']:.0f}")
@@ -470,6 +474,10 @@ def _add_export(sub) -> None:
     p.add_argument("run", type=Path, help="run directory (trained)")
     p.add_argument("--out", type=Path, default=None, help="output .onnx (default: RUN/policy.onnx); OUT.json goes beside it")
     p.add_argument("--dynamic-batch", action="store_true", help="a batch dimension of any size instead of 1")
+    p.add_argument(
+        "--allow-changed-reference", action="store_true",
+        help="use the run's input files even if their bytes changed since it trained (config.json records their sha256)",
+    )  # fmt: skip
     p.set_defaults(func=cmd_export)
 
 
@@ -483,7 +491,7 @@ def cmd_export(args) -> int:
     if args.out is not None or args.run.is_dir():
         check_output_file(out, "--out")
         check_output_file(Path(str(out) + ".json"), "--out")
-    report = export_run(args.run, out, args.dynamic_batch)
+    report = export_run(args.run, out, args.dynamic_batch, args.allow_changed_reference)
     print(json.dumps(report, indent=1))
     return 0 if report["parity_ok"] else 1
 

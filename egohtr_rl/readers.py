@@ -84,26 +84,32 @@ def npz_keys(path: str | Path) -> set[str] | None:
 
 
 # What a data pickle may reconstruct: NumPy arrays, dtypes and scalars (NumPy 1 and 2 module names).
-_DATA_GLOBALS = {
+DATA_GLOBALS = {
     ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
     ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
     ("numpy", "ndarray"), ("numpy", "dtype"), ("collections", "OrderedDict"),
 }  # fmt: skip
 
 
-class _DataUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str):
-        if (module, name) in _DATA_GLOBALS:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing to load {module}.{name}: only NumPy arrays, numbers, strings, lists and dicts are read")
+def restricted_pickle(data: bytes, src: str | Path, what: str, allowed: set[tuple[str, str]], allowed_text: str) -> object:
+    """Unpickle ``data`` (the bytes of ``src``) building only the ``allowed`` (module, name) globals:
+    a pickle that would build anything else (and so could run code) is an ``InputError`` before it is
+    built, saying ``allowed_text``."""
+
+    class Restricted(pickle.Unpickler):
+        def find_class(self, module: str, name: str):
+            if (module, name) in allowed:
+                return super().find_class(module, name)
+            raise pickle.UnpicklingError(f"refusing to load {module}.{name}: {allowed_text}")
+
+    try:
+        return Restricted(io.BytesIO(data)).load()
+    except pickle.UnpicklingError as err:
+        raise InputError(src, None, f"not a {what} this tool reads: {err}") from None
+    except Exception as err:  # unpickling garbage raises almost any type
+        raise InputError(src, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None
 
 
 def data_pickle(data: bytes, src: str | Path, what: str) -> object:
-    """A pickle of plain data (dicts, lists, strings, numbers, NumPy arrays) held in ``data``: anything
-    else (a class, a function, code to run) is refused with an ``InputError`` before it is built."""
-    try:
-        return _DataUnpickler(io.BytesIO(data)).load()
-    except pickle.UnpicklingError as err:
-        raise InputError(src, None, f"not a plain-data {what}: {err}") from None
-    except Exception as err:  # unpickling garbage raises almost any type
-        raise InputError(src, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None
+    """A pickle of plain data (dicts, lists, strings, numbers, NumPy arrays) held in ``data``."""
+    return restricted_pickle(data, src, what, DATA_GLOBALS, "only NumPy arrays, numbers, strings, lists and dicts are read")

@@ -22,6 +22,9 @@ class TaskSpec:
     terrain_mesh: Path | None
     terrain_scale: str
     pair_margin_m: float = DEFAULT_PAIR_MARGIN_M
+    # the clip whose footprint crops the terrain and whose poses choose the contact pairs, when it is
+    # not the reference itself (a noisy copy of a clip trains in the clean clip's world)
+    world_reference: Path | None = None
 
 
 # Top-level keys of a task file; [env] and [ppo] are read by ``egohtr_rl.train.config``.

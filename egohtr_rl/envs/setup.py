@@ -29,6 +29,7 @@ class EnvParts:
     heightmap: Heightmap
     valid_start: np.ndarray
     terrain: Terrain | None
+    terrain_key: str | None = None  # the scene cache's key of the terrain build
 
 
 def flat_heightmap(motion: RobotMotion) -> Heightmap:
@@ -62,25 +63,28 @@ def prune_far_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel, qpos: np.ndarray
 
 
 def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvParts:
-    """``world_motion`` (default: the task's reference) is the clip whose footprint crops the terrain
-    and whose poses pick the kept contact pairs; a noisy copy of a reference trains in its clean world."""
+    """``world_motion`` (default: the task's ``world_reference``, else its reference) is the clip whose
+    footprint crops the terrain and whose poses pick the kept contact pairs; a noisy copy of a
+    reference trains in its clean world."""
     motion = load_reference(task.reference, task.terrain_mesh)
+    if world_motion is None and task.world_reference is not None:
+        world_motion = load_reference(task.world_reference, task.terrain_mesh)
     world = motion if world_motion is None else world_motion
     spec = g1.training_spec()
     contact = ContactOptions(robot_geoms=g1.TRAIN_CONTACT_GEOMS)
     if task.terrain_mesh is not None:
-        terrain, _, _ = build_cached(task.terrain_mesh, world.terrain_transform_w, footprint_from_motion(world))
+        terrain, _, key_dir = build_cached(task.terrain_mesh, world.terrain_transform_w, footprint_from_motion(world))
         names = add_terrain(spec, terrain.hulls, terrain.floor_z_m, contact, boxes=terrain.boxes)
         heightmap = terrain.heightmap
     else:
-        terrain = None
+        terrain, key_dir = None, None
         names = add_terrain(spec, [], 0.0, contact)
         heightmap = flat_heightmap(world)
     model = spec.compile()
     if task.pair_margin_m > 0:
         model = prune_far_pairs(spec, model, qpos_from_motion(world, model), task.pair_margin_m)
     valid = valid_start_frames(model, motion, names, g1.TRAIN_CONTACT_GEOMS)
-    return EnvParts(model, motion, heightmap, valid, terrain)
+    return EnvParts(model, motion, heightmap, valid, terrain, None if key_dir is None else key_dir.name)
 
 
 def make_env(task: TaskSpec, config: EnvConfig = EnvConfig(), parts: EnvParts | None = None) -> TrackingEnv:

@@ -79,18 +79,17 @@ def record_observations(env, make_policy, params, n: int, seed: int = 0) -> np.n
     return np.asarray(rollout(jax.random.PRNGKey(seed))).reshape(-1, env.observation_size["state"][0])[:n]
 
 
-def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False) -> dict:
+def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False, allow_changed_reference: bool = False) -> dict:
     """Writes ``out_path`` and ``out_path.json`` together, after the checks ran on the file's bytes."""
     with atomic_paths(out_path, Path(str(out_path) + ".json")) as (onnx_tmp, report_tmp):
-        report = _export_checked(run_dir, out_path, onnx_tmp, dynamic_batch)
+        report = _export_checked(run_dir, out_path, onnx_tmp, dynamic_batch, allow_changed_reference)
         report_tmp.write_text(json.dumps(report, indent=2) + "\n")
     return report
 
 
-def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool) -> dict:
+def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool, allow_changed_reference: bool) -> dict:
     """The ONNX file at ``onnx_tmp``, then its checks (parity, latency, sim-to-sim); the report."""
-
-    cfg, ckpt = load_run(run_dir)
+    cfg, ckpt = load_run(run_dir, allow_changed_reference)
     env = make_env(cfg.task, cfg.env)
     params = ckpt["params"]
     weights = weights_from_brax(params)

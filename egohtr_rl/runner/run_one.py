@@ -14,11 +14,16 @@ from egohtr_rl.quiet import quiet_third_party
 from egohtr_rl.runner.spec import RunSpec, read_spec
 
 
+def noise_seed(spec: RunSpec) -> int:
+    """The seed of a run's noisy reference (apart from the PPO seeds)."""
+    return 1000 + spec.seed
+
+
 def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     # lazy: JAX and the stacks above it only once main() has configured the compilation cache
     import jax
 
-    from egohtr_rl.envs.setup import build_parts, make_env
+    from egohtr_rl.envs.setup import make_env
     from egohtr_rl.motion.noise import noisy_reference
     from egohtr_rl.motion.reference import load_reference
     from egohtr_rl.motion.robot_io import write_npz
@@ -32,17 +37,21 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     ppo = {"seed": spec.seed} | ({} if spec.num_timesteps is None else {"num_timesteps": spec.num_timesteps})
     cfg = load_run_config(spec.task, merge(spec.overrides, {"ppo": ppo}))
     clean_task = cfg.task
-    train_env = None
+    reference_noise = None
     if spec.noise_sigma_m > 0:
         noisy_path = run_dir / "reference_noisy.npz"
         clean_motion = load_reference(clean_task.reference, clean_task.terrain_mesh)
         if not noisy_path.is_file():
-            motion = noisy_reference(clean_motion, spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=1000 + spec.seed)
+            motion = noisy_reference(clean_motion, spec.noise_sigma_m, spec.noise_kind, spec.noise_corr_time_s, seed=noise_seed(spec))
             write_npz(noisy_path, motion)
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(clean_task, reference=noisy_path))
         # Only the reference is noisy: terrain crop and contact pairs come from the clean clip.
-        train_env = make_env(cfg.task, cfg.env, build_parts(cfg.task, world_motion=clean_motion))
-    final = train(cfg, run_dir, progress=False, env=train_env, time_budget_s=spec.time_budget_s)
+        noisy_task = dataclasses.replace(clean_task, reference=noisy_path, world_reference=clean_task.reference)
+        cfg = dataclasses.replace(cfg, task=noisy_task)
+        reference_noise = {
+            "sigma_m": spec.noise_sigma_m, "kind": spec.noise_kind, "corr_time_s": spec.noise_corr_time_s, "seed": noise_seed(spec),
+            "clean_reference": str(clean_task.reference),
+        }  # fmt: skip
+    final = train(cfg, run_dir, progress=False, time_budget_s=spec.time_budget_s, reference_noise=reference_noise)
     if spec.noise_sigma_m > 0:  # does the policy still do the real motion on the real terrain?
         clean_cfg = dataclasses.replace(cfg, task=clean_task)
         env = make_env(clean_task, cfg.env)

@@ -13,8 +13,6 @@ normaliser state and network parameters, optax's Adam states, this project's lea
 
 from __future__ import annotations
 
-import io
-import pickle
 from pathlib import Path
 
 import flax.serialization
@@ -24,15 +22,14 @@ from brax.training.acme import running_statistics
 
 from egohtr_rl.atomic import atomic_open
 from egohtr_rl.errors import InputError
-from egohtr_rl.readers import read_bytes
+from egohtr_rl.readers import DATA_GLOBALS, read_bytes, restricted_pickle
 
 FORMAT = "egohtr-rl checkpoint 1"
 SUFFIX = ".msgpack"
 LEGACY_SUFFIX = ".pkl"
 # what a legacy checkpoint pickle may reconstruct (module, name)
-_LEGACY_GLOBALS = {
-    ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"), ("jax._src.array", "_reconstruct_array"),
+_LEGACY_GLOBALS = DATA_GLOBALS | {
+    ("jax._src.array", "_reconstruct_array"),
     ("brax.training.acme.running_statistics", "RunningStatisticsState"), ("brax.training.acme.running_statistics", "NormalizationMode"),
     ("brax.training.types", "UInt64"), ("brax.training.agents.ppo.losses", "PPONetworkParams"),
     ("egohtr_rl.train.learner", "LearnerState"), ("optax._src.base", "EmptyState"), ("optax._src.transform", "ScaleByAdamState"),
@@ -111,18 +108,6 @@ def _params(d: dict) -> tuple:
     return normalizer, d["1"], d["2"]
 
 
-class _LegacyUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str):
-        if (module, name) in _LEGACY_GLOBALS:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing to load {module}.{name}: not a class an egohtr-rl checkpoint holds")
-
-
 def _legacy(data: bytes, path: Path) -> object:
     """A checkpoint pickle of an earlier release, unpickled through the allowlist above."""
-    try:
-        return _LegacyUnpickler(io.BytesIO(data)).load()
-    except pickle.UnpicklingError as err:
-        raise InputError(path, None, f"not an egohtr-rl checkpoint: {err}") from None
-    except Exception as err:  # unpickling garbage raises almost any type
-        raise InputError(path, None, f"corrupt or truncated checkpoint: {type(err).__name__}: {err}") from None
+    return restricted_pickle(data, path, "checkpoint", _LEGACY_GLOBALS, "not a class an egohtr-rl checkpoint holds")

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
-from egohtr_rl.schema import Table, load_toml, override_dataclass
-from egohtr_rl.tasks import TaskSpec, load_task
+from egohtr_rl.schema import Table, load_json_object, load_toml, override_dataclass
+from egohtr_rl.tasks import DEFAULT_PAIR_MARGIN_M, TaskSpec, load_task
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,91 @@ def load_run_config(path: str | Path, overrides: dict | None = None, overrides_s
     return RunConfig(task, env, ppo)
 
 
-def to_dict(cfg: RunConfig) -> dict:
+# The run's input files, recorded with their content hashes in config.json.
+INPUT_FIELDS = ("reference", "world_reference", "terrain_mesh")
+# What a resumed run may change: how far and how often (the wall-clock budget is not configuration).
+RESUMABLE = ("ppo.num_timesteps", "ppo.num_evals")
+
+
+def file_sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_noise: dict | None = None) -> dict:
+    """config.json: the resolved task (paths as strings), env and PPO options, and the provenance of
+    the inputs: each input file with its SHA-256, the scene cache's terrain key and, for a noisy
+    copy of a clip, how it was made."""
     out = dataclasses.asdict(cfg)
-    out["task"] = {k: (str(v) if v is not None else None) for k, v in out["task"].items()}
+    out["task"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in out["task"].items()}
+    out["inputs"] = {
+        name: {"path": str(p), "sha256": file_sha256(p)}
+        for name in INPUT_FIELDS
+        if (p := getattr(cfg.task, name)) is not None and Path(p).is_file()
+    }
+    out["terrain_key"] = terrain_key
+    out["reference_noise"] = reference_noise
     return out
+
+
+def config_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested config dicts."""
+    out = []
+    for key in sorted(set(a) | set(b)):
+        x, y = a.get(key), b.get(key)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += config_differences(x, y, f"{prefix}{key}.")
+        elif (list(x) if isinstance(x, tuple) else x) != (list(y) if isinstance(y, tuple) else y):
+            out.append(f"{prefix}{key}")
+    return out
+
+
+def migrate_env(env: dict) -> dict:
+    """A run's recorded ``env`` table in today's layout: runs before the declared terms had a second
+    switch for the contact reward (``contact_reward = false``, now ``rewards.contact = 0``)."""
+    env = dict(env)
+    if "contact_reward" in env:
+        if not env.pop("contact_reward"):
+            env["rewards"] = {**env.get("rewards", {}), "contact": 0.0}
+    return env
+
+
+def _margin(task: Table) -> float:
+    """``task.pair_margin_m``: a number (runs before this release recorded it as a string)."""
+    value = task.raw.get("pair_margin_m", DEFAULT_PAIR_MARGIN_M)
+    try:
+        margin = float(value)
+    except (TypeError, ValueError):
+        margin = -1.0
+    if not margin >= 0:
+        raise task.error("pair_margin_m", f"expected a number >= 0, got {value!r}")
+    return margin
+
+
+def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> RunConfig:
+    """The configuration a run trained with, from its config.json alone (the task file may have
+    changed or gone since). An input file whose bytes changed since training is an ``InputError``
+    unless ``allow_changed_reference``."""
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
+    raw = load_json_object(cfg_path, "run config").only(("task", "env", "ppo", "inputs", "terrain_key", "reference_noise"))
+    t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
+    path_or_none = lambda key: None if t.raw.get(key) is None else Path(t.string(key))  # noqa: E731
+    task = TaskSpec(
+        name=t.string("name"), path=t.string("path"), motion_source=path_or_none("motion_source"), skeleton=t.string("skeleton", "auto"),
+        reference=Path(t.string("reference")), terrain_mesh=path_or_none("terrain_mesh"), terrain_scale=t.string("terrain_scale", "scaled"),
+        pair_margin_m=_margin(t), world_reference=path_or_none("world_reference"),
+    )  # fmt: skip
+    env = _check_env(override_dataclass(EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")), str(cfg_path))
+    ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
+    inputs = raw.table("inputs")
+    for name in inputs.keys():
+        entry = inputs.table(name).only(("path", "sha256"))
+        path, digest = Path(entry.string("path")), entry.string("sha256")
+        if not path.is_file():
+            raise InputError(path, None, f"the run's {name.replace('_', ' ')} (recorded in {cfg_path}) is missing")
+        if file_sha256(path) != digest and not allow_changed_reference:
+            raise InputError(
+                path, None, f"changed since the run trained (its sha256 in {cfg_path} differs); pass --allow-changed-reference to use it anyway"
+            )
+    return RunConfig(task, env, ppo)

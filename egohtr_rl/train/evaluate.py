@@ -47,6 +47,12 @@ def eval_starts(valid_start: np.ndarray, frame_bins: np.ndarray, num_envs: int) 
     return np.array(frames, np.int32), np.array(groups, np.int32)
 
 
+def evaluation_key(seed: int, step: int) -> jax.Array:
+    """The RNG key of the evaluation of a run (PPO ``seed``) at env ``step``: training and
+    ``egohtr-rl eval`` of the same checkpoint draw the same noisy episodes."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed + 1), step)
+
+
 def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = True):
     """A jitted ``eval(params, rng) -> dict`` (see the module docstring) over ``num_envs`` episodes
     (half from the first frame) plus the noise-free one; ``noisy=False`` starts every episode noise-free."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import jax
@@ -12,38 +11,19 @@ from brax.training.agents.ppo import networks as ppo_networks
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.errors import InputError
 from egohtr_rl.render import render_qpos
-from egohtr_rl.schema import load_json_object
-from egohtr_rl.tasks import TaskSpec
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
-from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.config import read_run_config
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import make_eval_fn
+from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
 from egohtr_rl.train.learner import make_networks
 
 
-def migrate_env(env: dict) -> dict:
-    """A run's recorded ``env`` table in today's layout: runs before the declared terms had a second
-    switch for the contact reward (``contact_reward = false``, now ``rewards.contact = 0``)."""
-    env = dict(env)
-    if "contact_reward" in env:
-        if not env.pop("contact_reward"):
-            env["rewards"] = {**env.get("rewards", {}), "contact": 0.0}
-    return env
-
-
-def load_run(run_dir: Path):
-    """(RunConfig, checkpoint dict) of a run directory; a missing, empty or corrupt config.json or
-    checkpoint is an ``InputError``."""
-
+def load_run(run_dir: Path, allow_changed_reference: bool = False):
+    """(RunConfig, checkpoint dict) of a run directory, from its own records (``read_run_config``); a
+    missing, empty or corrupt config.json or checkpoint is an ``InputError``."""
     if not run_dir.is_dir():
         raise InputError(run_dir, None, "run directory not found" if not run_dir.exists() else "expected a run directory, got a file")
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.is_file():
-        raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
-    raw = load_json_object(cfg_path, "run config").only(("task", "env", "ppo"))
-    task = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
-    env = migrate_env(raw.table("env", required=True).raw)
-    cfg = load_run_config(task.string("path"), {"env": env, "ppo": raw.table("ppo", required=True).raw}, str(cfg_path))
+    cfg = read_run_config(run_dir, allow_changed_reference)
     ckpt_path = latest_checkpoint(run_dir)
     if ckpt_path is None:
         raise InputError(run_dir, "checkpoints", "no checkpoint in this run directory (train it first)")
@@ -56,14 +36,16 @@ def make_inference(cfg, env):
     return ppo_networks.make_inference_fn(make_networks(cfg.ppo, env.observation_size, env.action_size))
 
 
-def evaluate_run(run_dir: Path, num_envs: int = 256, video: Path | None = None, noisy: bool = True) -> dict:
+def evaluate_run(
+    run_dir: Path, num_envs: int = 256, video: Path | None = None, noisy: bool = True, allow_changed_reference: bool = False
+) -> dict:
     """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
     eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
 
-    cfg, ckpt = load_run(run_dir)
-    env = make_env(cfg.task, cfg.env)
+    cfg, ckpt = load_run(run_dir, allow_changed_reference)
+    env = make_env(cfg.task, cfg.env)  # the run's own reference (a noisy copy for a noise ablation run)
     eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy)
-    result = jax.device_get(eval_fn(ckpt["params"], jax.random.PRNGKey(123)))
+    result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
     out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
     if video is not None:

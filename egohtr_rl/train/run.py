@@ -11,6 +11,7 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import csv
+import json
 import time
 from pathlib import Path
 
@@ -20,13 +21,14 @@ import numpy as np
 from tqdm import tqdm
 
 from egohtr_rl.atomic import write_csv, write_json
-from egohtr_rl.envs.setup import make_env
+from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+from egohtr_rl.errors import InputError
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from egohtr_rl.train.config import RunConfig, to_dict
+from egohtr_rl.train.config import RESUMABLE, RunConfig, config_differences, read_run_config, to_dict
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import make_eval_fn
+from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
@@ -77,7 +79,8 @@ def _append_metrics(run_dir: Path, row: dict) -> None:
 
 
 def train(
-    cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None, keep_checkpoints: int = 1
+    cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None, keep_checkpoints: int = 1,
+    reference_noise: dict | None = None,
 ) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
@@ -88,10 +91,17 @@ def train(
     failure counts. ``wall_s`` in ``metrics.csv`` is training wall-clock summed over resumes
     (compilation and evaluation included); with ``time_budget_s`` no new iteration starts once it
     has passed, and the iterations since the last evaluation are evaluated and saved.
+
+    A resume must use the configuration the run started with (``check_resume``); config.json records
+    it with the inputs' hashes, the terrain key and ``reference_noise`` (how a noisy clip was made).
     """
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(run_dir / "config.json", to_dict(cfg))
-    env = env or make_env(cfg.task, cfg.env)
+    check_resume(run_dir, cfg)
+    terrain_key = None
+    if env is None:
+        parts = build_parts(cfg.task)
+        env, terrain_key = make_env(cfg.task, cfg.env, parts), parts.terrain_key
+    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_noise))
     p = cfg.ppo
     batched = AdaptiveStartWrapper(env)
     learner = Learner(batched, p, steps_per_epoch(p))
@@ -104,7 +114,6 @@ def train(
     if ckpt:
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
     eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
-    eval_rng = jax.random.PRNGKey(p.seed + 1)
     writer = _tensorboard(run_dir)
     bar = tqdm(total=p.num_timesteps, initial=step, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
     t0, offset = time.perf_counter(), step
@@ -118,7 +127,7 @@ def train(
     def evaluate_and_save(interval_sps: float, train_metrics: dict) -> dict:
         nonlocal last_result
         params = learner.inference_params(state)
-        result = jax.device_get(eval_fn(params, jax.random.fold_in(eval_rng, step)))
+        result = jax.device_get(eval_fn(params, evaluation_key(p.seed, step)))
         last_result = result
         session_s = time.perf_counter() - t0
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
@@ -168,6 +177,28 @@ def train(
     if writer is not None:
         writer.close()
     return final
+
+
+def check_resume(run_dir: Path, cfg: RunConfig) -> None:
+    """A run directory holding a checkpoint resumes only with the configuration it started with, up to
+    ``config.RESUMABLE`` (step goal, evaluation count) and the budget; anything else is an ``InputError``
+    listing the keys that differ."""
+    if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
+        return
+    stored = to_dict(read_run_config(run_dir, allow_changed_reference=True))
+    now = to_dict(cfg)
+    changed = [k for k in config_differences(
+        {k: stored[k] for k in ("task", "env", "ppo")}, {k: now[k] for k in ("task", "env", "ppo")}
+    ) if k not in RESUMABLE]  # fmt: skip
+    recorded = json.loads((run_dir / "config.json").read_text()).get("inputs")  # absent before the hashes were recorded
+    if recorded is not None:
+        changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now["inputs"])) if recorded.get(k) != now["inputs"].get(k)]
+    if changed:
+        raise InputError(
+            run_dir / "config.json", None,
+            f"this run trained with another configuration ({', '.join(changed)} {'differs' if len(changed) == 1 else 'differ'}); "
+            "resume with the same one or train into a new --out",
+        )  # fmt: skip
 
 
 def evaluation_due(

@@ -123,7 +123,7 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
 
 
 def test_a_run_recorded_before_the_declared_terms_still_loads():
-    from egohtr_rl.train.evaluate_run import migrate_env
+    from egohtr_rl.train.config import migrate_env
 
     assert migrate_env({"contact_reward": False, "rewards": {"body_pos": 1.0}}) == {"rewards": {"body_pos": 1.0, "contact": 0.0}}
     assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True}

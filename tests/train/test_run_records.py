@@ -1,0 +1,97 @@
+"""A run directory describes itself: config.json records the resolved task with its inputs' hashes,
+everything that reads a run uses those records (a noisy-reference run is evaluated on the noisy clip
+it trained on), a changed input is refused, and a resume with another configuration is refused."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.motion.noise import noisy_reference
+from egohtr_rl.motion.robot_io import read_npz, write_npz
+from egohtr_rl.train.config import load_run_config, read_run_config, to_dict
+from egohtr_rl.train.run import check_resume
+from tests.conftest import REPO
+
+FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
+
+
+def noisy_run_dir(tmp_path, sigma_m: float = 0.05):
+    """A run directory as ``runner.run_one`` leaves it for a noisy-reference run (before training)."""
+    cfg = load_run_config(FLAT, {"ppo": {"num_envs": 8, "num_minibatches": 2, "eval_envs": 4, "policy_hidden": [8], "value_hidden": [8]}})
+    run = tmp_path / "run"
+    run.mkdir()
+    noisy_path = run / "reference_noisy.npz"
+    write_npz(noisy_path, noisy_reference(read_npz(cfg.task.reference), sigma_m, "iid", seed=3))
+    task = dataclasses.replace(cfg.task, reference=noisy_path, world_reference=cfg.task.reference)
+    cfg = dataclasses.replace(cfg, task=task)
+    (run / "config.json").write_text(json.dumps(to_dict(cfg, reference_noise={"sigma_m": sigma_m, "seed": 3})))
+    return run, cfg
+
+
+def test_the_run_is_read_from_its_own_record(tmp_path):
+    run, cfg = noisy_run_dir(tmp_path)
+    recorded = json.loads((run / "config.json").read_text())
+    assert set(recorded["inputs"]) == {"reference", "world_reference"} and len(recorded["inputs"]["reference"]["sha256"]) == 64
+    assert recorded["reference_noise"] == {"sigma_m": 0.05, "seed": 3}
+    back = read_run_config(run)
+    assert back == cfg and back.task.reference == run / "reference_noisy.npz"
+
+
+def test_a_changed_input_is_refused_unless_allowed(tmp_path):
+    run, cfg = noisy_run_dir(tmp_path)
+    noisy = run / "reference_noisy.npz"
+    write_npz(noisy, noisy_reference(read_npz(noisy), 0.01, "iid", seed=4))  # edited after training
+    with pytest.raises(InputError, match="changed since the run trained.*--allow-changed-reference"):
+        read_run_config(run)
+    assert read_run_config(run, allow_changed_reference=True).task.reference == noisy
+    noisy.unlink()
+    with pytest.raises(InputError, match="reference .*is missing"):
+        read_run_config(run, allow_changed_reference=True)
+
+
+def test_a_resume_with_another_configuration_is_refused(tmp_path):
+    run, cfg = noisy_run_dir(tmp_path)
+    (run / "checkpoints").mkdir()
+    (run / "checkpoints" / "step_000000000008.msgpack").write_bytes(b"x")
+    check_resume(run, dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_timesteps=10**9, num_evals=7)))  # allowed
+    other = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, learning_rate=3e-4), env=dataclasses.replace(cfg.env, height_scan=False))
+    with pytest.raises(InputError, match=r"env\.height_scan, ppo\.learning_rate differ"):
+        check_resume(run, other)
+    clean = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, reference=FLAT.parent / "../assets/demo/flat_cmu_01_01_g1.npz"))
+    with pytest.raises(InputError, match="task.reference"):
+        check_resume(run, clean)
+
+
+@pytest.mark.slow
+def test_eval_of_a_noisy_run_scores_the_noisy_clip_as_training_did(tmp_path):
+    """``egohtr-rl eval`` of a noisy-reference run: the env is the noisy clip in the clean world, and
+    the result equals the in-training evaluation of the same checkpoint (same episodes, same key)."""
+    from egohtr_rl.envs.setup import build_parts, make_env
+    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+    from egohtr_rl.train.checkpoint import save_checkpoint
+    from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
+    from egohtr_rl.train.evaluate_run import evaluate_run
+    from egohtr_rl.train.learner import Learner
+
+    run, cfg = noisy_run_dir(tmp_path, sigma_m=0.2)
+    clean_world = build_parts(dataclasses.replace(cfg.task, reference=cfg.task.world_reference, world_reference=None))
+    parts = build_parts(cfg.task)  # as train() builds it from the record
+    np.testing.assert_array_equal(parts.heightmap.heights_m, clean_world.heightmap.heights_m)
+    np.testing.assert_allclose(parts.motion.body_pos_w, read_npz(cfg.task.reference).body_pos_w)
+    env = make_env(cfg.task, cfg.env, parts)
+    learner = Learner(AdaptiveStartWrapper(env), cfg.ppo, 1)
+    state = learner.init(cfg.ppo.seed)
+    params = learner.inference_params(state)
+    step = 1234
+    in_training = jax.device_get(make_eval_fn(env, learner.make_policy, cfg.ppo.eval_envs)(params, evaluation_key(cfg.ppo.seed, step)))
+    save_checkpoint(run, step, params, state, np.zeros(env.num_bins), {"success_rate": float(in_training["success_rate"])})
+    result = evaluate_run(run, cfg.ppo.eval_envs)
+    for key in ("success_rate", "success_noise_free", "body_pos_error_mm", "mean_end_frame"):
+        assert result[key] == pytest.approx(float(in_training[key]), rel=1e-6), key
+    assert result["checkpoint_step"] == step
