@@ -4,8 +4,8 @@
 Trains the flat-ground clip (`tasks/flat_cmu_01_01.toml`) for ``--steps`` env steps (a few CPU
 minutes) with a small network and batch, evaluating (the default noisy whole-clip evaluation, plus the noise-free episode)
 before the first update and at the end, and prints, before and after: the fraction of the clip the
-first-frame episodes survive, the frame they reach, the body-position error while alive and the
-training episodes' mean length. Success is not expected in minutes; the direction is. Writes the
+first-frame episodes survive, the frame they reach and the body-position error while alive (and,
+after, the training episodes' mean length). Success is not expected in minutes; the direction is. Writes the
 figures as JSON (``--out``) with the machine they ran on.
 
     python benchmarks/learning_direction.py [--steps 61440] [--out learning_direction.json]
@@ -42,6 +42,9 @@ def main() -> None:
     if args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
     enable_jax_compilation_cache()
+    from egohtr_rl.quiet import quiet_third_party
+
+    quiet_third_party()
     import jax
 
     from egohtr_rl.train.config import load_run_config
@@ -63,12 +66,11 @@ def main() -> None:
         "env_steps": int(float(after["env_steps"])),
         "before": {k: float(before[k]) for k in FIELDS},
         "after": {k: float(after[k]) for k in FIELDS} | {"train_episode_length": float(after["episode_length"])},
-        "first_train_episode_length": next((float(r["episode_length"]) for r in rows[1:] if r["episode_length"] not in ("", "nan")), None),
     }
     print(f"device: {out['device']}; {out['env_steps']:,} env steps in {out['wall_s']:.0f} s")
     for k in FIELDS:
         print(f"  {k:24s} before {out['before'][k]:10.3f}   after {out['after'][k]:10.3f}")
-    print(f"  training episode length  first evaluation {out['first_train_episode_length']}   last {out['after']['train_episode_length']:.1f} steps")
+    print(f"  training episodes' mean length at the end: {out['after']['train_episode_length']:.1f} steps")
     if args.out is not None:
         from egohtr_rl.atomic import write_json
 

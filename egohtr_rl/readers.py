@@ -96,15 +96,18 @@ def restricted_pickle(data: bytes, src: str | Path, what: str, allowed: set[tupl
     a pickle that would build anything else (and so could run code) is an ``InputError`` before it is
     built, saying ``allowed_text``."""
 
+    class Refused(pickle.UnpicklingError):
+        pass
+
     class Restricted(pickle.Unpickler):
         def find_class(self, module: str, name: str):
             if (module, name) in allowed:
                 return super().find_class(module, name)
-            raise pickle.UnpicklingError(f"refusing to load {module}.{name}: {allowed_text}")
+            raise Refused(f"refusing to load {module}.{name}: {allowed_text}")
 
     try:
         return Restricted(io.BytesIO(data)).load()
-    except pickle.UnpicklingError as err:
+    except Refused as err:
         raise InputError(src, None, f"not a {what} this tool reads: {err}") from None
     except Exception as err:  # unpickling garbage raises almost any type
         raise InputError(src, None, f"corrupt or truncated {what}: {type(err).__name__}: {err}") from None

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from egohtr_rl.envs import terms as T
 from egohtr_rl.envs.config import EnvConfig, RewardConfig
@@ -115,7 +116,6 @@ def test_onnx_metadata_and_the_sim2sim_observer_follow(env, stepped, tmp_path):
     observer = Observer(env.mj_model, policy, heightmap, ScanPattern(CFG.scan_size_m, CFG.scan_spacing_m))
     _, s = stepped
     data = mujoco.MjData(env.mj_model)
-    data.qpos[:], data.qvel[:] = np.asarray(s.pipeline_state.qpos), np.asarray(s.pipeline_state.qvel)
-    mujoco.mj_forward(env.mj_model, data)
+    mjx.get_data_into(data, env.mj_model, s.pipeline_state)  # body poses as the step left them (as mj_step does)
     ours = observer(data, int(s.info["frame"]), np.asarray(s.info["last_action"]))
     np.testing.assert_allclose(ours, np.asarray(s.obs["state"]), atol=2e-4)
