@@ -116,6 +116,7 @@ class TrackingEnv(Env):
         self.max_episode_steps = int(round(config.max_episode_s / self.dt_s))
         self.actor_terms = T.observation_terms(config, T.ACTOR)
         self.critic_terms = T.observation_terms(config, T.CRITIC)
+        self._obs_terms = list({t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values())  # each computed once
         self.reward_terms = T.active_rewards(config.rewards)
         self._obs_sizes = None
         self._term_sizes = None
@@ -378,8 +379,8 @@ class TrackingEnv(Env):
 
     def _observe(self, data, info, rng) -> dict:
         inputs = self._obs_inputs(data, info)
-        clean = {t.name: t.fn(inputs) for t in {t.name: t for t in self.actor_terms + self.critic_terms}.values()}
-        actor = dict((t.name, clean[t.name]) for t in self.actor_terms)
+        clean = {t.name: t.fn(inputs) for t in self._obs_terms}
+        actor = {t.name: clean[t.name] for t in self.actor_terms}
         hw = self.cfg.hardware
         noisy = [t for t in self.actor_terms if t.noise is not None] if hw.enabled else []
         for t, key in zip(noisy, jax.random.split(rng, max(len(noisy), 1))):

@@ -111,7 +111,6 @@ class Observer:
         self.scan_offsets = np.zeros((1, 2)) if scan is None else scan.offsets_b()
         fns = [T.OBSERVATIONS[name].fn for name, _ in layout]
         self._observe = jax.jit(lambda inputs: [fn(inputs) for fn in fns])
-        self._sizes = [size for _, size in layout]
 
     def inputs(self, data: mujoco.MjData, t: int, last_action: np.ndarray):
         """The terms' inputs at control step ``t`` (the reference of frame t + 1, as the env)."""
