@@ -112,17 +112,25 @@ def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def options_dict(cfg: RunConfig) -> dict:
+    """The task, env and PPO options as JSON-ready dicts (paths as strings)."""
+    out = dataclasses.asdict(cfg)
+    out["task"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in out["task"].items()}
+    return out
+
+
+def input_records(task: TaskSpec) -> dict:
+    """Each input file of ``task`` that exists, with its SHA-256."""
+    paths = {name: getattr(task, name) for name in INPUT_FIELDS}
+    return {name: {"path": str(p), "sha256": file_sha256(p)} for name, p in paths.items() if p is not None and Path(p).is_file()}
+
+
 def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_noise: dict | None = None) -> dict:
     """config.json: the resolved task (paths as strings), env and PPO options, and the provenance of
     the inputs: each input file with its SHA-256, the scene cache's terrain key and, for a noisy
     copy of a clip, how it was made."""
-    out = dataclasses.asdict(cfg)
-    out["task"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in out["task"].items()}
-    out["inputs"] = {
-        name: {"path": str(p), "sha256": file_sha256(p)}
-        for name in INPUT_FIELDS
-        if (p := getattr(cfg.task, name)) is not None and Path(p).is_file()
-    }
+    out = options_dict(cfg)
+    out["inputs"] = input_records(cfg.task)
     out["terrain_key"] = terrain_key
     out["reference_noise"] = reference_noise
     return out
@@ -185,7 +193,7 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
         path, digest = Path(entry.string("path")), entry.string("sha256")
         if not path.is_file():
             raise InputError(path, None, f"the run's {name.replace('_', ' ')} (recorded in {cfg_path}) is missing")
-        if file_sha256(path) != digest and not allow_changed_reference:
+        if not allow_changed_reference and file_sha256(path) != digest:
             raise InputError(
                 path, None, f"changed since the run trained (its sha256 in {cfg_path} differs); pass --allow-changed-reference to use it anyway"
             )

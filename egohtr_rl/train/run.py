@@ -26,7 +26,15 @@ from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from egohtr_rl.train.config import RESUMABLE, RunConfig, config_differences, read_run_config, to_dict
+from egohtr_rl.train.config import (
+    RESUMABLE,
+    RunConfig,
+    config_differences,
+    input_records,
+    options_dict,
+    read_run_config,
+    to_dict,
+)
 from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
@@ -185,14 +193,12 @@ def check_resume(run_dir: Path, cfg: RunConfig) -> None:
     listing the keys that differ."""
     if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
         return
-    stored = to_dict(read_run_config(run_dir, allow_changed_reference=True))
-    now = to_dict(cfg)
-    changed = [k for k in config_differences(
-        {k: stored[k] for k in ("task", "env", "ppo")}, {k: now[k] for k in ("task", "env", "ppo")}
-    ) if k not in RESUMABLE]  # fmt: skip
+    stored = read_run_config(run_dir, allow_changed_reference=True)
+    changed = [k for k in config_differences(options_dict(stored), options_dict(cfg)) if k not in RESUMABLE]
     recorded = json.loads((run_dir / "config.json").read_text()).get("inputs")  # absent before the hashes were recorded
     if recorded is not None:
-        changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now["inputs"])) if recorded.get(k) != now["inputs"].get(k)]
+        now = input_records(cfg.task)
+        changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now)) if recorded.get(k) != now.get(k)]
     if changed:
         raise InputError(
             run_dir / "config.json", None,
