@@ -48,8 +48,9 @@ def main() -> None:
     import jax
 
     from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.metrics_file import read_metrics
     from egohtr_rl.train.presets import merge
-    from egohtr_rl.train.run import read_metrics, train
+    from egohtr_rl.train.run import train
 
     cfg = load_run_config(TASK, merge(OVERRIDES, {"ppo": {"num_timesteps": args.steps}}))
     t = time.perf_counter()

@@ -24,8 +24,9 @@ import jax
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import merge
-from egohtr_rl.train.run import read_metrics, train
+from egohtr_rl.train.run import train
 
 REPO = Path(__file__).resolve().parent.parent
 TASKS = {"flat": REPO / "tasks/flat_cmu_01_01.toml", "demo": REPO / "tasks/climb_box_up.toml"}

@@ -8,7 +8,7 @@ ones included, and fails on one that goes up a layer.
 from __future__ import annotations
 
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "cli_args", "layers")),
+    ("foundation", ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "layers")),
     (
         "geometry and motion types",
         ("motion", "motion.types", "motion.rotations", "motion.units", "motion.resample", "motion.noise", "motion.contact_labels",
@@ -21,7 +21,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("envs", ("envs",)),
     ("train", ("train",)),
     ("export", ("export",)),
-    ("queues and task building", ("runner", "ablate", "task_new", "suite")),
+    ("queues", ("runner",)),
+    ("ablations, suites and task building", ("ablate", "task_new", "suite")),
     ("cli", ("cli",)),
 )
 

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from egohtr_rl.runner.results import run_result
 from egohtr_rl.runner.spec import RunSpec
-from egohtr_rl.suite.summary import task_result, write_summary
+from egohtr_rl.suite.summary import write_summary
 from tests.conftest import DEMO
 
 SMOKE_STEPS = 2048
@@ -47,13 +48,13 @@ def test_summary_rows_come_from_each_runs_own_files(tmp_path):
              "body_pos_error_mm": 41.5, "contact_agreement_pct": 88.0, "bins": [{"success_rate": 1.0}, {"success_rate": 0.5}]}  # fmt: skip
     fake_run(tmp_path / "a", curve, final)
     fake_run(tmp_path / "b", [(0, 0.0, 0.0), (100, 50.0, 0.2)], final | {"success_rate": 0.2})
-    row = task_result(tmp_path / "a", runs[0])
-    assert row["terrain"] == "climb_boxes.obj" and row["clip_s"] == 12.0 and row["success_rate"] == 0.875
-    assert (row["env_steps_to_sr50"], row["wall_s_to_sr50"]) == (300.0, 180.0)
-    assert (row["best_success_rate"], row["env_steps_to_best"], row["wall_s_to_best"]) == (0.9, 400.0, 240.0)
-    assert row["bin_success_rate"] == [1.0, 0.5] and row["device"] == "NVIDIA H100 80GB HBM3"
-    never = task_result(tmp_path / "b", runs[1])
-    assert never["terrain"] == "flat" and never["env_steps_to_sr50"] is None and never["wall_s_to_sr50"] is None
+    row = run_result(tmp_path / "a", runs[0])
+    assert row.terrain == "climb_boxes.obj" and row.clip_s == 12.0 and row.success_rate == 0.875
+    assert (row.env_steps_to_sr50, row.wall_s_to_sr50) == (300.0, 180.0)
+    assert (row.best_success_rate, row.env_steps_to_best, row.wall_s_to_best) == (0.9, 400.0, 240.0)
+    assert row.bin_success_rate == [1.0, 0.5] and row.device == "NVIDIA H100 80GB HBM3"
+    never = run_result(tmp_path / "b", runs[1])
+    assert never.terrain == "flat" and never.env_steps_to_sr50 is None and never.wall_s_to_sr50 is None
     write_summary(tmp_path, runs, {"a": row, "b": never})
     summary = json.loads((tmp_path / "results.json").read_text())
     assert [r["task"] for r in summary["tasks"]] == ["a", "b"] and summary["pending"] == ["c"]

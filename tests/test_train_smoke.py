@@ -17,8 +17,8 @@ import pytest
 
 from egohtr_rl.train.checkpoint import load_checkpoint
 from egohtr_rl.train.learner import episode_means, episode_sums, steps_per_epoch
+from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import SMOKE
-from egohtr_rl.train.run import read_metrics
 from tests.conftest import REPO
 
 TOTAL_STEPS = 2048

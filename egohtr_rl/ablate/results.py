@@ -1,41 +1,34 @@
-"""Collect a sweep's runs into results.csv / results.json, the paper-style plots and a Markdown table."""
+"""A sweep's rows (``runner.results.RunResult``) as results.csv / results.json, the paper-style plots
+and a Markdown table, with mean ± std over seeds per arm."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from egohtr_rl.ablate.sweeps import sigma_of
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
-from egohtr_rl.runner.spec import RunSpec
-from egohtr_rl.train.run import metric_columns
+from egohtr_rl.runner.curves import summarize
+from egohtr_rl.runner.results import RunResult
+
+CSV_FIELDS = (
+    "run", "arm", "seed", "sigma_m", "best_success_rate", "env_steps_to_sr50", "success_rate", "success_rate_task_reference",
+    "env_steps", "wall_s", "device",
+)  # fmt: skip
+# per arm, mean ± std over its seeds
+SUMMARIZED = ("best_success_rate", "env_steps_to_sr50", "success_rate_task_reference")
 
 
-def run_result(run_dir: Path, spec: RunSpec) -> dict:
-    steps, sr = metric_columns(run_dir, "env_steps", "success_rate")
-    final = json.loads((run_dir / "eval.json").read_text()) if (run_dir / "eval.json").is_file() else {}
-    return {
-        "arm": spec.arm, "seed": spec.seed, "sigma_m": spec.noise_sigma_m, "noise": spec.noise_kind,
-        "max_sr": max_sr(sr), "conv_steps": conv_steps(steps, sr), "final_sr": final.get("success_rate"),
-        "final_sr_clean": final.get("success_rate_clean"), "env_steps": final.get("env_steps"), "wall_s": final.get("wall_s"),
-        "device": final.get("device"), "curve_steps": steps.tolist(), "curve_sr": sr.tolist(),
-    }  # fmt: skip
-
-
-def aggregate(results: list[dict]) -> list[dict]:
+def aggregate(results: list[RunResult]) -> list[dict]:
     arms = []
-    for arm in dict.fromkeys(r["arm"] for r in results):
-        rs = [r for r in results if r["arm"] == arm]
+    for arm in dict.fromkeys(r.arm for r in results):
+        rs = [r for r in results if r.arm == arm]
         arms.append(
-            {
-                "arm": arm, "sigma_m": rs[0]["sigma_m"], "seeds": len(rs),
-                "max_sr": summarize([r["max_sr"] for r in rs]), "conv_steps": summarize([r["conv_steps"] for r in rs]),
-                "final_sr_clean": summarize([r["final_sr_clean"] for r in rs]),
-            }
-        )  # fmt: skip
+            {"arm": arm, "sigma_m": sigma_of(rs[0].reference_origin), "seeds": len(rs)}
+            | {key: summarize([getattr(r, key) for r in rs]) for key in SUMMARIZED}
+        )
     return arms
 
 
@@ -49,28 +42,32 @@ def _fmt(s: dict, scale: float = 1.0, unit: str = "") -> str:
 def markdown_table(arms: list[dict], title: str) -> str:
     lines = [f"| {title} | seeds | Max SR (%) | Conv (env steps, SR ≥ 50 %) | final SR vs clean reference (%) |", "|---|---|---|---|---|"]
     for a in arms:
-        lines.append(f"| {a['arm']} | {a['seeds']} | {_fmt(a['max_sr'], 100)} | {_fmt(a['conv_steps'], 1e-6, ' M')} | {_fmt(a['final_sr_clean'], 100)} |")
+        lines.append(
+            f"| {a['arm']} | {a['seeds']} | {_fmt(a['best_success_rate'], 100)} | {_fmt(a['env_steps_to_sr50'], 1e-6, ' M')} "
+            f"| {_fmt(a['success_rate_task_reference'], 100)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def write_results(out_dir: Path, results: list[dict], title: str) -> list[Path]:
+def write_results(out_dir: Path, results: list[RunResult], title: str) -> list[Path]:
     plt = pyplot()
 
-    device = ", ".join(sorted({str(r.get("device")) for r in results})) or "none"
+    device = ", ".join(sorted({str(r.device) for r in results})) or "none"
     arms = aggregate(results)
-    write_json(out_dir / "results.json", {"device": device, "runs": results, "arms": arms})
-    fields = ["arm", "seed", "sigma_m", "noise", "max_sr", "conv_steps", "final_sr", "final_sr_clean", "env_steps", "wall_s", "device"]
-    write_csv(out_dir / "results.csv", fields, results, extrasaction="ignore")
+    write_json(out_dir / "results.json", {"device": device, "runs": [r.to_dict() for r in results], "arms": arms})
+    rows = [r.to_dict() | {"sigma_m": sigma_of(r.reference_origin)} for r in results]
+    write_csv(out_dir / "results.csv", CSV_FIELDS, rows, extrasaction="ignore")
     table = markdown_table(arms, title)
     with atomic_open(out_dir / "results.md", "w") as f:
         f.write(table + f"\nDevice: {device}\n")
     fig, ax = plt.subplots(figsize=(6, 4))
     for arm in arms:
-        rs = [r for r in results if r["arm"] == arm["arm"]]
+        rs = [r for r in results if r.arm == arm["arm"]]
         for r in rs:
-            ax.plot(np.array(r["curve_steps"]) / 1e6, 100 * np.array(r["curve_sr"]), alpha=0.35)
-        if rs and all(len(r["curve_sr"]) == len(rs[0]["curve_sr"]) for r in rs):
-            ax.plot(np.array(rs[0]["curve_steps"]) / 1e6, 100 * np.mean([r["curve_sr"] for r in rs], axis=0), lw=2.5, label=arm["arm"])
+            ax.plot(np.array(r.curve_env_steps) / 1e6, 100 * np.array(r.curve_success_rate), alpha=0.35)
+        if rs and all(len(r.curve_success_rate) == len(rs[0].curve_success_rate) for r in rs):
+            mean_sr = 100 * np.mean([r.curve_success_rate for r in rs], axis=0)
+            ax.plot(np.array(rs[0].curve_env_steps) / 1e6, mean_sr, lw=2.5, label=arm["arm"])
     ax.set_xlabel("env steps (M)")
     ax.set_ylabel("success rate (%)")
     ax.legend(fontsize=8)
@@ -80,7 +77,7 @@ def write_results(out_dir: Path, results: list[dict], title: str) -> list[Path]:
     if len({a["sigma_m"] for a in arms}) > 1:
         fig, ax = plt.subplots(figsize=(5, 3.5))
         sig = [a["sigma_m"] for a in arms]
-        for key, label in (("max_sr", "Max SR (noisy reference)"), ("final_sr_clean", "final SR (clean reference)")):
+        for key, label in (("best_success_rate", "Max SR (noisy reference)"), ("success_rate_task_reference", "final SR (clean reference)")):
             m = [100 * (a[key]["mean"] or 0) for a in arms]
             s = [100 * (a[key]["std"] or 0) for a in arms]
             ax.errorbar(sig, m, yerr=s, marker="o", capsize=3, label=label)

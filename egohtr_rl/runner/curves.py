@@ -1,14 +1,10 @@
-"""Max SR and Conv (the paper's convergence measure) from a run's success-rate curve."""
+"""Conv (the paper's convergence measure) on a success-rate curve, and mean ± std over seeds."""
 
 from __future__ import annotations
 
 import numpy as np
 
 CONV_THRESHOLD = 0.5
-
-
-def max_sr(sr: np.ndarray) -> float:
-    return float(np.max(sr)) if len(sr) else float("nan")
 
 
 def first_reaching(sr: np.ndarray, threshold: float = CONV_THRESHOLD, window: int = 3) -> int | None:
@@ -20,13 +16,6 @@ def first_reaching(sr: np.ndarray, threshold: float = CONV_THRESHOLD, window: in
         if i + 1 >= min(window, len(sr)) and sr[lo : i + 1].mean() >= threshold:
             return i
     return None
-
-
-def conv_steps(steps: np.ndarray, sr: np.ndarray, window: int = 3, threshold: float = CONV_THRESHOLD) -> float | None:
-    """Env steps at ``first_reaching`` (the paper's Conv); None for a run that never gets there
-    (reported as such, not dropped)."""
-    i = first_reaching(sr, threshold, window)
-    return None if i is None else float(np.asarray(steps, float)[i])
 
 
 def summarize(values: list[float | None]) -> dict:

@@ -4,8 +4,9 @@ A finished run (``spec.is_finished``) is never retrained; a killed run resumes f
 Each local run is a subprocess of ``python -m egohtr_rl.runner.run_one RUN_DIR`` pinned to one device
 (``CUDA_VISIBLE_DEVICES``), so runs never share GPU memory unless ``runs_per_device`` asks for it.
 ``on_finish(spec, run_dir)`` is called in this process as each run ends successfully, so summaries
-can be updated while the rest of the queue trains. ``run_with_results`` adds the results rows of
-``train TASK...`` and ``ablate``: from a store, from runs finished earlier, and from each run as it ends.
+can be updated while the rest of the queue trains. ``run_with_results`` adds the results rows
+(``runner.results.RunResult``) of ``train TASK...`` and ``ablate``: from a store, from runs finished
+earlier, and from each run as it ends.
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.runner.results import RunResult, run_result
 from egohtr_rl.runner.run_one import run_spec
 from egohtr_rl.runner.spec import RunSpec, is_finished, write_spec
+from egohtr_rl.runner.store import ResultStore
 
 OnFinish = Callable[[RunSpec, Path], None]
 
@@ -138,23 +141,28 @@ def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinis
 
 
 def run_with_results(
-    runs: list[RunSpec], out_dir: Path, result: Callable[[RunSpec, Path], tuple[dict, dict]], store=None,
-    on_change: Callable[[dict], None] | None = None, runs_per_device: int = 1, ray_address: str | None = None, noun: str = "runs",
-) -> dict[str, dict]:
-    """Run every run that has no results row yet; returns run name -> row.
+    runs: list[RunSpec], out_dir: Path, store: ResultStore | None = None, on_change: Callable[[dict[str, RunResult]], None] | None = None,
+    runs_per_device: int = 1, ray_address: str | None = None, noun: str = "runs", prepare: Callable[[list[RunSpec]], None] | None = None,
+) -> dict[str, RunResult]:
+    """Run every run that has no results row yet; returns run name -> ``RunResult``.
 
-    Rows come from ``store`` (a ``runner.store.ResultStore``, if given), then from runs already
-    finished in ``out_dir``, then from each run as it ends: ``result(spec, run_dir)`` gives (row,
-    curve columns), which go into the store. ``on_change(rows)`` is called as each run ends and once
-    when the queue stops, also when runs failed (``RunsFailed`` is raised after it).
+    Rows come from ``store`` (if given), then from runs already finished in ``out_dir``, then from
+    each run as it ends (``runner.results.run_result``), and go into the store. ``on_change(rows)`` is
+    called as each run ends and once when the queue stops, also when runs failed (``RunsFailed`` is
+    raised after it). ``prepare(runs)`` makes the inputs of the runs about to train (an ablation's
+    noisy clips, say), so that a run already stored needs none.
     """
+    if store is not None and (legacy := store.legacy_rows()):
+        print(f"{store.runs_dir}: {len(legacy)} rows from an earlier egohtr-rl (no 'format'): those runs are trained again")
     rows = {r.name: row for r in runs if store is not None and (row := store.get(r)) is not None}
 
     def add(spec: RunSpec, run_dir: Path) -> None:
-        row, curve = result(spec, run_dir)
+        row = run_result(run_dir, spec)
+        if row is None:
+            raise RunsFailed(f"{spec.name} finished without {run_dir / 'eval.json'}")
         rows[spec.name] = row
         if store is not None:
-            store.put(spec, row, curve)
+            store.put(spec, row)
 
     for r in runs:  # finished here earlier, not stored yet
         if r.name not in rows and is_finished(out_dir / r.name, r):
@@ -168,6 +176,8 @@ def run_with_results(
     todo = [r for r in runs if r.name not in rows]
     if len(todo) < len(runs):
         print(f"{len(runs) - len(todo)} of {len(runs)} {noun} already finished: skipped")
+    if prepare is not None:
+        prepare(todo)
     try:
         if ray_address:
             run_ray(todo, out_dir, ray_address, on_finish=on_finish)

@@ -17,9 +17,11 @@ class RunSpec:
     seed: int
     task: str  # task file
     overrides: dict = field(default_factory=dict)  # egohtr-rl train --set style, nested
-    noise_sigma_m: float = 0.0  # root-position noise on the reference (egohtr_rl.motion.noise)
-    noise_kind: str = "iid"
-    noise_corr_time_s: float = 1.0
+    # A clip to train on instead of the task's reference (which still shapes the terrain and contact
+    # pairs, and on which the final policy is also evaluated), and how it was made (recorded in the
+    # run's config.json; an ablation's business, opaque here). None: the task's own reference.
+    reference: str | None = None
+    reference_origin: dict = field(default_factory=dict)
     num_timesteps: int | None = None  # None: the task's ppo.num_timesteps
     time_budget_s: float | None = None  # training wall-clock, summed over resumes
     run_name: str | None = None  # default "<arm>__seed<seed>"

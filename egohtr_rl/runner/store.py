@@ -1,9 +1,9 @@
 """Results of a queue's runs that outlive their run directories (a GPU machine's disk does not).
 
-One file pair per finished run in ``<store>/runs/``: ``<run>.json`` (its results row, keyed by the
-run's arguments) and ``<run>.csv`` (its SR curve). Meant to be committed (``docs/results/...``): a
+One file pair per finished run in ``<store>/runs/``: ``<run>.json`` (its ``RunResult`` row, keyed by
+the run's arguments) and ``<run>.csv`` (its SR curve). Meant to be committed (``docs/results/...``): a
 later ``train`` or ``ablate`` with the same arguments skips every run stored here, and a run whose
-arguments changed (steps, budget, overrides) is trained again.
+arguments changed (steps, budget, overrides, substitute clip) is trained again.
 """
 
 from __future__ import annotations
@@ -14,12 +14,18 @@ from dataclasses import asdict
 from pathlib import Path
 
 from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.runner.results import RunResult
 from egohtr_rl.runner.spec import RunSpec
+
+# Rows without "format" are from before the one results vocabulary (``max_sr``, ``conv_steps``,
+# ``curve_steps``...; run keys over the old RunSpec fields): they match no run of today and are retrained.
+STORE_FORMAT = 2
 
 
 def run_key(spec: RunSpec) -> str:
-    """A digest of the run's arguments; the task by file name, so a clone elsewhere matches."""
-    args = asdict(spec) | {"task": Path(spec.task).name}
+    """A digest of the run's arguments; the task and a substitute clip by file name, so that a clone
+    elsewhere matches."""
+    args = asdict(spec) | {"task": Path(spec.task).name, "reference": spec.reference and Path(spec.reference).name}
     return hashlib.sha1(json.dumps(args, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -28,19 +34,36 @@ class ResultStore:
         self.root = Path(root)
         self.runs_dir = self.root / "runs"
 
-    def get(self, spec: RunSpec) -> dict | None:
-        """The stored results row of ``spec``, or None (never stored, or stored with other arguments)."""
+    def legacy_rows(self) -> list[Path]:
+        """Rows written by an earlier release (no ``format``), which no run matches any more."""
+        legacy = []
+        for path in sorted(self.runs_dir.glob("*.json")):
+            try:
+                row = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue
+            if isinstance(row, dict) and "format" not in row:
+                legacy.append(path)
+        return legacy
+
+    def get(self, spec: RunSpec) -> RunResult | None:
+        """The stored row of ``spec``, or None (never stored, stored with other arguments or by an
+        earlier release)."""
         path = self.runs_dir / f"{spec.name}.json"
         try:
             row = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(row, dict) or row.pop("key", None) != run_key(spec):
+        if not isinstance(row, dict) or row.pop("format", None) != STORE_FORMAT or row.pop("key", None) != run_key(spec):
             return None
-        return row
+        try:
+            return RunResult.from_dict(row)
+        except TypeError:  # hand-edited or from a newer release: train it again rather than guess
+            return None
 
-    def put(self, spec: RunSpec, row: dict, curve: dict[str, list]) -> None:
-        """Store ``row`` and the SR ``curve`` (columns of equal length, e.g. env_steps, success_rate)."""
+    def put(self, spec: RunSpec, row: RunResult) -> None:
+        """Store ``row`` and its SR curve (``<run>.csv``: env_steps, wall_s, success_rate)."""
+        curve = row.curve()
         columns = list(curve)
         write_csv(self.runs_dir / f"{spec.name}.csv", columns, [dict(zip(columns, values)) for values in zip(*curve.values())])
-        write_json(self.runs_dir / f"{spec.name}.json", row | {"key": run_key(spec)})
+        write_json(self.runs_dir / f"{spec.name}.json", row.to_dict() | {"key": run_key(spec), "format": STORE_FORMAT})

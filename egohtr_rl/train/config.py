@@ -40,14 +40,11 @@ class PPOConfig:
     seed: int = 0
 
     @property
-    def batch_size(self) -> int:
-        """Transitions per minibatch / unroll_length: one unroll per env per update."""
-        return self.num_envs // self.num_minibatches
-
-    @property
     def env_steps_per_iteration(self) -> int:
-        """Env steps collected by one PPO iteration (one update of ``num_minibatches`` minibatches)."""
-        return self.batch_size * self.num_minibatches * self.unroll_length
+        """Env steps collected by one PPO iteration: one unroll of ``unroll_length`` steps of every
+        env, which ``num_updates_per_batch`` passes split into ``num_minibatches`` minibatches of
+        ``num_envs // num_minibatches`` segments."""
+        return self.num_envs * self.unroll_length
 
 
 @dataclass(frozen=True)
@@ -125,14 +122,14 @@ def input_records(task: TaskSpec) -> dict:
     return {name: {"path": str(p), "sha256": file_sha256(p)} for name, p in paths.items() if p is not None and Path(p).is_file()}
 
 
-def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_noise: dict | None = None) -> dict:
+def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_origin: dict | None = None) -> dict:
     """config.json: the resolved task (paths as strings), env and PPO options, and the provenance of
-    the inputs: each input file with its SHA-256, the scene cache's terrain key and, for a noisy
-    copy of a clip, how it was made."""
+    the inputs: each input file with its SHA-256, the scene cache's terrain key and, for a clip that
+    stands in for the task's own (a noisy copy, say), how it was made."""
     out = options_dict(cfg)
     out["inputs"] = input_records(cfg.task)
     out["terrain_key"] = terrain_key
-    out["reference_noise"] = reference_noise
+    out["reference_origin"] = reference_origin
     return out
 
 
@@ -177,7 +174,9 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
-    raw = load_json_object(cfg_path, "run config").only(("task", "env", "ppo", "inputs", "terrain_key", "reference_noise"))
+    # "reference_noise": the name of "reference_origin" in runs before the one results vocabulary
+    known = ("task", "env", "ppo", "inputs", "terrain_key", "reference_origin", "reference_noise")
+    raw = load_json_object(cfg_path, "run config").only(known)
     t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
     path_or_none = lambda key: None if t.raw.get(key) is None else Path(t.string(key))  # noqa: E731
     task = TaskSpec(

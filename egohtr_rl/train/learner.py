@@ -180,16 +180,10 @@ class Learner:
             env_state = self.env.begin_iteration(env_state)
         policy = self._rollout_policy(self.inference_params(state))
 
-        def unroll(c, _):
-            env_state, k = c
-            k, k_next = jax.random.split(k)
-            env_state, data = acting.generate_unroll(self.env, env_state, policy, k, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS)
-            return (env_state, k_next), data
-
-        unrolls = self.cfg.batch_size * self.cfg.num_minibatches // self.cfg.num_envs
-        (env_state, _), data = jax.lax.scan(unroll, (env_state, key_unroll), (), length=unrolls)
-        # (unrolls, T, envs, ...) -> (unrolls * envs, T, ...): one row per trajectory segment
-        data = jax.tree_util.tree_map(lambda x: jnp.reshape(jnp.swapaxes(x, 1, 2), (-1,) + x.shape[1:2] + x.shape[3:]), data)
+        # one unroll of every env per iteration (brax's independent batch_size, several unrolls, is not offered)
+        key_generate, _ = jax.random.split(key_unroll)
+        env_state, data = acting.generate_unroll(self.env, env_state, policy, key_generate, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS)
+        data = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)  # (T, envs, ...) -> (envs, T, ...): one row per env
         sgd = functools.partial(self._sgd_pass, data=data, normalizer_params=state.normalizer_params)
         (optimizer_state, params, _), metrics = jax.lax.scan(sgd, (state.optimizer_state, state.params, key_sgd), (), length=self.cfg.num_updates_per_batch)
         normalizer_params = running_statistics.update(state.normalizer_params, data.observation)

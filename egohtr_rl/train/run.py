@@ -10,7 +10,6 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 
 from __future__ import annotations
 
-import csv
 import json
 import time
 from pathlib import Path
@@ -20,11 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from egohtr_rl.atomic import write_csv, write_json
+from egohtr_rl.atomic import write_json
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
-from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import (
     RESUMABLE,
@@ -38,57 +36,14 @@ from egohtr_rl.train.config import (
 from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
+from egohtr_rl.train.metrics_file import append_metrics, write_curve
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
-CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_noise_free", "success_rate_all_bins",
-              "body_pos_error_mm", "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "noise_free_end_frame",
-              "episode_reward", "episode_length")  # fmt: skip
-
-
-def write_curve(run_dir: Path) -> Path | None:
-    """curve.png: success rate and body-position error against env steps (top) and wall-clock (bottom)."""
-    steps, wall_s, sr, sr_bins, body_mm = metric_columns(run_dir, "env_steps", "wall_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm")
-    if not len(steps):
-        return None
-    plt = pyplot()
-
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
-    for row, (x, label) in enumerate(((steps, "env steps"), (wall_s / 60, "training wall-clock (min)"))):
-        ax[row, 0].plot(x, 100 * sr, "o-", label="from the first frame")
-        ax[row, 0].plot(x, 100 * sr_bins, "s--", label="from every bin")
-        ax[row, 0].set_ylabel("success rate (%)")
-        ax[row, 0].set_ylim(-2, 102)
-        ax[row, 0].legend()
-        ax[row, 1].plot(x, body_mm, "o-")
-        ax[row, 1].set_ylabel("body position error (mm)")
-        for a in ax[row]:
-            a.set_xlabel(label)
-            a.grid(alpha=0.3)
-    fig.suptitle(run_dir.name)
-    return save_figure(fig, run_dir / "curve.png")
-
-
-def metric_columns(run_dir: Path, *keys: str) -> list[np.ndarray]:
-    """Columns of ``metrics.csv`` as float arrays (NaN where a row has no value; empty without a file)."""
-    rows = read_metrics(run_dir)
-    return [np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys]
-
-
-def read_metrics(run_dir: Path) -> list[dict]:
-    path = run_dir / "metrics.csv"
-    if not path.is_file():
-        return []
-    with open(path) as f:
-        return list(csv.DictReader(f))
-
-
-def _append_metrics(run_dir: Path, row: dict) -> None:
-    write_csv(run_dir / "metrics.csv", CSV_FIELDS, read_metrics(run_dir) + [row], extrasaction="ignore")
 
 
 def train(
     cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None, keep_checkpoints: int = 1,
-    reference_noise: dict | None = None,
+    reference_origin: dict | None = None,
 ) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
@@ -101,7 +56,7 @@ def train(
     has passed, and the iterations since the last evaluation are evaluated and saved.
 
     A resume must use the configuration the run started with (``check_resume``); config.json records
-    it with the inputs' hashes, the terrain key and ``reference_noise`` (how a noisy clip was made).
+    it with the inputs' hashes, the terrain key and ``reference_origin`` (how a substitute clip was made).
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     check_resume(run_dir, cfg)
@@ -109,7 +64,7 @@ def train(
     if env is None:
         parts = build_parts(cfg.task)
         env, terrain_key = make_env(cfg.task, cfg.env, parts), parts.terrain_key
-    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_noise))
+    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_origin))
     p = cfg.ppo
     batched = AdaptiveStartWrapper(env)
     learner = Learner(batched, p, steps_per_epoch(p))
@@ -144,7 +99,7 @@ def train(
             interval_steps_per_s=round(interval_sps, 1), episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
             episode_length=train_metrics.get("episode/length", float("nan")),
         )  # fmt: skip
-        _append_metrics(run_dir, row)
+        append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
         save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)
         np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_noise_free"]))

@@ -4,13 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from egohtr_rl.ablate.sweeps import (
+    RootNoise,
+    contact_reward_runs,
+    noise_seed,
+    root_noise_runs,
+    sigma_of,
+    write_noisy_references,
+)
 from egohtr_rl.motion.noise import drift_offsets, iid_offsets, noisy_reference
-from egohtr_rl.runner.curves import conv_steps, max_sr, summarize
+from egohtr_rl.runner.curves import first_reaching, summarize
 from egohtr_rl.runner.queue import assign, child_env, run_local
+from egohtr_rl.runner.results import RunResult, run_result
 from egohtr_rl.runner.spec import RunSpec, is_finished
 from tests.conftest import DEMO, REPO
 
@@ -67,18 +77,59 @@ def test_noisy_reference_trains_in_the_clean_world(tmp_path):
     np.testing.assert_allclose(got.motion.body_pos_w, read_npz(noisy_path).body_pos_w)
 
 
-def test_max_sr_and_conv_on_synthetic_curves():
+def fake_run(run_dir, steps, sr, final: dict | None = None):
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rows = ["env_steps,wall_s,success_rate"] + [f"{s:.0f},{10.0 * i},{v}" for i, (s, v) in enumerate(zip(steps, sr))]
+    (run_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
+    (run_dir / "eval.json").write_text(json.dumps({"success_rate": sr[-1], "env_steps": int(steps[-1]), "device": "cpu"} | (final or {})))
+
+
+def test_max_sr_and_conv_on_synthetic_curves(tmp_path):
+    task = REPO / "tasks" / "climb_box_up.toml"
     steps = np.arange(1, 11) * 1e7
     sr = np.array([0.0, 0.1, 0.3, 0.6, 0.4, 0.7, 0.8, 0.9, 0.85, 0.9])
-    assert max_sr(sr) == 0.9
-    # window of 3: means 0.13, 0.33, 0.43, 0.57 at index 5 (0.6, 0.4, 0.7)
-    assert conv_steps(steps, sr, window=3) == 6e7
-    assert conv_steps(steps, sr, window=1) == 4e7
+    fake_run(tmp_path / "a", steps, sr, {"success_rate_task_reference": 0.5})
+    origin = {"sigma_m": 0.05, "kind": "iid", "corr_time_s": 1.0, "seed": 1000}
+    row = run_result(tmp_path / "a", RunSpec("sigma=0.05", 0, str(task), reference="x.npz", reference_origin=origin))
+    # Max SR: the curve's best; Conv, window of 3: means 0.13, 0.33, 0.43, 0.57 at index 5 (0.6, 0.4, 0.7)
+    assert (row.best_success_rate, row.env_steps_to_best, row.wall_s_to_best) == (0.9, 8e7, 70.0)
+    assert (row.env_steps_to_sr50, row.wall_s_to_sr50) == (6e7, 50.0)
+    assert row.success_rate == 0.9 and row.success_rate_task_reference == 0.5 and sigma_of(row.reference_origin) == 0.05
+    assert row.task == "climb_box_up" and row.terrain == "climb_boxes.obj" and row.run == "sigma_0.05__seed0"
+    assert first_reaching(sr, window=1) == 3
     never = np.array([0.0, 0.2, 0.45, 0.3])
-    assert conv_steps(steps[:4], never) is None
+    fake_run(tmp_path / "b", steps[:4], never)
+    row = run_result(tmp_path / "b", RunSpec("sigma=0", 0, str(task)))
+    assert row.env_steps_to_sr50 is None and row.success_rate_task_reference == 0.3 and sigma_of(row.reference_origin) == 0.0
+    assert run_result(tmp_path / "never_ran", RunSpec("sigma=0", 0, str(task))) is None
     s = summarize([4e7, None, 6e7])
     assert s == {"mean": 5e7, "std": 1e7, "n": 2, "of": 3}
     assert summarize([None, None])["mean"] is None
+
+
+def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
+    from egohtr_rl.motion.reference import load_reference
+    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.tasks import load_task
+
+    task = REPO / "tasks" / "flat_cmu_01_01.toml"
+    runs = root_noise_runs(task, tmp_path, [0.0, 0.05], 2, RootNoise(0.0, "drift", 0.5), {"ppo": {"num_envs": 8}}, 100, None)
+    assert [r.name for r in runs] == ["sigma_0__seed0", "sigma_0__seed1", "sigma_0.05__seed0", "sigma_0.05__seed1"]
+    assert runs[0].reference is None and runs[0].reference_origin == {}
+    assert runs[3].reference == str(tmp_path / "sigma_0.05__seed1" / "reference_noisy.npz")
+    assert runs[3].reference_origin == {"sigma_m": 0.05, "kind": "drift", "corr_time_s": 0.5, "seed": noise_seed(1)}
+    assert not any(tmp_path.iterdir())  # building the runs writes nothing
+    write_noisy_references(runs[3:])  # only the runs about to train (the others are stored, say)
+    assert not (tmp_path / "sigma_0.05__seed0").exists()
+    clean = load_task(task)
+    want = noisy_reference(load_reference(clean.reference, clean.terrain_mesh), 0.05, "drift", 0.5, seed=noise_seed(1))
+    np.testing.assert_allclose(read_npz(runs[3].reference).body_pos_w, want.body_pos_w, atol=1e-6)
+    before = Path(runs[3].reference).stat().st_mtime_ns
+    write_noisy_references(runs)  # an existing clip is kept
+    assert Path(runs[3].reference).stat().st_mtime_ns == before and Path(runs[2].reference).is_file()
+    arms = contact_reward_runs(task, 1, {"env": {"rewards": {"body_pos": 2.0}}}, None, 60.0)
+    assert [a.arm for a in arms] == ["pi0 tracking only", "pi1 + contact reward"]
+    assert arms[0].overrides == {"env": {"rewards": {"body_pos": 2.0, "contact": 0.0}}} and arms[1].overrides == {"env": {"rewards": {"body_pos": 2.0}}}
 
 
 def test_assignment_one_run_per_device_with_eight_fake_devices():
@@ -125,19 +176,30 @@ def test_a_spent_budget_finishes_a_run_and_a_larger_one_resumes_it(tmp_path):
 def test_store_keys_runs_by_their_arguments(tmp_path):
     from egohtr_rl.runner.store import ResultStore, run_key
 
-    spec = RunSpec("sigma=0.1", 2, "/here/tasks/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)
-    row = {"arm": "sigma=0.1", "seed": 2, "max_sr": 0.5, "curve_steps": [0, 50, 100], "curve_sr": [0.0, 0.25, 0.5]}
-    store = ResultStore(tmp_path)
+    origin = {"sigma_m": 0.1, "kind": "iid", "corr_time_s": 1.0, "seed": 1002}
+    spec = RunSpec("sigma=0.1", 2, "/here/tasks/climb_box_up.toml", {"ppo": {"num_envs": 8}}, "/here/sweep/a/reference_noisy.npz", origin, 100)
+    fake_run(tmp_path / "run", [0, 50, 100], [0.0, 0.25, 0.5])
+    row = run_result(tmp_path / "run", dataclasses.replace(spec, task=str(REPO / "tasks" / "climb_box_up.toml")))
+    store = ResultStore(tmp_path / "store")
     assert store.get(spec) is None
-    store.put(spec, row, {"env_steps": row["curve_steps"], "success_rate": row["curve_sr"]})
-    assert store.get(spec) == row
-    assert json.loads((tmp_path / "runs" / "sigma_0.1__seed2.json").read_text())["key"] == run_key(spec)
-    moved = RunSpec("sigma=0.1", 2, "/elsewhere/climb_box_up.toml", {"ppo": {"num_envs": 8}}, 0.1, num_timesteps=100)
+    store.put(spec, row)
+    assert store.get(spec) == row and isinstance(store.get(spec), RunResult)
+    stored = json.loads((tmp_path / "store" / "runs" / "sigma_0.1__seed2.json").read_text())
+    assert stored["key"] == run_key(spec) and stored["format"] == 2 and stored["best_success_rate"] == 0.5
+    moved = dataclasses.replace(spec, task="/elsewhere/climb_box_up.toml", reference="/elsewhere/sweep/a/reference_noisy.npz")
     assert store.get(moved) is not None  # the same run from another clone
-    for changed in ({"num_timesteps": 200}, {"time_budget_s": 60.0}, {"overrides": {"ppo": {"num_envs": 16}}}):
+    changed_args = (
+        {"num_timesteps": 200}, {"time_budget_s": 60.0}, {"overrides": {"ppo": {"num_envs": 16}}},
+        {"reference_origin": origin | {"sigma_m": 0.2}}, {"reference": None},
+    )  # fmt: skip
+    for changed in changed_args:
         assert store.get(dataclasses.replace(spec, **changed)) is None  # other arguments: trained again
-    lines = (tmp_path / "runs" / "sigma_0.1__seed2.csv").read_text().splitlines()
-    assert lines == ["env_steps,success_rate", "0,0.0", "50,0.25", "100,0.5"]
+    lines = (tmp_path / "store" / "runs" / "sigma_0.1__seed2.csv").read_text().splitlines()
+    assert lines == ["env_steps,wall_s,success_rate", "0.0,0.0,0.0", "50.0,10.0,0.25", "100.0,20.0,0.5"]
+    # a row of the release before the one results vocabulary: not matched, and reported as such
+    legacy = {"arm": "sigma=0.1", "seed": 2, "max_sr": 0.5, "curve_steps": [0, 50, 100], "key": run_key(spec)}
+    (tmp_path / "store" / "runs" / "sigma_0.1__seed2.json").write_text(json.dumps(legacy))
+    assert store.get(spec) is None and [p.name for p in store.legacy_rows()] == ["sigma_0.1__seed2.json"]
 
 
 @pytest.mark.slow
@@ -152,7 +214,8 @@ def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path, monkeypatch):
     results = json.loads((out / "results.json").read_text())
     assert [(r["arm"], r["seed"]) for r in results["runs"]] == [("sigma=0", 0), ("sigma=0", 1)]
     for r in results["runs"]:
-        assert r["env_steps"] == 2048 and 0.0 <= r["max_sr"] <= 1.0 and r["final_sr_clean"] is not None and r["device"] == "cpu"
+        assert r["env_steps"] == 2048 and 0.0 <= r["best_success_rate"] <= 1.0 and r["device"] == "cpu"
+        assert r["success_rate_task_reference"] == r["success_rate"] and r["reference_origin"] is None
     assert results["arms"][0]["seeds"] == 2
     for name in ("results.csv", "results.md", "sr_curves.png"):
         assert (out / name).is_file() and (store / name).is_file()

@@ -30,7 +30,7 @@ def noisy_run_dir(tmp_path, sigma_m: float = 0.05):
     write_npz(noisy_path, noisy_reference(read_npz(cfg.task.reference), sigma_m, "iid", seed=3))
     task = dataclasses.replace(cfg.task, reference=noisy_path, world_reference=cfg.task.reference)
     cfg = dataclasses.replace(cfg, task=task)
-    (run / "config.json").write_text(json.dumps(to_dict(cfg, reference_noise={"sigma_m": sigma_m, "seed": 3})))
+    (run / "config.json").write_text(json.dumps(to_dict(cfg, reference_origin={"sigma_m": sigma_m, "seed": 3})))
     return run, cfg
 
 
@@ -38,7 +38,7 @@ def test_the_run_is_read_from_its_own_record(tmp_path):
     run, cfg = noisy_run_dir(tmp_path)
     recorded = json.loads((run / "config.json").read_text())
     assert set(recorded["inputs"]) == {"reference", "world_reference"} and len(recorded["inputs"]["reference"]["sha256"]) == 64
-    assert recorded["reference_noise"] == {"sigma_m": 0.05, "seed": 3}
+    assert recorded["reference_origin"] == {"sigma_m": 0.05, "seed": 3}
     back = read_run_config(run)
     assert back == cfg and back.task.reference == run / "reference_noisy.npz"
 

@@ -6,6 +6,10 @@ import argparse
 import math
 import sys
 
+MAX_FPS = 1000.0  # Hz, any frame rate option
+HUMAN_HEIGHT_M = (0.5, 3.0)  # --human-height bounds
+MIN_PIXELS, MAX_PIXELS = 16, 4096  # video width and height (MuJoCo's offscreen buffer)
+
 
 class Parser(argparse.ArgumentParser):
     """Shows defaults in ``--help``; a usage error is one line naming the option (exit status 2)."""

@@ -1,0 +1,167 @@
+"""Training: one expert (``train TASK``), a queue of tasks (``train TASK...``) and the ablation sweeps (``ablate``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from egohtr_rl.cli.args import number, number_list
+from egohtr_rl.errors import InputError
+from egohtr_rl.outputs import check_output_dir
+
+
+def add_train(sub) -> None:
+    p = sub.add_parser("train", help="train each task's expert (MJX + brax PPO); resumes; several tasks form one queue")
+    p.add_argument("tasks", type=Path, nargs="+", metavar="TASK", help="task files (tasks/*.toml); several: one queue, one run each")
+    p.add_argument("--out", type=Path, default=None,
+                   help="one task: its run directory (default runs/<task name>); a queue: the directory of its runs and "
+                        "results (default runs/suite)")  # fmt: skip
+    p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
+    p.add_argument("--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)")
+    p.add_argument("--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+    p.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
+                   help="per task: start no new iteration after MIN minutes of training wall-clock, summed over resumes")  # fmt: skip
+    p.add_argument("--runs-per-device", type=number(1, integer=True), default=None,
+                   help="queue: runs trained at once on each visible GPU (default 1)")  # fmt: skip
+    p.add_argument("--ray-address", default=None, help="queue: one Ray task (1 GPU) per run on this existing cluster")
+    p.add_argument("--store", type=Path, default=None, metavar="DIR",
+                   help="queue: keep each finished task's row and curve here (e.g. docs/results/suite) and skip tasks already in it")  # fmt: skip
+    p.set_defaults(func=cmd_train)
+
+
+def task_overrides(args) -> dict:
+    """Task-option overrides of a train/ablate command: the smoke preset, then each ``--set``."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.train.presets import SMOKE, merge, parse_set
+
+    try:
+        return merge(SMOKE if args.smoke else {}, parse_set(args.set))
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None
+
+
+def cmd_train(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.train.config import load_run_config
+
+    overrides = task_overrides(args)
+    ppo = overrides.setdefault("ppo", {})
+    if args.steps is not None:
+        ppo["num_timesteps"] = args.steps
+    if args.num_envs is not None:
+        ppo["num_envs"] = args.num_envs
+    cfgs = [load_run_config(task, overrides, "--set") for task in args.tasks]  # every file checked before anything runs
+    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
+    if len(cfgs) > 1 or args.runs_per_device is not None or args.ray_address is not None or args.store is not None:
+        return train_queue(args, cfgs, overrides, budget_s)
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.train.run import train
+
+    cfg = cfgs[0]
+    run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
+    check_output_dir(run_dir, "--out")
+    final = train(cfg, run_dir, time_budget_s=budget_s)
+    print(f"run {run_dir}: " + ", ".join(f"{k} {v:.3g}" for k, v in final.items() if isinstance(v, float)))
+    return 0
+
+
+def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
+    """One run per task in ``args.out``; a finished run is skipped, a killed one resumes; the summary
+    is rewritten as each run ends."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.runner.queue import run_with_results
+    from egohtr_rl.runner.spec import RunSpec
+    from egohtr_rl.runner.store import ResultStore
+    from egohtr_rl.suite.summary import SUMMARY_FILES, write_summary
+
+    seen: dict[str, Path] = {}
+    for task, cfg in zip(args.tasks, cfgs):
+        if cfg.task.name in seen:
+            raise InputError(task, "name", f"task name {cfg.task.name!r} is also the name of {seen[cfg.task.name]}: each run needs its own")
+        seen[cfg.task.name] = task
+    out = args.out or Path("runs") / ("suite_smoke" if args.smoke else "suite")
+    check_output_dir(out, "--out")
+    if args.store is not None:
+        check_output_dir(args.store, "--store")
+    runs = [
+        RunSpec(cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name)
+        for task, cfg in zip(args.tasks, cfgs)
+    ]  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    store = None if args.store is None else ResultStore(args.store)
+
+    def summarize(rows: dict) -> None:  # the table (and the store's) as each run ends
+        if store:
+            write_summary(store.root, runs, rows)
+        write_summary(out, runs, rows)
+
+    run_with_results(runs, out, store, summarize, args.runs_per_device or 1, args.ray_address, noun="tasks")
+    print(f"wrote {', '.join(str(out / n) for n in SUMMARY_FILES)}")
+    print((out / "results.md").read_text())
+    return 0
+
+
+def add_ablate(sub) -> None:
+    p = sub.add_parser("ablate", help="sweeps: root-position noise, contact reward")
+    kinds = p.add_subparsers(dest="ablation", required=True)
+    for name, helptext in (("root-noise", "train on references with root-position noise"), ("contact-reward", "pi_0 (tracking only) vs pi_1 (+ contact reward)")):
+        q = kinds.add_parser(name, help=helptext)
+        q.add_argument("--task", type=Path, required=True, help="task file (tasks/*.toml)")
+        q.add_argument("--seeds", type=number(1, integer=True), default=5, help="seeds per arm")
+        q.add_argument("--out", type=Path, default=None, help="sweep directory (default runs/<task>_<ablation>)")
+        q.add_argument("--steps", type=number(1, integer=True), default=None, help="env steps per run (default: the task's ppo.num_timesteps)")
+        q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+        q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
+        q.add_argument("--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU")
+        q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
+        q.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
+                       help="per run: training wall-clock (compilation included), summed over resumes")  # fmt: skip
+        q.add_argument("--store", type=Path, default=None, metavar="DIR",
+                       help="keep each finished run's results here (e.g. docs/results/ablations/NAME) and skip runs already in it")  # fmt: skip
+        if name == "root-noise":
+            q.add_argument("--sigmas", type=number_list(0, unit="m"), default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
+            q.add_argument("--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset")
+            q.add_argument("--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time")
+        q.set_defaults(func=cmd_ablate)
+    p.set_defaults(func=cmd_ablate)
+
+
+def cmd_ablate(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.ablate.results import write_results
+    from egohtr_rl.ablate.sweeps import RootNoise, contact_reward_runs, root_noise_runs, write_noisy_references
+    from egohtr_rl.runner.queue import run_with_results
+    from egohtr_rl.runner.store import ResultStore
+    from egohtr_rl.train.config import load_run_config
+
+    overrides = task_overrides(args)
+    cfg = load_run_config(args.task, overrides, "--set")
+    steps = args.steps or cfg.ppo.num_timesteps
+    out = args.out or Path("runs") / f"{cfg.task.name}_{args.ablation}"
+    check_output_dir(out, "--out")
+    task = args.task.resolve()
+    budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
+    if args.store is not None:
+        check_output_dir(args.store, "--store")
+    if args.ablation == "root-noise":
+        noise = RootNoise(0.0, args.noise, args.corr_time)
+        runs = root_noise_runs(task, out, args.sigmas, args.seeds, noise, overrides, steps, budget_s)
+        title = f"root noise ({args.noise})"
+    else:
+        runs = contact_reward_runs(task, args.seeds, overrides, steps, budget_s)
+        title = "contact reward"
+    out.mkdir(parents=True, exist_ok=True)
+    store = None if args.store is None else ResultStore(args.store)
+    written: list[Path] = []
+
+    def tables(rows: dict) -> None:  # the store's tables grow as each run ends: nothing is lost with the machine
+        results = [rows[r.name] for r in runs if r.name in rows]
+        if store:
+            write_results(store.root, results, title)
+        written[:] = write_results(out, results, title)
+
+    run_with_results(runs, out, store, tables, args.runs_per_device, args.ray_address, prepare=write_noisy_references)
+    for path in written:
+        print(f"wrote {path}")
+    print((out / "results.md").read_text())
+    return 0
