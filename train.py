@@ -25,9 +25,10 @@ DEMO_BUDGET_MIN = 15.0  # the demo stops by wall-clock, not at ppo.num_timesteps
 
 def main() -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Any other option goes to `egohtr-rl train` (see `egohtr-rl train --help`).",
-    )  # fmt: skip
+    )
     parser.add_argument("--task", type=Path, default=DEMO_TASK)
     parser.add_argument("--smoke", action="store_true")
     args, rest = parser.parse_known_args()

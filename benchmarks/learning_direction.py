@@ -2,8 +2,8 @@
 """Does PPO move the G1 in the right direction? The untrained policy against a short training.
 
 Trains the flat-ground clip (`tasks/flat_cmu_01_01.toml`) for ``--steps`` env steps (a few CPU
-minutes) with a small network and batch, evaluating (the default noisy whole-clip evaluation, plus the noise-free episode)
-before the first update and at the end, and prints, before and after: the fraction of the clip the
+minutes) with a small network and batch, evaluating (the default noisy whole-clip evaluation, plus the
+noise-free episode) before the first update and at the end, and prints, before and after: the fraction of the clip the
 first-frame episodes survive, the frame they reach and the body-position error while alive (and,
 after, the training episodes' mean length). Success is not expected in minutes; the direction is. Writes the
 figures as JSON (``--out``) with the machine they ran on.
@@ -26,12 +26,27 @@ TASK = REPO / "tasks" / "flat_cmu_01_01.toml"
 # A CPU-sized run: 64 envs (batches of 64 run on this 2-core machine's jaxlib), small networks.
 OVERRIDES = {
     "ppo": {
-        "num_timesteps": 61_440, "num_envs": 64, "num_minibatches": 4, "unroll_length": 24, "num_updates_per_batch": 4,
-        "num_evals": 2, "eval_envs": 16, "policy_hidden": [128, 128], "value_hidden": [128, 128], "learning_rate": 1e-3,
+        "num_timesteps": 61_440,
+        "num_envs": 64,
+        "num_minibatches": 4,
+        "unroll_length": 24,
+        "num_updates_per_batch": 4,
+        "num_evals": 2,
+        "eval_envs": 16,
+        "policy_hidden": [128, 128],
+        "value_hidden": [128, 128],
+        "learning_rate": 1e-3,
     },
     "env": {"max_episode_s": 4.0},
-}  # fmt: skip
-FIELDS = ("mean_episode_fraction", "mean_end_frame", "body_pos_error_mm", "success_rate", "success_noise_free", "noise_free_end_frame")
+}
+FIELDS = (
+    "mean_episode_fraction",
+    "mean_end_frame",
+    "body_pos_error_mm",
+    "success_rate",
+    "success_noise_free",
+    "noise_free_end_frame",
+)
 
 
 def main() -> None:

@@ -65,9 +65,25 @@ def run_group(task: str, k: int, num_envs: int, seconds: float) -> list[float]:
         if k > 1:
             env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / k:.3f}")  # as the queue does
         procs = [
-            subprocess.Popen([sys.executable, __file__, "--worker", str(i), "--task", task, "--envs", str(num_envs), "--seconds", str(seconds), "--sync", d], env=env)
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    __file__,
+                    "--worker",
+                    str(i),
+                    "--task",
+                    task,
+                    "--envs",
+                    str(num_envs),
+                    "--seconds",
+                    str(seconds),
+                    "--sync",
+                    d,
+                ],
+                env=env,
+            )
             for i in range(k)
-        ]  # fmt: skip
+        ]
         while not all((sync / f"ready_{i}").exists() for i in range(k)):
             if any(p.poll() not in (None, 0) for p in procs):
                 raise SystemExit(f"a worker failed (K={k}, {num_envs} envs)")
@@ -100,7 +116,11 @@ def main() -> None:
     for n in args.envs:
         for k in args.packs:
             each = run_group(args.task, k, n, args.seconds)
-            print(f"{k} run(s) x {n:6d} envs: {sum(each):12,.0f} env steps/s in all  (each: {', '.join(f'{s:,.0f}' for s in each)})", flush=True)
+            print(
+                f"{k} run(s) x {n:6d} envs: {sum(each):12,.0f} env steps/s in all  (each: "
+                f"{', '.join(f'{s:,.0f}' for s in each)})",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

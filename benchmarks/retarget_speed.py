@@ -44,7 +44,9 @@ def gmr_style_loop(pb, max_iters: int = 10, tol: float = 1e-3) -> np.ndarray:
     out = np.zeros((targets.pos_w.shape[0], model.nq))
     for t in range(targets.pos_w.shape[0]):
         for i, task in enumerate(tasks):
-            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(targets.rot_w[t, i]), targets.pos_w[t, i]))
+            task.set_target(
+                mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(targets.rot_w[t, i]), targets.pos_w[t, i])
+            )
         for stage in (stage1, tasks):
             prev = np.inf
             for _ in range(max_iters):
@@ -80,7 +82,10 @@ def main() -> None:
     smap = load_skeleton_map(args.skeleton)
     human = load_human(args.input, smap)
     mesh = load_mesh(args.terrain) if args.terrain else None
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}"
+    )
     print(f"clip: {args.input.name}, {human.num_frames} frames at {human.fps:g} fps ({human.duration_s:.1f} s)")
 
     t0 = time.perf_counter()
@@ -93,7 +98,10 @@ def main() -> None:
     base_s = time.perf_counter() - t0
     input_30 = human.duration_s * 30 + 1
     print(f"{'':28s}{'output frames/s':>16s}{'input frames/s @30fps':>24s}{'body error mm':>15s}")
-    print(f"{'egohtr-rl retarget (stage)':28s}{n / ours_s:16.1f}{input_30 / ours_s:24.1f}{result.report['body_error_mm']['mean']:15.1f}")
+    print(
+        f"{'egohtr-rl retarget (stage)':28s}{n / ours_s:16.1f}{input_30 / ours_s:24.1f}"
+        f"{result.report['body_error_mm']['mean']:15.1f}"
+    )
     print(f"{'GMR-style mink loop (IK)':28s}{n / base_s:16.1f}{input_30 / base_s:24.1f}{body_error_mm(pb, qpos):15.1f}")
     print(f"speed-up: {base_s / ours_s:.2f}x (ours includes contacts, terrain limits and the quality report)")
 

@@ -30,7 +30,10 @@ def main() -> None:
     t0 = time.perf_counter()
     mesh = rough_ground(args.size, args.faces)
     t_gen = time.perf_counter() - t0
-    print(f"generated {len(mesh.faces):,} faces over {args.size:g} x {args.size:g} m in {t_gen:.1f} s (peak RSS {peak_rss_mb():.0f} MB)")
+    print(
+        f"generated {len(mesh.faces):,} faces over {args.size:g} x {args.size:g} m in {t_gen:.1f} s (peak RSS "
+        f"{peak_rss_mb():.0f} MB)"
+    )
     half = args.footprint / 2
     fp = Footprint((-half, -half), (half, half), float(mesh.bounds[0, 2]), float(mesh.bounds[1, 2]) + 0.8)
     steps = []
@@ -46,8 +49,10 @@ def main() -> None:
     r = terrain.report
     print(f"build: {total:.1f} s, peak RSS {peak_rss_mb():.0f} MB")
     print(
-        f"cropped {r['cropped_faces']:,} faces -> {r['pieces']} pieces, {r['total_vertices']} vertices; volume IoU {r['volume_iou']},"
-        f" surface deviation mean/max {r['surface_deviation_mean_m'] * 1e3:.1f}/{r['surface_deviation_max_m'] * 1e3:.1f} mm,"
+        f"cropped {r['cropped_faces']:,} faces -> {r['pieces']} pieces, {r['total_vertices']} vertices; volume IoU "
+        f"{r['volume_iou']},"
+        " surface deviation mean/max "
+        f"{r['surface_deviation_mean_m'] * 1e3:.1f}/{r['surface_deviation_max_m'] * 1e3:.1f} mm,"
         f" heightmap error p95 {r['heightmap_error_p95_m'] * 1e3:.1f} mm"
     )
 

@@ -83,22 +83,48 @@ def write_results(path: Path, device: str, rows: list[dict]) -> None:
     from egohtr_rl.atomic import atomic_open, write_json
 
     write_json(path, {"device": device, "rows": rows})
-    lines = [f"Device: {device}", "", "| measured | task | variant | envs | env steps/s | peak GPU memory so far (GiB) |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r['kind']} | {r['task']} | {r['variant']} | {r['envs']} | {r['env_steps_per_s']:,.0f} | {r['peak_memory_gib']:.1f} |" for r in rows]
+    lines = [
+        f"Device: {device}",
+        "",
+        "| measured | task | variant | envs | env steps/s | peak GPU memory so far (GiB) |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['kind']} | {r['task']} | {r['variant']} | {r['envs']} | {r['env_steps_per_s']:,.0f} | "
+        f"{r['peak_memory_gib']:.1f} |"
+        for r in rows
+    ]
     with atomic_open(path.with_suffix(".md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", nargs="+", choices=list(TASKS), default=list(TASKS), help="flat ground and/or the demo terrain")
-    parser.add_argument("--envs", type=int, nargs="*", default=[1024, 4096, 8192, 16384], help="env-only batch sizes (none: skip)")
+    parser.add_argument(
+        "--tasks", nargs="+", choices=list(TASKS), default=list(TASKS), help="flat ground and/or the demo terrain"
+    )
+    parser.add_argument(
+        "--envs", type=int, nargs="*", default=[1024, 4096, 8192, 16384], help="env-only batch sizes (none: skip)"
+    )
     parser.add_argument("--ppo-envs", type=int, default=8192)
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
     parser.add_argument("--skip-ppo", action="store_true")
-    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=["default"], help="env variants, each measured in turn")
-    parser.add_argument("--ppo-variants", nargs="*", choices=list(VARIANTS), default=None, help="variants for full PPO (default: --variants)")
-    parser.add_argument("--json", type=Path, default=None, help="also write every figure to this JSON file and a Markdown table beside it (.md)")
+    parser.add_argument(
+        "--variants", nargs="+", choices=list(VARIANTS), default=["default"], help="env variants, each measured in turn"
+    )
+    parser.add_argument(
+        "--ppo-variants",
+        nargs="*",
+        choices=list(VARIANTS),
+        default=None,
+        help="variants for full PPO (default: --variants)",
+    )
+    parser.add_argument(
+        "--json",
+        type=Path,
+        default=None,
+        help="also write every figure to this JSON file and a Markdown table beside it (.md)",
+    )
     args = parser.parse_args()
     for n in args.envs + [args.ppo_envs]:
         if n < 1:
@@ -109,8 +135,21 @@ def main() -> None:
     rows: list[dict] = []
 
     def record(kind: str, name: str, variant: str, n: int, sps: float) -> None:
-        rows.append({"kind": kind, "task": name, "variant": variant, "envs": n, "env_steps_per_s": round(sps, 1), "peak_memory_gib": round(peak_memory_gb(), 2)})
-        print(f"{kind:9s} {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory {peak_memory_gb():.1f} GiB)", flush=True)
+        rows.append(
+            {
+                "kind": kind,
+                "task": name,
+                "variant": variant,
+                "envs": n,
+                "env_steps_per_s": round(sps, 1),
+                "peak_memory_gib": round(peak_memory_gb(), 2),
+            }
+        )
+        print(
+            f"{kind:9s} {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory "
+            f"{peak_memory_gb():.1f} GiB)",
+            flush=True,
+        )
         if args.json is not None:
             write_results(args.json, device, rows)
 
@@ -127,7 +166,13 @@ def main() -> None:
         if args.skip_ppo:
             continue
         for variant in ppo_variants:
-            record("full PPO", name, variant, args.ppo_envs, full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps))
+            record(
+                "full PPO",
+                name,
+                variant,
+                args.ppo_envs,
+                full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps),
+            )
 
 
 if __name__ == "__main__":

@@ -10,7 +10,10 @@ from pathlib import Path
 
 
 def cache_base() -> Path:
-    base = os.environ.get("EGOHTR_RL_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egohtr-rl"
+    base = (
+        os.environ.get("EGOHTR_RL_CACHE")
+        or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "egohtr-rl"
+    )
     return Path(base)
 
 

@@ -8,15 +8,42 @@ ones included, and fails on one that goes up a layer.
 from __future__ import annotations
 
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "layers")),
+    (
+        "foundation",
+        ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "layers"),
+    ),
     (
         "geometry and motion types",
-        ("motion", "motion.types", "motion.rotations", "motion.units", "motion.resample", "motion.noise", "motion.contact_labels",
-         "motion.kinds", "motion.skeleton_map", "skeletons", "motion.joint_positions", "motion.bvh", "motion.smplx_npz", "motion.load"),
-    ),  # fmt: skip
+        (
+            "motion",
+            "motion.types",
+            "motion.rotations",
+            "motion.units",
+            "motion.resample",
+            "motion.noise",
+            "motion.contact_labels",
+            "motion.kinds",
+            "motion.skeleton_map",
+            "skeletons",
+            "motion.joint_positions",
+            "motion.bvh",
+            "motion.smplx_npz",
+            "motion.load",
+        ),
+    ),
     ("robot", ("robot",)),
     ("scene", ("scene",)),
-    ("G1 motion files and tasks", ("motion.robot_io", "motion.convert", "motion.peer_formats", "motion.foot_contacts", "motion.reference", "tasks")),
+    (
+        "G1 motion files and tasks",
+        (
+            "motion.robot_io",
+            "motion.convert",
+            "motion.peer_formats",
+            "motion.foot_contacts",
+            "motion.reference",
+            "tasks",
+        ),
+    ),
     ("retarget, metrics and rendering", ("retarget", "metrics", "render")),
     ("envs", ("envs",)),
     ("train", ("train",)),

@@ -25,8 +25,13 @@ WARP_MODULE = "mujoco.mjx.warp"
 _WARP_ABSENT = re.compile(r"^Failed to import (mujoco_)?warp: No module named '?warp'?$")
 _XLA_FALSE_ALARMS = (
     # the cpu_aot_loader line names only tuning flags as unsupported
-    re.compile(rb"cpu_aot_loader\.cc:\d+\] Loading XLA:CPU AOT result\. Target machine feature \+prefer-no-(gather|scatter) is not"),
-    re.compile(rb"pjrt_executable\.cc:\d+\] Assume version compatibility\. PjRt-IFRT does not track XLA executable versions\."),
+    re.compile(
+        rb"cpu_aot_loader\.cc:\d+\] Loading XLA:CPU AOT result\. Target machine feature \+prefer-no-(gather|scatter) "
+        rb"is not"
+    ),
+    re.compile(
+        rb"pjrt_executable\.cc:\d+\] Assume version compatibility\. PjRt-IFRT does not track XLA executable versions\."
+    ),
 )
 # The start of an absl/XLA log line ("E1216 ..."), or a prefix of one: held back until its newline.
 _ABSL_START = re.compile(rb"^[EWIF](\d{4}|\d{0,3}$)")

@@ -85,13 +85,19 @@ def npz_keys(path: str | Path) -> set[str] | None:
 
 # What a data pickle may reconstruct: NumPy arrays, dtypes and scalars (NumPy 1 and 2 module names).
 DATA_GLOBALS = {
-    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"), ("numpy", "dtype"), ("collections", "OrderedDict"),
-}  # fmt: skip
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("collections", "OrderedDict"),
+}
 
 
-def restricted_pickle(data: bytes, src: str | Path, what: str, allowed: set[tuple[str, str]], allowed_text: str) -> object:
+def restricted_pickle(
+    data: bytes, src: str | Path, what: str, allowed: set[tuple[str, str]], allowed_text: str
+) -> object:
     """Unpickle ``data`` (the bytes of ``src``) building only the ``allowed`` (module, name) globals:
     a pickle that would build anything else (and so could run code) is an ``InputError`` before it is
     built, saying ``allowed_text``."""
@@ -115,4 +121,6 @@ def restricted_pickle(data: bytes, src: str | Path, what: str, allowed: set[tupl
 
 def data_pickle(data: bytes, src: str | Path, what: str) -> object:
     """A pickle of plain data (dicts, lists, strings, numbers, NumPy arrays) held in ``data``."""
-    return restricted_pickle(data, src, what, DATA_GLOBALS, "only NumPy arrays, numbers, strings, lists and dicts are read")
+    return restricted_pickle(
+        data, src, what, DATA_GLOBALS, "only NumPy arrays, numbers, strings, lists and dicts are read"
+    )

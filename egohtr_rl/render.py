@@ -40,7 +40,10 @@ def check_renderer() -> None:
         needs = RENDERER_NEEDS.get(backend.lower(), "one of MUJOCO_GL=egl, osmesa or glfw")
         detail = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
         raise InputError(
-            None, "MUJOCO_GL", f"the '{backend}' offscreen renderer cannot start ({detail}); it needs {needs}, or set MUJOCO_GL to a renderer that is installed"
+            None,
+            "MUJOCO_GL",
+            f"the '{backend}' offscreen renderer cannot start ({detail}); it needs {needs}, or set MUJOCO_GL to a "
+            "renderer that is installed",
         ) from None
 
 
@@ -73,7 +76,14 @@ def render_video(
 
 
 def render_qpos(
-    model, qpos: np.ndarray, fps: float, out_path: str | Path, width: int = 480, height: int = 360, video_fps: float = 25.0, progress: bool = True
+    model,
+    qpos: np.ndarray,
+    fps: float,
+    out_path: str | Path,
+    width: int = 480,
+    height: int = 360,
+    video_fps: float = 25.0,
+    progress: bool = True,
 ) -> Path:
     """MP4 of a qpos trajectory of ``model`` (e.g. a policy rollout), camera following the root."""
 
@@ -86,7 +96,14 @@ def render_qpos(
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
         root_adr = model.joint(g1.ROOT_JOINT).qposadr[0]
         shown = np.asarray(qpos)[::stride]
-        for data in tqdm(posed_frames(model, shown), total=len(shown), desc="render", unit="frame", disable=None if progress else True, leave=False):
+        for data in tqdm(
+            posed_frames(model, shown),
+            total=len(shown),
+            desc="render",
+            unit="frame",
+            disable=None if progress else True,
+            leave=False,
+        ):
             camera.lookat[:] = data.qpos[root_adr : root_adr + 3] * [1, 1, 0] + [0, 0, 0.6]
             renderer.update_scene(data, camera)
             for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):

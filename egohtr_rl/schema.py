@@ -77,7 +77,15 @@ class Table:
             raise self.error(key, f"expected one of {choices}, got '{v}'{suggestion(v, choices)}")
         return v
 
-    def number(self, key: str, default=REQUIRED, minimum: float | None = None, positive: bool = False, integer: bool = False, unit: str = ""):
+    def number(
+        self,
+        key: str,
+        default=REQUIRED,
+        minimum: float | None = None,
+        positive: bool = False,
+        integer: bool = False,
+        unit: str = "",
+    ):
         """A finite number (``integer``: an int), >= ``minimum`` or > 0 when ``positive``."""
         kind = "an integer" if integer else "a number"
         if positive:
@@ -138,7 +146,9 @@ class Table:
 
 def _read_text(path: Path, what: str) -> str:
     if not path.is_file():
-        raise InputError(path, None, f"{what} not found" if not path.exists() else f"expected a {what}, got a directory")
+        raise InputError(
+            path, None, f"{what} not found" if not path.exists() else f"expected a {what}, got a directory"
+        )
     try:
         return path.read_text()
     except UnicodeDecodeError:
@@ -206,7 +216,16 @@ def _tuple(table: Table, key: str, hint) -> tuple:
         return tuple(v)
     kind = "integers" if element is int else "numbers"
     expected = f"a list of {kind}" if variable else f"a list of {len(args)} {kind}"
-    ok_element = (lambda x: isinstance(x, int) and not isinstance(x, bool)) if element is int else (lambda x: _is_number(x) and math.isfinite(x))
-    if not isinstance(v, (list, tuple)) or not all(ok_element(x) for x in v) or (not variable and len(v) != len(args)) or (variable and not v):
+    ok_element = (
+        (lambda x: isinstance(x, int) and not isinstance(x, bool))
+        if element is int
+        else (lambda x: _is_number(x) and math.isfinite(x))
+    )
+    if (
+        not isinstance(v, (list, tuple))
+        or not all(ok_element(x) for x in v)
+        or (not variable and len(v) != len(args))
+        or (variable and not v)
+    ):
         raise table.error(key, f"expected {expected}, got {v!r}")
     return tuple(element(x) for x in v)

@@ -38,10 +38,18 @@ def _rel(path: Path, start: Path) -> str:
     return Path(os.path.relpath(Path(path).resolve(), Path(start).resolve())).as_posix()
 
 
-def task_toml(name: str, task_dir: Path, reference: Path, source: Path | None, skeleton: str | None, mesh: Path | None, scale: str) -> str:
+def task_toml(
+    name: str, task_dir: Path, reference: Path, source: Path | None, skeleton: str | None, mesh: Path | None, scale: str
+) -> str:
     """The task file's text; paths relative to the task file's directory."""
     q = json.dumps  # a TOML basic string is a JSON string
-    lines = ["# Made by `egohtr-rl task new`.", f"name = {q(name)}", "", "[motion]", f"reference = {q(_rel(reference, task_dir))}"]
+    lines = [
+        "# Made by `egohtr-rl task new`.",
+        f"name = {q(name)}",
+        "",
+        "[motion]",
+        f"reference = {q(_rel(reference, task_dir))}",
+    ]
     if source is not None:
         lines += [f"source = {q(_rel(source, task_dir))}", f"skeleton = {q(skeleton)}"]
     if mesh is not None:
@@ -54,20 +62,34 @@ def _motion(motion_path: Path, skeleton: str, mesh_path: Path | None, terrain_sc
 
     mesh = None if mesh_path is None else load_mesh(mesh_path)
     if file_kind(motion_path) in HUMAN_KINDS:
-
         smap = pick_skeleton_map(skeleton, motion_path)
-        result = retarget(load_human(motion_path, smap, LoadOptions()), smap, mesh, RetargetOptions(terrain_scale=terrain_scale), progress=progress)
+        result = retarget(
+            load_human(motion_path, smap, LoadOptions()),
+            smap,
+            mesh,
+            RetargetOptions(terrain_scale=terrain_scale),
+            progress=progress,
+        )
         return result.motion, dict(result.report), smap.name
 
     converted = convert_g1_motion(motion_path, terrain_mesh=mesh)
-    report = {"source": str(motion_path), "format": FORMATS[converted.format], "contacts_derived": converted.contacts_derived,
-              "terrain_transform_in_file": converted.has_terrain_transform}  # fmt: skip
+    report = {
+        "source": str(motion_path),
+        "format": FORMATS[converted.format],
+        "contacts_derived": converted.contacts_derived,
+        "terrain_transform_in_file": converted.has_terrain_transform,
+    }
     return converted.motion, report, None
 
 
 def new_task(
-    name: str, motion_path: Path, out_path: Path | None = None, skeleton: str = "auto", terrain_mesh: Path | None = None,
-    terrain_scale: str = "scaled", progress: bool = True,
+    name: str,
+    motion_path: Path,
+    out_path: Path | None = None,
+    skeleton: str = "auto",
+    terrain_mesh: Path | None = None,
+    terrain_scale: str = "scaled",
+    progress: bool = True,
 ) -> NewTask:
     """Make ``out_path`` (default ``tasks/NAME.toml``) and ``NAME_g1.npz`` (+ ``.report.json``) beside it."""
 
@@ -90,11 +112,17 @@ def new_task(
         parts = build_parts(spec)  # the scene (cached) and the start frames the env would use
         valid = int(parts.valid_start.sum())
         if valid == 0:
-            raise InputError(motion_path, None, "no frame of the reference is a valid start (every pose interpenetrates the terrain)")
+            raise InputError(
+                motion_path, None, "no frame of the reference is a valid start (every pose interpenetrates the terrain)"
+            )
         report["valid_start_frames"] = f"{valid}/{len(parts.valid_start)}"
         if parts.terrain is not None:
-            report["scene"] = {k: parts.terrain.report[k] for k in ("pieces", "volume_iou") if k in parts.terrain.report}
+            report["scene"] = {
+                k: parts.terrain.report[k] for k in ("pieces", "volume_iou") if k in parts.terrain.report
+            }
         source = Path(motion_path) if smap_name is not None else None
-        task_tmp.write_text(task_toml(name, task_path.parent, reference, source, smap_name, terrain_mesh, terrain_scale))
+        task_tmp.write_text(
+            task_toml(name, task_path.parent, reference, source, smap_name, terrain_mesh, terrain_scale)
+        )
         report_tmp.write_text(json.dumps(report, indent=2, default=str) + "\n")
     return NewTask(task_path, reference, report)

@@ -38,7 +38,9 @@ def load_task(path: str | Path) -> TaskSpec:
     path = Path(path)
     raw = load_toml(path, "task file")
     if "task" in raw and isinstance(raw.raw["task"], list):
-        raise raw.error("task", "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files")
+        raise raw.error(
+            "task", "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files"
+        )
     raw = raw.only(TASK_KEYS)
     raw.number("seed", None, minimum=0, integer=True)
     raw.table("env")
@@ -58,5 +60,7 @@ def load_task(path: str | Path) -> TaskSpec:
         reference=rel(reference),
         terrain_mesh=None if mesh is None else rel(mesh),
         terrain_scale=terrain.string("scale", "scaled", choices=("scaled", "real")),
-        pair_margin_m=float(terrain.number("pair_margin_m", DEFAULT_PAIR_MARGIN_M, minimum=0, unit="metres; 0 keeps every pair")),
+        pair_margin_m=float(
+            terrain.number("pair_margin_m", DEFAULT_PAIR_MARGIN_M, minimum=0, unit="metres; 0 keeps every pair")
+        ),
     )

@@ -110,7 +110,10 @@ def f(tmp_path_factory) -> SimpleNamespace:
         arrays = {k: data[k] for k in data.files}
     one = {k: (v[:1] if v.ndim and v.shape[0] == arrays["joint_pos"].shape[0] else v) for k, v in arrays.items()}
     np.savez(root / "g1_one_frame.npz", **one)
-    np.savez(root / "g1_three_frames.npz", **{k: (v[:3] if v.ndim and v.shape[0] == arrays["joint_pos"].shape[0] else v) for k, v in arrays.items()})
+    np.savez(
+        root / "g1_three_frames.npz",
+        **{k: (v[:3] if v.ndim and v.shape[0] == arrays["joint_pos"].shape[0] else v) for k, v in arrays.items()},
+    )
     # transforms
     (root / "empty.txt").write_text("")
     (root / "garbage.txt").write_text("identity please\n")
@@ -156,8 +159,12 @@ def f(tmp_path_factory) -> SimpleNamespace:
     for name, (old, new) in maps.items():
         (root / f"map_{name}.toml").write_text(_map(old, new))
     # metrics joint maps
-    for name, text in (("typo_top", '[joint]\nHips = "Hips"\n'), ("typo_roles", '[joints]\nHips = "Hips"\n[roles]\nleft_hp = "Hips"\n'),
-                       ("value_int", "[joints]\nHips = 5\n"), ("empty", "")):  # fmt: skip
+    for name, text in (
+        ("typo_top", '[joint]\nHips = "Hips"\n'),
+        ("typo_roles", '[joints]\nHips = "Hips"\n[roles]\nleft_hp = "Hips"\n'),
+        ("value_int", "[joints]\nHips = 5\n"),
+        ("empty", ""),
+    ):
         (root / f"joints_{name}.toml").write_text(text)
     # run directories
     cfg = _run_config()
@@ -165,7 +172,9 @@ def f(tmp_path_factory) -> SimpleNamespace:
     n.run_empty_cfg = _run_dir(root, "run_empty_cfg", "", good_ckpt)
     n.run_garbage_cfg = _run_dir(root, "run_garbage_cfg", "{not json", good_ckpt)
     n.run_list_cfg = _run_dir(root, "run_list_cfg", "[]", good_ckpt)
-    n.run_typo_cfg = _run_dir(root, "run_typo_cfg", json.dumps({"tsak": cfg["task"], "env": cfg["env"], "ppo": cfg["ppo"]}), good_ckpt)
+    n.run_typo_cfg = _run_dir(
+        root, "run_typo_cfg", json.dumps({"tsak": cfg["task"], "env": cfg["env"], "ppo": cfg["ppo"]}), good_ckpt
+    )
     n.run_ppo_typo = _run_dir(root, "run_ppo_typo", json.dumps(cfg | {"ppo": cfg["ppo"] | {"num_envz": 4}}), good_ckpt)
     n.run_no_task_path = _run_dir(root, "run_no_task_path", json.dumps(cfg | {"task": {"name": "x"}}), good_ckpt)
     n.run_trunc_ckpt = _run_dir(root, "run_trunc_ckpt", json.dumps(cfg), good_ckpt[: len(good_ckpt) // 2])
@@ -174,9 +183,13 @@ def f(tmp_path_factory) -> SimpleNamespace:
     n.run_list_ckpt = _run_dir(root, "run_list_ckpt", json.dumps(cfg), pickle.dumps([1, 2]))
     n.run_no_ckpt = _run_dir(root, "run_no_ckpt", json.dumps(cfg), None)
     n.code_marker = root / "code_ran"
-    n.run_code_ckpt = _run_dir(root, "run_code_ckpt", json.dumps(cfg), pickle.dumps({"step": 1, "params": _RunsCode(n.code_marker)}))
+    n.run_code_ckpt = _run_dir(
+        root, "run_code_ckpt", json.dumps(cfg), pickle.dumps({"step": 1, "params": _RunsCode(n.code_marker)})
+    )
     n.run_msgpack_garbage = _run_dir(root, "run_msgpack_garbage", json.dumps(cfg), b"\xc1\xc1 not msgpack", ".msgpack")
-    n.run_msgpack_other = _run_dir(root, "run_msgpack_other", json.dumps(cfg), flax.serialization.msgpack_serialize({"step": 1}), ".msgpack")
+    n.run_msgpack_other = _run_dir(
+        root, "run_msgpack_other", json.dumps(cfg), flax.serialization.msgpack_serialize({"step": 1}), ".msgpack"
+    )
     n.run_ok = _run_dir(root, "run_ok", json.dumps(cfg), good_ckpt)
     # policies
     (root / "text.onnx").write_text("I am a policy\n")
@@ -230,11 +243,19 @@ def _view(f, out, *extra, motion=None):
 
 
 def _task_case(name, *needles):
-    return C("schema", f"task_{name}", lambda f, o: _train(f.root / f"task_{name}.toml", o), f"task_{name}.toml", *needles)
+    return C(
+        "schema", f"task_{name}", lambda f, o: _train(f.root / f"task_{name}.toml", o), f"task_{name}.toml", *needles
+    )
 
 
 def _map_case(name, *needles):
-    return C("schema", f"map_{name}", lambda f, o: _retarget(f.human, o, "--skeleton", f.root / f"map_{name}.toml"), f"map_{name}.toml", *needles)
+    return C(
+        "schema",
+        f"map_{name}",
+        lambda f, o: _retarget(f.human, o, "--skeleton", f.root / f"map_{name}.toml"),
+        f"map_{name}.toml",
+        *needles,
+    )
 
 
 def _option(name, argv, option, *needles):
@@ -262,8 +283,20 @@ CASES = [
     _task_case("not_toml", "not valid TOML"),
     _task_case("margin_neg", "terrain.pair_margin_m", ">= 0"),
     C("schema", "task_missing", lambda f, o: _train(f.root / "nope.toml", o), "nope.toml", "not found"),
-    C("schema", "set_typo", lambda f, o: _train(FLAT_TASK, o, "--set", "ppo.num_envz=8"), "--set", "did you mean `num_envs`?"),
-    C("schema", "set_section", lambda f, o: _train(FLAT_TASK, o, "--set", "ppo_.num_envs=8"), "--set", "did you mean `ppo`?"),
+    C(
+        "schema",
+        "set_typo",
+        lambda f, o: _train(FLAT_TASK, o, "--set", "ppo.num_envz=8"),
+        "--set",
+        "did you mean `num_envs`?",
+    ),
+    C(
+        "schema",
+        "set_section",
+        lambda f, o: _train(FLAT_TASK, o, "--set", "ppo_.num_envs=8"),
+        "--set",
+        "did you mean `ppo`?",
+    ),
     _map_case("typo_top", "bodys", "did you mean `bodies`?"),
     _map_case("typo_source", "source.joint_name", "did you mean `joint_names`?"),
     _map_case("typo_body", "bodies[0].pos_wieght", "did you mean `pos_weight`?"),
@@ -275,57 +308,232 @@ CASES = [
     _map_case("fps_zero", "source.fps", "> 0"),
     _map_case("human_int", "bodies[0].human", "a string or a list of strings"),
     _map_case("unit_typo", "source.unit", "expected one of"),
-    C("schema", "skeleton_name", lambda f, o: _retarget(f.human, o, "--skeleton", "holosoma"), "--skeleton", "did you mean `holosoma_mocap`?"),
-    C("schema", "joints_typo_top", lambda f, o: _metrics(f, o, "--joints", f.root / "joints_typo_top.toml"), "joints_typo_top.toml", "did you mean `joints`?"),
-    C("schema", "joints_typo_roles", lambda f, o: _metrics(f, o, "--joints", f.root / "joints_typo_roles.toml"), "roles.left_hp", "did you mean `left_hip`?"),
-    C("schema", "joints_value_int", lambda f, o: _metrics(f, o, "--joints", f.root / "joints_value_int.toml"), "joints.Hips", "expected a string"),
-    C("schema", "joints_empty", lambda f, o: _metrics(f, o, "--joints", f.root / "joints_empty.toml"), "joints_empty.toml", "joints", "required"),
+    C(
+        "schema",
+        "skeleton_name",
+        lambda f, o: _retarget(f.human, o, "--skeleton", "holosoma"),
+        "--skeleton",
+        "did you mean `holosoma_mocap`?",
+    ),
+    C(
+        "schema",
+        "joints_typo_top",
+        lambda f, o: _metrics(f, o, "--joints", f.root / "joints_typo_top.toml"),
+        "joints_typo_top.toml",
+        "did you mean `joints`?",
+    ),
+    C(
+        "schema",
+        "joints_typo_roles",
+        lambda f, o: _metrics(f, o, "--joints", f.root / "joints_typo_roles.toml"),
+        "roles.left_hp",
+        "did you mean `left_hip`?",
+    ),
+    C(
+        "schema",
+        "joints_value_int",
+        lambda f, o: _metrics(f, o, "--joints", f.root / "joints_value_int.toml"),
+        "joints.Hips",
+        "expected a string",
+    ),
+    C(
+        "schema",
+        "joints_empty",
+        lambda f, o: _metrics(f, o, "--joints", f.root / "joints_empty.toml"),
+        "joints_empty.toml",
+        "joints",
+        "required",
+    ),
     C("schema", "config_typo", lambda f, o: ["eval", f.run_typo_cfg], "config.json", "did you mean `task`?"),
     C("schema", "config_ppo_typo", lambda f, o: ["eval", f.run_ppo_typo], "config.json", "ppo.num_envz"),
-    C("schema", "config_no_task_path", lambda f, o: ["eval", f.run_no_task_path], "config.json", "task.path", "required"),
+    C(
+        "schema",
+        "config_no_task_path",
+        lambda f, o: ["eval", f.run_no_task_path],
+        "config.json",
+        "task.path",
+        "required",
+    ),
     # ---- corrupt or empty files
     C("corrupt", "empty_npy", lambda f, o: _retarget(f.root / "empty.npy", o), "empty.npy", "empty file"),
-    C("corrupt", "truncated_npy", lambda f, o: _retarget(f.root / "truncated.npy", o), "truncated.npy", "corrupt or truncated"),
+    C(
+        "corrupt",
+        "truncated_npy",
+        lambda f, o: _retarget(f.root / "truncated.npy", o),
+        "truncated.npy",
+        "corrupt or truncated",
+    ),
     C("corrupt", "text_npy", lambda f, o: _retarget(f.root / "text.npy", o), "text.npy", "not a .npy file"),
     C("corrupt", "empty_npz", lambda f, o: _retarget(f.root / "empty.npz", o), "empty.npz", "empty file"),
-    C("corrupt", "truncated_npz", lambda f, o: _retarget(f.root / "truncated.npz", o), "truncated.npz", "corrupt or truncated"),
+    C(
+        "corrupt",
+        "truncated_npz",
+        lambda f, o: _retarget(f.root / "truncated.npz", o),
+        "truncated.npz",
+        "corrupt or truncated",
+    ),
     C("corrupt", "empty_bvh", lambda f, o: _retarget(f.root / "empty.bvh", o), "empty.bvh", "not a BVH"),
     C("corrupt", "view_empty_npz", lambda f, o: _view(f, o, motion=f.root / "empty.npz"), "empty.npz", "empty file"),
-    C("corrupt", "view_truncated_npz", lambda f, o: _view(f, o, motion=f.root / "truncated.npz"), "truncated.npz", "corrupt or truncated"),
-    C("corrupt", "metrics_empty_gt", lambda f, o: ["metrics", f.human, f.root / "empty.npy"], "empty.npy", "empty file"),
+    C(
+        "corrupt",
+        "view_truncated_npz",
+        lambda f, o: _view(f, o, motion=f.root / "truncated.npz"),
+        "truncated.npz",
+        "corrupt or truncated",
+    ),
+    C(
+        "corrupt",
+        "metrics_empty_gt",
+        lambda f, o: ["metrics", f.human, f.root / "empty.npy"],
+        "empty.npy",
+        "empty file",
+    ),
     C("corrupt", "config_empty", lambda f, o: ["eval", f.run_empty_cfg], "config.json", "empty file"),
     C("corrupt", "config_garbage", lambda f, o: ["eval", f.run_garbage_cfg], "config.json", "not valid JSON"),
     C("corrupt", "config_list", lambda f, o: ["eval", f.run_list_cfg], "config.json", "expected a JSON object"),
-    C("corrupt", "ckpt_truncated", lambda f, o: ["eval", f.run_trunc_ckpt], "step_000000000001.pkl", "corrupt or truncated checkpoint"),
-    C("corrupt", "ckpt_garbage", lambda f, o: ["eval", f.run_garbage_ckpt], "step_000000000001.pkl", "corrupt or truncated checkpoint"),
+    C(
+        "corrupt",
+        "ckpt_truncated",
+        lambda f, o: ["eval", f.run_trunc_ckpt],
+        "step_000000000001.pkl",
+        "corrupt or truncated checkpoint",
+    ),
+    C(
+        "corrupt",
+        "ckpt_garbage",
+        lambda f, o: ["eval", f.run_garbage_ckpt],
+        "step_000000000001.pkl",
+        "corrupt or truncated checkpoint",
+    ),
     C("corrupt", "ckpt_empty", lambda f, o: ["eval", f.run_empty_ckpt], "step_000000000001.pkl", "empty file"),
-    C("corrupt", "ckpt_not_dict", lambda f, o: ["eval", f.run_list_ckpt], "step_000000000001.pkl", "not an egohtr-rl checkpoint"),
+    C(
+        "corrupt",
+        "ckpt_not_dict",
+        lambda f, o: ["eval", f.run_list_ckpt],
+        "step_000000000001.pkl",
+        "not an egohtr-rl checkpoint",
+    ),
     C("corrupt", "ckpt_missing", lambda f, o: ["eval", f.run_no_ckpt], "run_no_ckpt", "no checkpoint"),
-    C("corrupt", "ckpt_runs_code", lambda f, o: ["eval", f.run_code_ckpt], "step_000000000001.pkl", "refusing to load", "system"),
-    C("corrupt", "export_ckpt_runs_code", lambda f, o: ["export", f.run_code_ckpt, "--out", o / "p.onnx"], "refusing to load"),
-    C("corrupt", "ckpt_msgpack_garbage", lambda f, o: ["eval", f.run_msgpack_garbage], "step_000000000001.msgpack", "corrupt or truncated checkpoint"),
-    C("corrupt", "ckpt_msgpack_other", lambda f, o: ["eval", f.run_msgpack_other], "step_000000000001.msgpack", "field 'format'", "egohtr-rl checkpoint 1"),
-    C("corrupt", "export_ckpt_truncated", lambda f, o: ["export", f.run_trunc_ckpt, "--out", o / "p.onnx"], "step_000000000001.pkl", "corrupt"),
-    C("corrupt", "onnx_text", lambda f, o: ["play", f.root / "text.onnx", "--task", FLAT_TASK], "text.onnx", "not a readable ONNX"),
-    C("corrupt", "onnx_truncated", lambda f, o: ["play", f.root / "truncated.onnx", "--task", FLAT_TASK], "truncated.onnx", "ONNX"),
-    C("corrupt", "onnx_empty", lambda f, o: ["play", f.root / "empty.onnx", "--task", FLAT_TASK], "empty.onnx", "empty file"),
-    C("corrupt", "transform_empty", lambda f, o: _scene(f, o, "--transform", f.root / "empty.txt"), "empty.txt", "empty file"),
-    C("corrupt", "transform_garbage", lambda f, o: _scene(f, o, "--transform", f.root / "garbage.txt"), "garbage.txt", "cannot read transform"),
+    C(
+        "corrupt",
+        "ckpt_runs_code",
+        lambda f, o: ["eval", f.run_code_ckpt],
+        "step_000000000001.pkl",
+        "refusing to load",
+        "system",
+    ),
+    C(
+        "corrupt",
+        "export_ckpt_runs_code",
+        lambda f, o: ["export", f.run_code_ckpt, "--out", o / "p.onnx"],
+        "refusing to load",
+    ),
+    C(
+        "corrupt",
+        "ckpt_msgpack_garbage",
+        lambda f, o: ["eval", f.run_msgpack_garbage],
+        "step_000000000001.msgpack",
+        "corrupt or truncated checkpoint",
+    ),
+    C(
+        "corrupt",
+        "ckpt_msgpack_other",
+        lambda f, o: ["eval", f.run_msgpack_other],
+        "step_000000000001.msgpack",
+        "field 'format'",
+        "egohtr-rl checkpoint 1",
+    ),
+    C(
+        "corrupt",
+        "export_ckpt_truncated",
+        lambda f, o: ["export", f.run_trunc_ckpt, "--out", o / "p.onnx"],
+        "step_000000000001.pkl",
+        "corrupt",
+    ),
+    C(
+        "corrupt",
+        "onnx_text",
+        lambda f, o: ["play", f.root / "text.onnx", "--task", FLAT_TASK],
+        "text.onnx",
+        "not a readable ONNX",
+    ),
+    C(
+        "corrupt",
+        "onnx_truncated",
+        lambda f, o: ["play", f.root / "truncated.onnx", "--task", FLAT_TASK],
+        "truncated.onnx",
+        "ONNX",
+    ),
+    C(
+        "corrupt",
+        "onnx_empty",
+        lambda f, o: ["play", f.root / "empty.onnx", "--task", FLAT_TASK],
+        "empty.onnx",
+        "empty file",
+    ),
+    C(
+        "corrupt",
+        "transform_empty",
+        lambda f, o: _scene(f, o, "--transform", f.root / "empty.txt"),
+        "empty.txt",
+        "empty file",
+    ),
+    C(
+        "corrupt",
+        "transform_garbage",
+        lambda f, o: _scene(f, o, "--transform", f.root / "garbage.txt"),
+        "garbage.txt",
+        "cannot read transform",
+    ),
     C("corrupt", "transform_3x3", lambda f, o: _scene(f, o, "--transform", f.root / "t3x3.npy"), "t3x3.npy", "4x4"),
     C("corrupt", "mesh_empty", lambda f, o: ["scene", f.root / "empty.obj", "--out", o / "scene"], "empty.obj", "mesh"),
-    C("corrupt", "terrain_empty", lambda f, o: _retarget(f.human, o, "--terrain", f.root / "empty.obj"), "empty.obj", "mesh"),
+    C(
+        "corrupt",
+        "terrain_empty",
+        lambda f, o: _retarget(f.human, o, "--terrain", f.root / "empty.obj"),
+        "empty.obj",
+        "mesh",
+    ),
     # ---- the wrong kind of file
     C("kind", "retarget_g1", lambda f, o: _retarget(f.g1, o), "flat_cmu_01_01_g1.npz", "G1 motion npz", "`view`"),
-    C("kind", "view_human", lambda f, o: _view(f, o, motion=f.human), "human.npy", "human joint positions", "retarget it first"),
+    C(
+        "kind",
+        "view_human",
+        lambda f, o: _view(f, o, motion=f.human),
+        "human.npy",
+        "human joint positions",
+        "retarget it first",
+    ),
     C("kind", "view_bvh", lambda f, o: _view(f, o, motion=f.bvh), "walk.bvh", "BVH file", "retarget it first"),
-    C("kind", "view_smplx", lambda f, o: _view(f, o, motion=f.root / "smplx.npz"), "smplx.npz", "SMPL-X", "`view` takes a G1 motion npz"),
-    C("kind", "scene_motion_human", lambda f, o: _scene(f, o, "--motion", f.human), "human.npy", "`scene --motion` takes a G1 motion npz"),
+    C(
+        "kind",
+        "view_smplx",
+        lambda f, o: _view(f, o, motion=f.root / "smplx.npz"),
+        "smplx.npz",
+        "SMPL-X",
+        "`view` takes a G1 motion npz",
+    ),
+    C(
+        "kind",
+        "scene_motion_human",
+        lambda f, o: _scene(f, o, "--motion", f.human),
+        "human.npy",
+        "`scene --motion` takes a G1 motion npz",
+    ),
     C("kind", "retarget_mesh", lambda f, o: _retarget(BOXES, o), "climb_boxes.obj", "unsupported input"),
     C("kind", "train_npz_as_task", lambda f, o: _train(f.g1, o), "flat_cmu_01_01_g1.npz", "not a text file"),
-    C("kind", "scene_npy_as_mesh", lambda f, o: ["scene", f.human, "--out", o / "scene"], "human.npy", "unsupported mesh format"),
+    C(
+        "kind",
+        "scene_npy_as_mesh",
+        lambda f, o: ["scene", f.human, "--out", o / "scene"],
+        "human.npy",
+        "unsupported mesh format",
+    ),
     C("kind", "eval_file_as_run", lambda f, o: ["eval", f.root / "file"], "file", "expected a run directory"),
     # ---- numeric options, checked at parse time
-    _option("human_height_negative", lambda f, o: _retarget(f.human, o, "--human-height", "-1"), "--human-height", "'-1'"),
+    _option(
+        "human_height_negative", lambda f, o: _retarget(f.human, o, "--human-height", "-1"), "--human-height", "'-1'"
+    ),
     _option("human_height_zero", lambda f, o: _retarget(f.human, o, "--human-height", "0"), "--human-height"),
     _option("out_fps_zero", lambda f, o: _retarget(f.human, o, "--out-fps", "0"), "--out-fps", "> 0"),
     _option("out_fps_nan", lambda f, o: _retarget(f.human, o, "--out-fps", "nan"), "--out-fps"),
@@ -337,7 +545,9 @@ CASES = [
     _option("max_hulls_zero", lambda f, o: _scene(f, o, "--max-hulls", "0"), "--max-hulls"),
     _option("threshold_zero", lambda f, o: _scene(f, o, "--threshold", "0"), "--threshold"),
     _option("segment_frames_zero", lambda f, o: _metrics(f, o, "--segment-frames", "0"), "--segment-frames"),
-    _option("segment_frames_float", lambda f, o: _metrics(f, o, "--segment-frames", "1.5"), "--segment-frames", "an integer"),
+    _option(
+        "segment_frames_float", lambda f, o: _metrics(f, o, "--segment-frames", "1.5"), "--segment-frames", "an integer"
+    ),
     _option("lag_search_negative", lambda f, o: _metrics(f, o, "--lag-search", "-1"), "--lag-search"),
     _option("video_fps_zero", lambda f, o: _view(f, o, "--video-fps", "0"), "--video-fps"),
     _option("width_zero", lambda f, o: _view(f, o, "--width", "0"), "--width"),
@@ -347,32 +557,161 @@ CASES = [
     _option("eval_envs_one", lambda f, o: ["eval", f.run_ok, "--envs", "1"], "--envs"),
     _option("train_steps_zero", lambda f, o: _train(FLAT_TASK, o, "--steps", "0"), "--steps"),
     _option("train_num_envs_negative", lambda f, o: _train(FLAT_TASK, o, "--num-envs", "-4"), "--num-envs"),
-    _option("ablate_sigmas_negative", lambda f, o: ["ablate", "root-noise", "--task", FLAT_TASK, "--sigmas", "0,-1"], "--sigmas"),
-    _option("ablate_seeds_zero", lambda f, o: ["ablate", "contact-reward", "--task", FLAT_TASK, "--seeds", "0"], "--seeds"),
-    _option("ablate_corr_time_zero", lambda f, o: ["ablate", "root-noise", "--task", FLAT_TASK, "--corr-time", "0"], "--corr-time"),
+    _option(
+        "ablate_sigmas_negative",
+        lambda f, o: ["ablate", "root-noise", "--task", FLAT_TASK, "--sigmas", "0,-1"],
+        "--sigmas",
+    ),
+    _option(
+        "ablate_seeds_zero", lambda f, o: ["ablate", "contact-reward", "--task", FLAT_TASK, "--seeds", "0"], "--seeds"
+    ),
+    _option(
+        "ablate_corr_time_zero",
+        lambda f, o: ["ablate", "root-noise", "--task", FLAT_TASK, "--corr-time", "0"],
+        "--corr-time",
+    ),
     # ---- outputs that cannot be written
-    C("output", "retarget_unwritable", lambda f, o: ["retarget", f.human, "--out", UNWRITABLE / "g1.npz"], "--out", "cannot write in"),
-    C("output", "retarget_under_file", lambda f, o: ["retarget", f.human, "--out", f.root / "file" / "g1.npz"], "--out", "is a file, not a directory"),
-    C("output", "retarget_out_is_dir", lambda f, o: ["retarget", f.human, "--out", f.root / "dir.npz"], "--out", "is a directory"),
-    C("output", "retarget_csv_under_file", lambda f, o: _retarget(f.human, o, "--csv", f.root / "file" / "g1.csv"), "--csv", "is a file, not a directory"),
-    C("output", "retarget_csv_unwritable", lambda f, o: _retarget(f.human, o, "--csv", UNWRITABLE / "g1.csv"), "--csv", "cannot write in"),
-    C("output", "retarget_out_suffix", lambda f, o: ["retarget", f.human, "--out", o / "g1.csv"], "--out", "expected a .npz path"),
-    C("output", "scene_out_is_file", lambda f, o: ["scene", BOXES, "--out", f.root / "file"], "--out", "is an existing file"),
-    C("output", "scene_out_under_file", lambda f, o: ["scene", BOXES, "--out", f.root / "file" / "scene"], "--out", "is a file, not a directory"),
-    C("output", "scene_out_unwritable", lambda f, o: ["scene", BOXES, "--out", UNWRITABLE / "scene"], "--out", "cannot write in"),
-    C("output", "metrics_out_under_file", lambda f, o: _metrics(f, o, "--out", f.root / "file" / "r.json"), "--out", "is a file, not a directory"),
-    C("output", "metrics_out_suffix", lambda f, o: _metrics(f, o, "--out", o / "r.txt"), "--out", "expected a .json path"),
-    C("output", "view_video_under_file", lambda f, o: ["view", f.g1, "--video", f.root / "file" / "v.mp4"], "--video", "is a file, not a directory"),
-    C("output", "view_video_suffix", lambda f, o: ["view", f.g1, "--video", o / "v.avi"], "--video", "expected a .mp4 path"),
-    C("output", "export_out_under_file", lambda f, o: ["export", f.run_ok, "--out", f.root / "file" / "p.onnx"], "--out", "is a file, not a directory"),
-    C("output", "train_out_is_file", lambda f, o: ["train", FLAT_TASK, "--out", f.root / "file"], "--out", "is an existing file"),
-    C("output", "eval_video_under_file", lambda f, o: ["eval", f.run_ok, "--video", f.root / "file" / "v.mp4"], "--video", "is a file, not a directory"),
-    C("output", "play_video_suffix", lambda f, o: ["play", f.root / "text.onnx", "--task", FLAT_TASK, "--video", o / "v.gif"], "--video", "expected a .mp4 path"),
+    C(
+        "output",
+        "retarget_unwritable",
+        lambda f, o: ["retarget", f.human, "--out", UNWRITABLE / "g1.npz"],
+        "--out",
+        "cannot write in",
+    ),
+    C(
+        "output",
+        "retarget_under_file",
+        lambda f, o: ["retarget", f.human, "--out", f.root / "file" / "g1.npz"],
+        "--out",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "retarget_out_is_dir",
+        lambda f, o: ["retarget", f.human, "--out", f.root / "dir.npz"],
+        "--out",
+        "is a directory",
+    ),
+    C(
+        "output",
+        "retarget_csv_under_file",
+        lambda f, o: _retarget(f.human, o, "--csv", f.root / "file" / "g1.csv"),
+        "--csv",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "retarget_csv_unwritable",
+        lambda f, o: _retarget(f.human, o, "--csv", UNWRITABLE / "g1.csv"),
+        "--csv",
+        "cannot write in",
+    ),
+    C(
+        "output",
+        "retarget_out_suffix",
+        lambda f, o: ["retarget", f.human, "--out", o / "g1.csv"],
+        "--out",
+        "expected a .npz path",
+    ),
+    C(
+        "output",
+        "scene_out_is_file",
+        lambda f, o: ["scene", BOXES, "--out", f.root / "file"],
+        "--out",
+        "is an existing file",
+    ),
+    C(
+        "output",
+        "scene_out_under_file",
+        lambda f, o: ["scene", BOXES, "--out", f.root / "file" / "scene"],
+        "--out",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "scene_out_unwritable",
+        lambda f, o: ["scene", BOXES, "--out", UNWRITABLE / "scene"],
+        "--out",
+        "cannot write in",
+    ),
+    C(
+        "output",
+        "metrics_out_under_file",
+        lambda f, o: _metrics(f, o, "--out", f.root / "file" / "r.json"),
+        "--out",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "metrics_out_suffix",
+        lambda f, o: _metrics(f, o, "--out", o / "r.txt"),
+        "--out",
+        "expected a .json path",
+    ),
+    C(
+        "output",
+        "view_video_under_file",
+        lambda f, o: ["view", f.g1, "--video", f.root / "file" / "v.mp4"],
+        "--video",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "view_video_suffix",
+        lambda f, o: ["view", f.g1, "--video", o / "v.avi"],
+        "--video",
+        "expected a .mp4 path",
+    ),
+    C(
+        "output",
+        "export_out_under_file",
+        lambda f, o: ["export", f.run_ok, "--out", f.root / "file" / "p.onnx"],
+        "--out",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "train_out_is_file",
+        lambda f, o: ["train", FLAT_TASK, "--out", f.root / "file"],
+        "--out",
+        "is an existing file",
+    ),
+    C(
+        "output",
+        "eval_video_under_file",
+        lambda f, o: ["eval", f.run_ok, "--video", f.root / "file" / "v.mp4"],
+        "--video",
+        "is a file, not a directory",
+    ),
+    C(
+        "output",
+        "play_video_suffix",
+        lambda f, o: ["play", f.root / "text.onnx", "--task", FLAT_TASK, "--video", o / "v.gif"],
+        "--video",
+        "expected a .mp4 path",
+    ),
     # ---- degenerate inputs
-    C("degenerate", "metrics_one_frame", lambda f, o: ["metrics", f.root / "g1_one_frame.npz", f.root / "g1_one_frame.npz"], "g1_one_frame.npz", "only 1 frame(s)"),
-    C("degenerate", "metrics_three_frames", lambda f, o: ["metrics", f.root / "g1_three_frames.npz", f.root / "g1_three_frames.npz", "--out", o / "r.json"],
-      "g1_three_frames.npz", "at least 4"),  # fmt: skip
-    C("degenerate", "retarget_one_frame_bvh", lambda f, o: _retarget(f.root / "one.bvh", o, "--skeleton", "cmu_bvh"), "one.bvh", "at least 2 frames"),
+    C(
+        "degenerate",
+        "metrics_one_frame",
+        lambda f, o: ["metrics", f.root / "g1_one_frame.npz", f.root / "g1_one_frame.npz"],
+        "g1_one_frame.npz",
+        "only 1 frame(s)",
+    ),
+    C(
+        "degenerate",
+        "metrics_three_frames",
+        lambda f, o: ["metrics", f.root / "g1_three_frames.npz", f.root / "g1_three_frames.npz", "--out", o / "r.json"],
+        "g1_three_frames.npz",
+        "at least 4",
+    ),
+    C(
+        "degenerate",
+        "retarget_one_frame_bvh",
+        lambda f, o: _retarget(f.root / "one.bvh", o, "--skeleton", "cmu_bvh"),
+        "one.bvh",
+        "at least 2 frames",
+    ),
 ]
 
 
@@ -383,11 +722,16 @@ def _one_frame_bvh(f):
 
 def _snapshot(root: Path) -> dict:
     """Every path under ``root``, hidden ones included; files with size and modification time."""
-    return {str(p.relative_to(root)): None if p.is_dir() else (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(root.rglob("*"))}
+    return {
+        str(p.relative_to(root)): None if p.is_dir() else (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+    }
 
 
 def test_every_class_has_cases():
-    counts = {k: sum(c.kind == k for c in CASES) for k in ("schema", "corrupt", "kind", "option", "output", "degenerate")}
+    counts = {
+        k: sum(c.kind == k for c in CASES) for k in ("schema", "corrupt", "kind", "option", "output", "degenerate")
+    }
     assert len(CASES) >= 60 and min(counts.values()) >= 3, counts
     assert len({c.name for c in CASES}) == len(CASES)
 
@@ -434,7 +778,13 @@ def test_missing_renderer_is_named(f, tmp_path):
         pytest.skip("OSMesa is installed here")
     env = os.environ | {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     video = tmp_path / "v.mp4"
-    done = subprocess.run([sys.executable, "-m", "egohtr_rl.cli", "view", str(f.g1), "--video", str(video)], env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "egohtr_rl.cli", "view", str(f.g1), "--video", str(video)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [done.stderr.strip()] and "Traceback" not in done.stderr
     assert "'osmesa'" in done.stderr and "libosmesa6" in done.stderr and not video.exists()

@@ -16,12 +16,16 @@ def test_cli_points_jax_at_the_shared_cache(tmp_path):
         "import jax; from egohtr_rl.scene.build import cache_root\n"
         "print(jax.config.jax_compilation_cache_dir); print(cache_root())"
     )
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
     jax_dir = tmp_path / "jax" / f"cpu-{cpu_key()}"  # keyed by the host CPU
     assert out == [str(jax_dir), str(tmp_path / "scenes")]
     # a directory the user chose wins
     env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path / "mine")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out[0] == str(tmp_path / "mine")
 
 

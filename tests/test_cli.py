@@ -39,7 +39,9 @@ def test_bad_input_exits_2_with_one_line(tmp_path, make_input, extra, needle):
 
 
 def test_unknown_joint_names_for_the_map(tmp_path):
-    hier = "ROOT Root\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n  OFFSET 0 170 0\n }\n}"
+    hier = (
+        "ROOT Root\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n  OFFSET 0 170 0\n }\n}"
+    )
     src = write_bvh(tmp_path / "x.bvh", hier, np.zeros((3, 3)))
     assert main(["retarget", str(src), "--out", str(tmp_path / "o.npz"), "--skeleton", "cmu_bvh", "--unit", "cm"]) == 2
 
@@ -48,7 +50,19 @@ def test_retarget_writes_motion_report_and_csv(tmp_path, demo_human_path, demo_b
     clip = tmp_path / "clip.npy"
     np.save(clip, np.load(demo_human_path)[:241])  # 2 s
     out = tmp_path / "g1.npz"
-    rc = main(["retarget", str(clip), "--out", str(out), "--terrain", str(demo_boxes_path), "--csv", str(tmp_path / "g1.csv"), "--quiet"])
+    rc = main(
+        [
+            "retarget",
+            str(clip),
+            "--out",
+            str(out),
+            "--terrain",
+            str(demo_boxes_path),
+            "--csv",
+            str(tmp_path / "g1.csv"),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     report = json.loads((tmp_path / "g1.report.json").read_text())
     assert report["skeleton"] == "holosoma_mocap"  # detected from the 53-joint array
@@ -63,6 +77,7 @@ def test_train_py_forwards_train_options(tmp_path):
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1] == (
-        "egohtr-rl train: error: argument --time-budget-min: expected a number >= 0 (minutes), got '-1' (see egohtr-rl train --help)"
+        "egohtr-rl train: error: argument --time-budget-min: expected a number >= 0 (minutes), got '-1' (see "
+        "egohtr-rl train --help)"
     )
     assert "Traceback" not in done.stderr and not (tmp_path / "run").exists()

@@ -22,13 +22,17 @@ PRIV = 40
 
 def actor_size(cfg: EnvConfig) -> int:
     base = 3 + 3 + 29 + 29 + 29 + 58 * cfg.command_frames + 3 + 6
-    scan = (int(round(cfg.scan_size_m[0] / cfg.scan_spacing_m)) + 1) * (int(round(cfg.scan_size_m[1] / cfg.scan_spacing_m)) + 1)
+    scan = (int(round(cfg.scan_size_m[0] / cfg.scan_spacing_m)) + 1) * (
+        int(round(cfg.scan_size_m[1] / cfg.scan_spacing_m)) + 1
+    )
     return base + (scan if cfg.height_scan else 0) + (0 if cfg.hardware.enabled else 3)
 
 
 def random_reference(rng):
     return {
-        name: rng.normal(size=(T_FRAMES, 29) if name.startswith("joint") else (T_FRAMES, 14, 4 if "quat" in name else 3)).astype(np.float32)
+        name: rng.normal(
+            size=(T_FRAMES, 29) if name.startswith("joint") else (T_FRAMES, 14, 4 if "quat" in name else 3)
+        ).astype(np.float32)
         for name in REFERENCE_OUTPUTS
     }
 
@@ -51,7 +55,12 @@ def test_parity_with_the_jax_policy_on_random_parameters(layout):
     nets = make_networks(PPOConfig(policy_hidden=(64, 32), value_hidden=(16,)), obs_size, 29)
     key = jax.random.PRNGKey(0)
     rng = np.random.default_rng(1)
-    normalizer = running_statistics.init_state({"state": jax.ShapeDtypeStruct((n,), jnp.float32), "privileged_state": jax.ShapeDtypeStruct((PRIV,), jnp.float32)})
+    normalizer = running_statistics.init_state(
+        {
+            "state": jax.ShapeDtypeStruct((n,), jnp.float32),
+            "privileged_state": jax.ShapeDtypeStruct((PRIV,), jnp.float32),
+        }
+    )
     normalizer = normalizer.replace(
         mean={"state": jnp.asarray(rng.normal(size=n), jnp.float32), "privileged_state": jnp.zeros(PRIV)},
         std={"state": jnp.asarray(rng.uniform(0.5, 2.0, size=n), jnp.float32), "privileged_state": jnp.ones(PRIV)},
@@ -73,13 +82,20 @@ def test_time_step_clamping_and_reference_outputs():
     ref = random_reference(rng)
     from egohtr_rl.export.onnx_policy import PolicyWeights
 
-    w = PolicyWeights(np.zeros(5, np.float32), np.ones(5, np.float32), (np.zeros((5, 29), np.float32),), (np.zeros(29, np.float32),))
+    w = PolicyWeights(
+        np.zeros(5, np.float32), np.ones(5, np.float32), (np.zeros((5, 29), np.float32),), (np.zeros(29, np.float32),)
+    )
     model = build_model(w, ref, {"k": "v"})
     session = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
     names = [o.name for o in session.get_outputs()]
     assert names == ["actions", *REFERENCE_OUTPUTS]
     for t, expected in ((-5.0, 0), (0.0, 0), (3.0, 3), (T_FRAMES - 1.0, T_FRAMES - 1), (1000.0, T_FRAMES - 1)):
-        out = dict(zip(names, session.run(None, {"obs": np.zeros((1, 5), np.float32), "time_step": np.array([[t]], np.float32)})))
+        out = dict(
+            zip(
+                names,
+                session.run(None, {"obs": np.zeros((1, 5), np.float32), "time_step": np.array([[t]], np.float32)}),
+            )
+        )
         np.testing.assert_array_equal(out["joint_pos"][0], ref["joint_pos"][expected])
         np.testing.assert_array_equal(out["body_quat_w"][0], ref["body_quat_w"][expected])
         assert out["body_pos_w"].shape == (1, 14, 3)
@@ -105,12 +121,16 @@ def test_metadata_parses_back_to_the_run_config():
     env = make_env(cfg.task, cfg.env)
     meta = metadata(cfg, env)
     names = meta["joint_names"].split(",")
-    assert names == list(g1.actuated_joint_names()) and meta["joint_names_sdk_order"].split(",") == list(g1.SDK_JOINT_ORDER)
+    assert names == list(g1.actuated_joint_names()) and meta["joint_names_sdk_order"].split(",") == list(
+        g1.SDK_JOINT_ORDER
+    )
     gains = g1.gains()
     np.testing.assert_allclose([float(v) for v in meta["joint_stiffness"].split(",")], gains.stiffness, rtol=1e-5)
     np.testing.assert_allclose([float(v) for v in meta["joint_damping"].split(",")], gains.damping, rtol=1e-5)
     np.testing.assert_allclose([float(v) for v in meta["action_scale"].split(",")], gains.action_scale, rtol=1e-5)
-    np.testing.assert_allclose([float(v) for v in meta["default_joint_pos"].split(",")], g1.default_joint_pos(), atol=1e-6)
+    np.testing.assert_allclose(
+        [float(v) for v in meta["default_joint_pos"].split(",")], g1.default_joint_pos(), atol=1e-6
+    )
     obs = [(n.split(":")[0], int(n.split(":")[1])) for n in meta["observation_names"].split(",")]
     assert obs == env.observation_names() and sum(s for _, s in obs) == env.observation_size["state"][0]
     assert meta["anchor_body_name"] == "torso_link" and float(meta["control_dt"]) == 0.02

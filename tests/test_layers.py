@@ -35,7 +35,13 @@ def import_edges() -> list[tuple[str, str, int, bool]]:
     edges = []
     for mod, path in sorted(known.items()):
         tree = ast.parse(path.read_text())
-        lazy_lines = {n.lineno for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)) for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
+        lazy_lines = {
+            n.lineno
+            for f in ast.walk(tree)
+            if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+            for n in ast.walk(f)
+            if isinstance(n, (ast.Import, ast.ImportFrom))
+        }
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("egohtr_rl"):
                 names = [f"{node.module}.{a.name}" for a in node.names]
@@ -84,7 +90,11 @@ def test_no_import_goes_up_a_layer():
 def test_the_layer_check_catches_an_upward_import():
     """The rule above can fail: the scene importing the retargeter would be reported."""
     assert layer_of("egohtr_rl.retarget.pipeline") > layer_of("egohtr_rl.scene.fitted")
-    assert layer_of("egohtr_rl.motion.contact_labels") < layer_of("egohtr_rl.scene.fitted") < layer_of("egohtr_rl.motion.reference")
+    assert (
+        layer_of("egohtr_rl.motion.contact_labels")
+        < layer_of("egohtr_rl.scene.fitted")
+        < layer_of("egohtr_rl.motion.reference")
+    )
     assert layer_of("egohtr_rl.cli") == len(LAYERS) - 1 and layer_of("egohtr_rl") == 0
 
 

@@ -19,9 +19,17 @@ from egohtr_rl.train.learner import Learner, adam_step_counts
 
 TARGET = jnp.array([0.6, -0.4, 0.2])
 PPO = PPOConfig(
-    num_envs=64, num_minibatches=4, unroll_length=4, num_updates_per_batch=4, learning_rate=3e-3, entropy_cost=1e-2,
-    discounting=0.0, policy_hidden=(16,), value_hidden=(16,), init_noise_std=0.5,
-)  # fmt: skip
+    num_envs=64,
+    num_minibatches=4,
+    unroll_length=4,
+    num_updates_per_batch=4,
+    learning_rate=3e-3,
+    entropy_cost=1e-2,
+    discounting=0.0,
+    policy_hidden=(16,),
+    value_hidden=(16,),
+    init_noise_std=0.5,
+)
 EPOCHS = 3
 
 
@@ -91,7 +99,10 @@ def test_value_loss_is_rsl_rl_clipped_squared_error(learner):
 
     state = learner.init(seed=7)
     b, t = 8, 4
-    obs = {"state": jax.random.normal(jax.random.PRNGKey(1), (b, t, 2)), "privileged_state": jax.random.normal(jax.random.PRNGKey(2), (b, t, 2))}
+    obs = {
+        "state": jax.random.normal(jax.random.PRNGKey(1), (b, t, 2)),
+        "privileged_state": jax.random.normal(jax.random.PRNGKey(2), (b, t, 2)),
+    }
     normalizer, _, value_params = learner.inference_params(state)
     v = learner.network.value_network.apply(normalizer, value_params, obs)
     reward = jax.random.normal(jax.random.PRNGKey(3), (b, t))
@@ -99,9 +110,13 @@ def test_value_loss_is_rsl_rl_clipped_squared_error(learner):
     policy = learner.make_policy(learner.inference_params(state))
     actions, extras = jax.vmap(policy, in_axes=(1, None), out_axes=1)(obs, jax.random.PRNGKey(4))
     data = Transition(
-        observation=obs, action=actions, reward=reward, discount=jnp.ones((b, t)), next_observation=obs,
+        observation=obs,
+        action=actions,
+        reward=reward,
+        discount=jnp.ones((b, t)),
+        next_observation=obs,
         extras={"state_extras": {"truncation": jnp.zeros((b, t))}, "policy_extras": {**extras, "value": old_value}},
-    )  # fmt: skip
+    )
     (_, metrics), _ = learner._loss_and_grad(state.params, state.normalizer_params, data, jax.random.PRNGKey(5))
     eps = PPO.clipping_epsilon
     clipped = old_value + jnp.clip(v - old_value, -eps, eps)

@@ -40,7 +40,12 @@ def test_native_stderr_filter_drops_only_the_aot_false_alarm():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert done.returncode == 0
-    assert done.stderr.split(b"\n") == [b"E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported", b"real error", b"\rtrain 50%\rtrain 100%", b""]
+    assert done.stderr.split(b"\n") == [
+        b"E0000 cpu_aot_loader.cc:220] Target machine feature +avx512f is not supported",
+        b"real error",
+        b"\rtrain 50%\rtrain 100%",
+        b"",
+    ]
 
 
 def test_progress_bar_updates_are_not_held_back():

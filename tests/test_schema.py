@@ -39,7 +39,14 @@ def test_unknown_key_names_file_key_and_closest_match():
 
 @pytest.mark.parametrize(
     ("value", "kwargs"),
-    [(True, {}), (float("nan"), {}), ("1", {}), (-1, {"minimum": 0}), (0, {"positive": True}), (1.5, {"integer": True})],
+    [
+        (True, {}),
+        (float("nan"), {}),
+        ("1", {}),
+        (-1, {"minimum": 0}),
+        (0, {"positive": True}),
+        (1.5, {"integer": True}),
+    ],
 )
 def test_number_rejects(value, kwargs):
     assert "field 'x'" in _err(lambda: Table({"x": value}, "f.toml").number("x", **kwargs))
@@ -59,9 +66,14 @@ def test_override_dataclass_checks_each_field_by_type():
     assert o == Outer(Inner(2.0), 5, True, (8,), (1.0, 2.0))
     assert isinstance(o.inner.gain, float)
     for raw, needle in [
-        ({"inner": {"gian": 1}}, "inner.gian"), ({"inner": 3}, "expected a table"), ({"count": 2.0}, "expected an integer"),
-        ({"on": 1}, "true or false"), ({"sizes": []}, "list of integers"), ({"pair": [1]}, "list of 2 numbers"), ({"mode": 3}, "a string"),
-    ]:  # fmt: skip
+        ({"inner": {"gian": 1}}, "inner.gian"),
+        ({"inner": 3}, "expected a table"),
+        ({"count": 2.0}, "expected an integer"),
+        ({"on": 1}, "true or false"),
+        ({"sizes": []}, "list of integers"),
+        ({"pair": [1]}, "list of 2 numbers"),
+        ({"mode": 3}, "a string"),
+    ]:
         assert needle in _err(lambda: override_dataclass(Outer(), Table(raw, "f.toml")))
 
 

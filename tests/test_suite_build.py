@@ -69,7 +69,12 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
     ij = np.round((xy - hm.origin_w) / hm.resolution_m).astype(int)
     np.testing.assert_allclose(hm.heights_m[ij[:, 1], ij[:, 0]], 0.2, atol=0.01)
     mtime = (out / "climb.toml").stat().st_mtime_ns
-    assert main(["suite", "build", "--manifest", str(manifest), "--out", str(out), "--wheel", str(wheel), "--only", "climb"]) == 0
+    assert (
+        main(
+            ["suite", "build", "--manifest", str(manifest), "--out", str(out), "--wheel", str(wheel), "--only", "climb"]
+        )
+        == 0
+    )
     assert (out / "climb.toml").stat().st_mtime_ns == mtime  # built earlier: kept
 
 
@@ -77,7 +82,10 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
     "text, message",
     [
         ('[[task]]\nname = "a"\nholosoma = 0\nreference = "x.npz"\n', "expected exactly one of `holosoma`"),
-        ('[[task]]\nname = "a"\nholosoma = 0\nfit = "stones"\n', "field 'task[0].fit': a fitted terrain needs a `reference` clip"),
+        (
+            '[[task]]\nname = "a"\nholosoma = 0\nfit = "stones"\n',
+            "field 'task[0].fit': a fitted terrain needs a `reference` clip",
+        ),
         ('[[task]]\nname = "a"\nreference = "x.npz"\nfit = "ramp"\n', "task[0].fit"),
         ('[[task]]\nname = "a"\nholosoma = 0\n[[task]]\nname = "a"\nholosoma = 1\n', "expected a new file name"),
         ("", "the manifest lists no [[task]]"),
@@ -108,4 +116,7 @@ def test_the_manifest_is_not_a_task_file(capsys):
     from tests.conftest import REPO
 
     assert main(["train", str(REPO / "tasks" / "suite.toml"), "--smoke"]) == 2
-    assert "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files" in capsys.readouterr().err
+    assert (
+        "this is a suite manifest, not a task file: `egohtr-rl suite build` makes its task files"
+        in capsys.readouterr().err
+    )

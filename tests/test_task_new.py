@@ -22,7 +22,17 @@ def walk_csv(tmp_path):
 
 def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
     out = tmp_path / "tasks" / "climb.toml"
-    args = ["task", "new", "climb", "--motion", str(DEMO / "climb_box_up_human.npy"), "--terrain", str(DEMO / "climb_boxes.obj"), "--out", str(out)]
+    args = [
+        "task",
+        "new",
+        "climb",
+        "--motion",
+        str(DEMO / "climb_box_up_human.npy"),
+        "--terrain",
+        str(DEMO / "climb_boxes.obj"),
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "valid start frames 600/601" in printed and f"python train.py --task {out}" in printed
@@ -38,7 +48,17 @@ def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
 @pytest.mark.slow
 def test_the_task_made_from_human_input_passes_the_smoke_training(tmp_path, capsys):
     out = tmp_path / "tasks" / "climb.toml"
-    args = ["task", "new", "climb", "--motion", str(DEMO / "climb_box_up_human.npy"), "--terrain", str(DEMO / "climb_boxes.obj"), "--out", str(out)]
+    args = [
+        "task",
+        "new",
+        "climb",
+        "--motion",
+        str(DEMO / "climb_box_up_human.npy"),
+        "--terrain",
+        str(DEMO / "climb_boxes.obj"),
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     run = tmp_path / "run"
     assert main(["train", str(out), "--smoke", "--out", str(run)]) == 0

@@ -41,11 +41,23 @@ def fake_run(run_dir: Path, curve: list[tuple[int, float, float]], final: dict) 
 def test_summary_rows_come_from_each_runs_own_files(tmp_path):
     task = write_task(tmp_path / "a.toml", "a", mesh=str(DEMO / "climb_boxes.obj"))
     flat = write_task(tmp_path / "b.toml", "b")
-    runs = [RunSpec("a", 0, str(task), run_name="a"), RunSpec("b", 0, str(flat), run_name="b"), RunSpec("c", 0, str(flat), run_name="c")]
+    runs = [
+        RunSpec("a", 0, str(task), run_name="a"),
+        RunSpec("b", 0, str(flat), run_name="b"),
+        RunSpec("c", 0, str(flat), run_name="c"),
+    ]
     # SR 0, 0.4, 0.7, 0.6, 0.9: the mean of the last three first reaches 50 % at the fourth evaluation
     curve = [(0, 0.0, 0.0), (100, 60.0, 0.4), (200, 120.0, 0.7), (300, 180.0, 0.6), (400, 240.0, 0.9)]
-    final = {"success_rate": 0.875, "env_steps": 400, "wall_s": 250.0, "clip_s": 12.0, "device": "NVIDIA H100 80GB HBM3",
-             "body_pos_error_mm": 41.5, "contact_agreement_pct": 88.0, "bins": [{"success_rate": 1.0}, {"success_rate": 0.5}]}  # fmt: skip
+    final = {
+        "success_rate": 0.875,
+        "env_steps": 400,
+        "wall_s": 250.0,
+        "clip_s": 12.0,
+        "device": "NVIDIA H100 80GB HBM3",
+        "body_pos_error_mm": 41.5,
+        "contact_agreement_pct": 88.0,
+        "bins": [{"success_rate": 1.0}, {"success_rate": 0.5}],
+    }
     fake_run(tmp_path / "a", curve, final)
     fake_run(tmp_path / "b", [(0, 0.0, 0.0), (100, 50.0, 0.2)], final | {"success_rate": 0.2})
     row = run_result(tmp_path / "a", runs[0])
@@ -83,10 +95,14 @@ def _starts(run_dir: Path) -> list[str]:
 
 @pytest.mark.slow
 def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
-    tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in ("a", "b", "c")]  # one clip: one set of compiled programs
+    tasks = [
+        str(write_task(tmp_path / f"{n}.toml", n)) for n in ("a", "b", "c")
+    ]  # one clip: one set of compiled programs
     out = tmp_path / "queue"
     cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", *tasks, "--smoke", "--out", str(out)]
-    env = dict(os.environ, CUDA_VISIBLE_DEVICES="0,1", PYTHONUNBUFFERED="1")  # two fake devices (JAX on CPU ignores the pin)
+    env = dict(
+        os.environ, CUDA_VISIBLE_DEVICES="0,1", PYTHONUNBUFFERED="1"
+    )  # two fake devices (JAX on CPU ignores the pin)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 1500
     while time.time() < deadline and proc.poll() is None and not (out / "c" / "log.txt").is_file():
@@ -110,12 +126,22 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
         final = json.loads((out / row["task"] / "eval.json").read_text())
         assert row["env_steps"] == final["env_steps"] == SMOKE_STEPS
         assert row["success_rate"] == final["success_rate"] and row["body_pos_error_mm"] == final["body_pos_error_mm"]
-        assert row["bin_success_rate"] == [b["success_rate"] for b in final["bins"]] and row["device"] == final["device"] == "cpu"
+        assert (
+            row["bin_success_rate"] == [b["success_rate"] for b in final["bins"]]
+            and row["device"] == final["device"] == "cpu"
+        )
         steps = [int(r["env_steps"]) for r in csv.DictReader(open(out / row["task"] / "metrics.csv"))]
         assert steps == sorted(set(steps)) and steps[-1] == SMOKE_STEPS  # a resumed curve, no repeated rows
     for name in ("results.csv", "results.md", "sr_curves.png"):
         assert (out / name).stat().st_size > 0 and (store / name).stat().st_size > 0
-    assert sorted(p.name for p in (store / "runs").iterdir()) == ["a.csv", "a.json", "b.csv", "b.json", "c.csv", "c.json"]
+    assert sorted(p.name for p in (store / "runs").iterdir()) == [
+        "a.csv",
+        "a.json",
+        "b.csv",
+        "b.json",
+        "c.csv",
+        "c.json",
+    ]
     # a later session on a fresh machine: only the store is left, and nothing is trained again
     shutil.rmtree(out)
     again = subprocess.run(cmd + ["--store", str(store)], env=env, capture_output=True, text=True, timeout=600)

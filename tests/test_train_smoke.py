@@ -27,7 +27,16 @@ TOTAL_STEPS = 2048
 @pytest.mark.slow
 def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--out", str(run)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "egohtr_rl.cli",
+        "train",
+        str(REPO / "tasks" / "climb_box_up.toml"),
+        "--smoke",
+        "--out",
+        str(run),
+    ]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 1500
@@ -81,16 +90,23 @@ def optimizer_counts(tree) -> list[int]:
     """Every ``count`` in a checkpoint's optimiser state dict (Adam's update count per optax stage)."""
     if not isinstance(tree, dict):
         return []
-    return [int(v) for k, v in sorted(tree.items()) if k == "count"] + [c for k, v in sorted(tree.items()) for c in optimizer_counts(v)]
+    return [int(v) for k, v in sorted(tree.items()) if k == "count"] + [
+        c for k, v in sorted(tree.items()) for c in optimizer_counts(v)
+    ]
 
 
 def test_episode_means_weigh_ended_episodes_only():
     import jax.numpy as jnp
 
     done = jnp.array([[0.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
-    metrics = {"length": jnp.array([[3.0, 4.0], [2.0, 9.0], [7.0, 7.0]]), "sum_reward": jnp.array([[1.0, 8.0], [2.0, 5.0], [0.0, 0.0]]),
-               "reward/contact": jnp.array([[0.5, 3.0], [1.0, 9.0], [4.0, 4.0]])}  # fmt: skip
-    means = episode_means({k: float(v) for k, v in episode_sums({"episode_done": done, "episode_metrics": metrics}).items()})
+    metrics = {
+        "length": jnp.array([[3.0, 4.0], [2.0, 9.0], [7.0, 7.0]]),
+        "sum_reward": jnp.array([[1.0, 8.0], [2.0, 5.0], [0.0, 0.0]]),
+        "reward/contact": jnp.array([[0.5, 3.0], [1.0, 9.0], [4.0, 4.0]]),
+    }
+    means = episode_means(
+        {k: float(v) for k, v in episode_sums({"episode_done": done, "episode_metrics": metrics}).items()}
+    )
     assert means == {"episode/length": 3.0, "episode/sum_reward": 5.0, "episode/reward/contact": 4.0 / 6.0}
     assert episode_means({"episodes": 0.0, "length": 0.0, "sum_reward": 0.0}) == {}
 
@@ -115,7 +131,9 @@ def test_budgeted_runs_evaluate_by_wall_clock():
 
     # no budget: the step schedule alone
     assert not evaluation_due(100, 200, 1000, 50.0, 0.0, None, None)
-    assert evaluation_due(200, 200, 1000, 50.0, 0.0, None, None) and evaluation_due(1000, 5000, 1000, 1.0, 0.0, None, None)
+    assert evaluation_due(200, 200, 1000, 50.0, 0.0, None, None) and evaluation_due(
+        1000, 5000, 1000, 1.0, 0.0, None, None
+    )
     # a 600 s budget with 30 evaluations: every 20 s of wall-clock, whatever the step count
     every = 600.0 / 30
     assert not evaluation_due(100, 10**9, 10**10, 119.0, 100.0, every, 600.0)

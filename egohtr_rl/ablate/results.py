@@ -14,9 +14,18 @@ from egohtr_rl.runner.curves import summarize
 from egohtr_rl.runner.results import RunResult
 
 CSV_FIELDS = (
-    "run", "arm", "seed", "sigma_m", "best_success_rate", "env_steps_to_sr50", "success_rate", "success_rate_task_reference",
-    "env_steps", "wall_s", "device",
-)  # fmt: skip
+    "run",
+    "arm",
+    "seed",
+    "sigma_m",
+    "best_success_rate",
+    "env_steps_to_sr50",
+    "success_rate",
+    "success_rate_task_reference",
+    "env_steps",
+    "wall_s",
+    "device",
+)
 # per arm, mean ± std over its seeds
 SUMMARIZED = ("best_success_rate", "env_steps_to_sr50", "success_rate_task_reference")
 
@@ -40,10 +49,14 @@ def _fmt(s: dict, scale: float = 1.0, unit: str = "") -> str:
 
 
 def markdown_table(arms: list[dict], title: str) -> str:
-    lines = [f"| {title} | seeds | Max SR (%) | Conv (env steps, SR ≥ 50 %) | final SR vs clean reference (%) |", "|---|---|---|---|---|"]
+    lines = [
+        f"| {title} | seeds | Max SR (%) | Conv (env steps, SR ≥ 50 %) | final SR vs clean reference (%) |",
+        "|---|---|---|---|---|",
+    ]
     for a in arms:
         lines.append(
-            f"| {a['arm']} | {a['seeds']} | {_fmt(a['best_success_rate'], 100)} | {_fmt(a['env_steps_to_sr50'], 1e-6, ' M')} "
+            f"| {a['arm']} | {a['seeds']} | {_fmt(a['best_success_rate'], 100)} | "
+            f"{_fmt(a['env_steps_to_sr50'], 1e-6, ' M')} "
             f"| {_fmt(a['success_rate_task_reference'], 100)} |"
         )
     return "\n".join(lines) + "\n"
@@ -77,7 +90,10 @@ def write_results(out_dir: Path, results: list[RunResult], title: str) -> list[P
     if len({a["sigma_m"] for a in arms}) > 1:
         fig, ax = plt.subplots(figsize=(5, 3.5))
         sig = [a["sigma_m"] for a in arms]
-        for key, label in (("best_success_rate", "Max SR (noisy reference)"), ("success_rate_task_reference", "final SR (clean reference)")):
+        for key, label in (
+            ("best_success_rate", "Max SR (noisy reference)"),
+            ("success_rate_task_reference", "final SR (clean reference)"),
+        ):
             m = [100 * (a[key]["mean"] or 0) for a in arms]
             s = [100 * (a[key]["std"] or 0) for a in arms]
             ax.errorbar(sig, m, yerr=s, marker="o", capsize=3, label=label)
@@ -89,4 +105,3 @@ def write_results(out_dir: Path, results: list[RunResult], title: str) -> list[P
         save_figure(fig, out_dir / "sr_vs_sigma.png")
         paths.append(out_dir / "sr_vs_sigma.png")
     return paths
-

@@ -46,7 +46,13 @@ def sigma_of(origin: dict | None) -> float:
 
 
 def root_noise_runs(
-    task: Path, out_dir: Path, sigmas: list[float], seeds: int, noise: RootNoise, overrides: dict, steps: int | None,
+    task: Path,
+    out_dir: Path,
+    sigmas: list[float],
+    seeds: int,
+    noise: RootNoise,
+    overrides: dict,
+    steps: int | None,
     budget_s: float | None,
 ) -> list[RunSpec]:
     """``seeds`` runs per noise level; a noisy run trains on ``<run dir>/reference_noisy.npz``, which
@@ -55,12 +61,20 @@ def root_noise_runs(
     for sigma_m in sigmas:
         model = RootNoise(sigma_m, noise.kind, noise.corr_time_s)
         for seed in range(seeds):
-            spec = RunSpec(f"sigma={sigma_m:g}", seed, str(task), overrides, num_timesteps=steps, time_budget_s=budget_s)
+            spec = RunSpec(
+                f"sigma={sigma_m:g}", seed, str(task), overrides, num_timesteps=steps, time_budget_s=budget_s
+            )
             if sigma_m > 0:
                 spec = RunSpec(
-                    spec.arm, seed, str(task), overrides, reference=str(out_dir / spec.name / NOISY_REFERENCE),
-                    reference_origin=model.origin(noise_seed(seed)), num_timesteps=steps, time_budget_s=budget_s,
-                )  # fmt: skip
+                    spec.arm,
+                    seed,
+                    str(task),
+                    overrides,
+                    reference=str(out_dir / spec.name / NOISY_REFERENCE),
+                    reference_origin=model.origin(noise_seed(seed)),
+                    num_timesteps=steps,
+                    time_budget_s=budget_s,
+                )
             runs.append(spec)
     return runs
 
@@ -77,14 +91,18 @@ def write_noisy_references(runs: list[RunSpec]) -> None:
             clean[spec.task] = load_reference(task.reference, task.terrain_mesh)
         o = spec.reference_origin
         Path(spec.reference).parent.mkdir(parents=True, exist_ok=True)
-        write_npz(spec.reference, noisy_reference(clean[spec.task], o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"]))
+        write_npz(
+            spec.reference, noisy_reference(clean[spec.task], o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"])
+        )
 
 
 # pi_0 tracks only; pi_1 adds the temporal foot-contact reward (the paper's contact ablation)
 CONTACT_ARMS = (("pi0 tracking only", {"env": {"rewards": {"contact": 0.0}}}), ("pi1 + contact reward", {}))
 
 
-def contact_reward_runs(task: Path, seeds: int, overrides: dict, steps: int | None, budget_s: float | None) -> list[RunSpec]:
+def contact_reward_runs(
+    task: Path, seeds: int, overrides: dict, steps: int | None, budget_s: float | None
+) -> list[RunSpec]:
     return [
         RunSpec(arm, seed, str(task), merge(overrides, arm_overrides), num_timesteps=steps, time_budget_s=budget_s)
         for arm, arm_overrides in CONTACT_ARMS

@@ -14,16 +14,29 @@ from egohtr_rl.quiet import quiet_third_party
 from egohtr_rl.runner.queue import RunsFailed
 
 EXIT_USER_ERROR = 2
-DESCRIPTION = "Human motion to Unitree G1 tracking experts: retarget, build terrains, train, evaluate, export. One subcommand per stage."
+DESCRIPTION = (
+    "Human motion to Unitree G1 tracking experts: retarget, build terrains, train, evaluate, export. "
+    "One subcommand per stage."
+)
 
 
 def build_parser() -> Parser:
     parser = Parser(prog="egohtr-rl", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (
-        motion.add_retarget, motion.add_view, motion.add_convert, motion.add_metrics, tasks.add_scene, tasks.add_task, tasks.add_suite,
-        training.add_train, policy.add_eval, policy.add_export, training.add_ablate, policy.add_play,
-    ):  # fmt: skip
+        motion.add_retarget,
+        motion.add_view,
+        motion.add_convert,
+        motion.add_metrics,
+        tasks.add_scene,
+        tasks.add_task,
+        tasks.add_suite,
+        training.add_train,
+        policy.add_eval,
+        policy.add_export,
+        training.add_ablate,
+        policy.add_play,
+    ):
         add(sub)
     return parser
 
@@ -54,4 +67,3 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-

@@ -23,7 +23,9 @@ class Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, integer: bool = False, unit: str = ""):
+def number(
+    lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, integer: bool = False, unit: str = ""
+):
     """An argparse ``type``: a finite number (``integer``: an int) in [lo, hi] ((lo, hi] if ``lo_open``)."""
     kind = "an integer" if integer else "a number"
     bounds = []
@@ -38,7 +40,11 @@ def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
             value = int(text) if integer else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {expected}, got '{text}'") from None
-        if not math.isfinite(value) or (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
+        if (
+            not math.isfinite(value)
+            or (lo is not None and (value <= lo if lo_open else value < lo))
+            or (hi is not None and value > hi)
+        ):
             raise argparse.ArgumentTypeError(f"expected {expected}, got '{text}'")
         return value
 

@@ -13,17 +13,47 @@ from egohtr_rl.outputs import check_output_file
 def add_retarget(sub) -> None:
     p = sub.add_parser("retarget", help="human motion (BVH, SMPL-X npz, joint-position npy) -> G1 motion npz")
     p.add_argument("input", type=Path, help="human motion: .bvh, .npy (T, J, 3) joint positions or SMPL-X .npz")
-    p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels); OUT.report.json goes beside it")
-    p.add_argument("--skeleton", default="auto", help="shipped map name (e.g. holosoma_mocap), a map .toml, or auto to detect")
-    p.add_argument("--fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=None, help="input frame rate, if the file does not carry one")
-    p.add_argument("--out-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=50.0, help="output frame rate")
-    p.add_argument("--unit", default="auto", choices=["auto", "m", "cm", "mm", "inch", "cmu"], help="length unit of the input")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output .npz (BeyondMimic format + contact labels); OUT.report.json goes beside it",
+    )
+    p.add_argument(
+        "--skeleton", default="auto", help="shipped map name (e.g. holosoma_mocap), a map .toml, or auto to detect"
+    )
+    p.add_argument(
+        "--fps",
+        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
+        default=None,
+        help="input frame rate, if the file does not carry one",
+    )
+    p.add_argument(
+        "--out-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=50.0, help="output frame rate"
+    )
+    p.add_argument(
+        "--unit", default="auto", choices=["auto", "m", "cm", "mm", "inch", "cmu"], help="length unit of the input"
+    )
     p.add_argument("--up", default="auto", choices=["auto", "z", "y"], help="up axis of the input")
     p.add_argument("--terrain", type=Path, default=None, help="scene mesh in the motion's world frame")
-    p.add_argument("--terrain-scale", default="scaled", choices=["scaled", "real"],
-                   help="scale the terrain with the human (as in the paper) or keep it at real size")  # fmt: skip
-    p.add_argument("--heading-deg", type=number(-360, 360, unit="degrees"), default=None, help="initial facing direction; default keeps the input's")
-    p.add_argument("--human-height", type=number(*HUMAN_HEIGHT_M, unit="m"), default=None, help="subject height; default from bone lengths")
+    p.add_argument(
+        "--terrain-scale",
+        default="scaled",
+        choices=["scaled", "real"],
+        help="scale the terrain with the human (as in the paper) or keep it at real size",
+    )
+    p.add_argument(
+        "--heading-deg",
+        type=number(-360, 360, unit="degrees"),
+        default=None,
+        help="initial facing direction; default keeps the input's",
+    )
+    p.add_argument(
+        "--human-height",
+        type=number(*HUMAN_HEIGHT_M, unit="m"),
+        default=None,
+        help="subject height; default from bone lengths",
+    )
     p.add_argument("--fill-nan", action="store_true", help="interpolate non-finite frames instead of rejecting them")
     p.add_argument("--smplx-model", default=None, help="directory of the licensed SMPL-X model files")
     p.add_argument("--csv", type=Path, default=None, help="also write a LAFAN1-G1 CSV (Unitree SDK joint order)")
@@ -55,7 +85,10 @@ def cmd_retarget(args) -> int:
     )
     mesh = None if args.terrain is None else load_mesh(args.terrain)
     options = RetargetOptions(
-        fps_out=args.out_fps, human_height_m=args.human_height, terrain_scale=args.terrain_scale, heading_deg=args.heading_deg
+        fps_out=args.out_fps,
+        human_height_m=args.human_height,
+        terrain_scale=args.terrain_scale,
+        heading_deg=args.heading_deg,
     )
     result = retarget(human, smap, mesh, options, progress=not args.quiet)
     report = dict(result.report)
@@ -83,20 +116,35 @@ def print_retarget_summary(out: Path, report_path: Path, r: dict) -> None:
     print(f"wrote {out} ({r['output_frames']} frames at {r['output_fps']:g} fps) and {report_path}")
     print(
         f"  body error mean {r['body_error_mm']['mean']} mm | foothold median {r['foothold_error_mm']['median']} mm"
-        f" | skating mean {r['foot_skating_mm_per_frame']['mean']} mm/frame | penetration max {r['max_penetration_mm']} mm"
+        f" | skating mean {r['foot_skating_mm_per_frame']['mean']} mm/frame | penetration max "
+        f"{r['max_penetration_mm']} mm"
         f" | joint-limit violations {r['joint_limit_violations']}"
     )
-    print(f"  scale {r['scale']} (human {r['human_height_m']} m) | {r['input_frames_per_s_at_30fps']} input frames/s (30 fps)")
+    print(
+        f"  scale {r['scale']} (human {r['human_height_m']} m) | {r['input_frames_per_s_at_30fps']} input frames/s "
+        "(30 fps)"
+    )
 
 
 def add_view(sub) -> None:
     p = sub.add_parser("view", help="render a G1 motion npz to MP4 offscreen")
     p.add_argument("motion", type=Path, help="G1 motion npz (from retarget)")
     p.add_argument("--video", type=Path, required=True, help="output .mp4")
-    p.add_argument("--terrain", type=Path, default=None, help="the mesh given to retarget (its transform is in the npz)")
-    p.add_argument("--width", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=480, help="video width")
-    p.add_argument("--height", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=360, help="video height")
-    p.add_argument("--video-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=25.0, help="video frame rate (at most the motion's)")
+    p.add_argument(
+        "--terrain", type=Path, default=None, help="the mesh given to retarget (its transform is in the npz)"
+    )
+    p.add_argument(
+        "--width", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=480, help="video width"
+    )
+    p.add_argument(
+        "--height", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=360, help="video height"
+    )
+    p.add_argument(
+        "--video-fps",
+        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
+        default=25.0,
+        help="video frame rate (at most the motion's)",
+    )
     p.set_defaults(func=cmd_view)
 
 
@@ -118,14 +166,31 @@ def cmd_view(args) -> int:
 
 
 def add_convert(sub) -> None:
-    p = sub.add_parser("convert", help="any G1 motion (LAFAN1-G1 CSV, holosoma npz, GMR pickle, this npz) -> this project's npz at 50 fps")
-    p.add_argument("input", type=Path, help="G1 motion: .csv (LAFAN1-G1), holosoma/OmniRetarget .npz, GMR .pkl or this project's .npz")
+    p = sub.add_parser(
+        "convert",
+        help="any G1 motion (LAFAN1-G1 CSV, holosoma npz, GMR pickle, this npz) -> this project's npz at 50 fps",
+    )
+    p.add_argument(
+        "input",
+        type=Path,
+        help="G1 motion: .csv (LAFAN1-G1), holosoma/OmniRetarget .npz, GMR .pkl or this project's .npz",
+    )
     p.add_argument("--out", type=Path, required=True, help="output .npz (BeyondMimic format + contact labels)")
-    p.add_argument("--fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=None,
-                   help="input frame rate; default the file's own (LAFAN1 CSV: 30)")  # fmt: skip
-    p.add_argument("--terrain", type=Path, default=None, help="scene mesh the clip moves on, for deriving missing contact labels")
-    p.add_argument("--transform", type=Path, default=None,
-                   help="4x4 terrain mesh -> motion world (.npy or .txt), written as terrain_transform_w")  # fmt: skip
+    p.add_argument(
+        "--fps",
+        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
+        default=None,
+        help="input frame rate; default the file's own (LAFAN1 CSV: 30)",
+    )
+    p.add_argument(
+        "--terrain", type=Path, default=None, help="scene mesh the clip moves on, for deriving missing contact labels"
+    )
+    p.add_argument(
+        "--transform",
+        type=Path,
+        default=None,
+        help="4x4 terrain mesh -> motion world (.npy or .txt), written as terrain_transform_w",
+    )
     p.set_defaults(func=cmd_convert)
 
 
@@ -146,8 +211,11 @@ def cmd_convert(args) -> int:
     write_npz(args.out, result.motion)
     m = result.motion
     contacts = "derived from the feet" if result.contacts_derived else "from the file"
-    print(f"wrote {args.out} ({m.num_frames} frames at {m.fps:g} fps) from {FORMATS[result.format]}; contact labels {contacts}"
-          f" (left {m.contact[:, 0].mean():.0%}, right {m.contact[:, 1].mean():.0%} of frames)")  # fmt: skip
+    print(
+        f"wrote {args.out} ({m.num_frames} frames at {m.fps:g} fps) from {FORMATS[result.format]}; contact labels "
+        f"{contacts}"
+        f" (left {m.contact[:, 0].mean():.0%}, right {m.contact[:, 1].mean():.0%} of frames)"
+    )
     return 0
 
 
@@ -155,10 +223,18 @@ def add_metrics(sub) -> None:
     p = sub.add_parser("metrics", help="MPJPE, PA-/W-/WA-MPJPE, RTE, jitter, foot skating of PRED against GT")
     p.add_argument("pred", type=Path, help="prediction: any human motion file or a G1 motion npz")
     p.add_argument("gt", type=Path, help="ground truth: any human motion file or a G1 motion npz")
-    p.add_argument("--joints", type=Path, default=None, help="TOML joint map ([joints] pred = \"gt\", optional [roles])")
-    p.add_argument("--skeleton", default="auto", help="skeleton map for human inputs (also pairs G1 bodies with human joints)")
+    p.add_argument("--joints", type=Path, default=None, help='TOML joint map ([joints] pred = "gt", optional [roles])')
+    p.add_argument(
+        "--skeleton", default="auto", help="skeleton map for human inputs (also pairs G1 bodies with human joints)"
+    )
     p.add_argument("--out", type=Path, default=None, help="report JSON; a .segments.csv and a .png go beside it")
-    p.add_argument("--lag-search", type=number(0, 60, unit="s"), default=0.0, metavar="S", help="search a time offset up to S seconds")
+    p.add_argument(
+        "--lag-search",
+        type=number(0, 60, unit="s"),
+        default=0.0,
+        metavar="S",
+        help="search a time offset up to S seconds",
+    )
     p.add_argument("--last-segment", choices=["keep", "merge"], default="keep", help="keep (WHAM) or merge (TRAM)")
     p.add_argument("--segment-frames", type=number(2, integer=True), default=100, help="frames per W-/WA-MPJPE segment")
     p.set_defaults(func=cmd_metrics)

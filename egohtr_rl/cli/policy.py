@@ -15,18 +15,24 @@ def add_eval(sub) -> None:
     p.add_argument("run", type=Path, help="run directory")
     p.add_argument("--video", type=Path, default=None, help="also render the noise-free episode's rollout to this .mp4")
     p.add_argument(
-        "--envs", type=number(2, integer=True), default=None,
+        "--envs",
+        type=number(2, integer=True),
+        default=None,
         help="evaluation episodes, half from the first frame, half over the bins (default: 2048 on a GPU, 64 on a CPU)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--noise-free", action="store_true",
+        "--noise-free",
+        action="store_true",
         help="start every episode from the reference state with a nominal robot (default: the training reset noise, "
         "observation noise and randomisation without pushes, plus one noise-free episode)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--allow-changed-reference", action="store_true",
-        help="use the run's input files even if their bytes changed since it trained (config.json records their sha256)",
-    )  # fmt: skip
+        "--allow-changed-reference",
+        action="store_true",
+        help=(
+            "use the run's input files even if their bytes changed since it trained (config.json records their sha256)"
+        ),
+    )
     p.set_defaults(func=cmd_eval)
 
 
@@ -53,22 +59,32 @@ def cmd_eval(args) -> int:
 
         check_renderer()
     envs = args.envs if args.envs is not None else default_eval_envs()
-    result = evaluate_run(args.run, envs, args.video, noisy=not args.noise_free, allow_changed_reference=args.allow_changed_reference)
+    result = evaluate_run(
+        args.run, envs, args.video, noisy=not args.noise_free, allow_changed_reference=args.allow_changed_reference
+    )
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:
-        print(f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean frame reached {row['mean_end_frame']:.0f}")
+        print(
+            f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean "
+            f"frame reached {row['mean_end_frame']:.0f}"
+        )
     return 0
 
 
 def add_export(sub) -> None:
     p = sub.add_parser("export", help="a run's policy as ONNX for the G1, checked at export")
     p.add_argument("run", type=Path, help="run directory (trained)")
-    p.add_argument("--out", type=Path, default=None, help="output .onnx (default: RUN/policy.onnx); OUT.json goes beside it")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output .onnx (default: RUN/policy.onnx); OUT.json goes beside it"
+    )
     p.add_argument("--dynamic-batch", action="store_true", help="a batch dimension of any size instead of 1")
     p.add_argument(
-        "--allow-changed-reference", action="store_true",
-        help="use the run's input files even if their bytes changed since it trained (config.json records their sha256)",
-    )  # fmt: skip
+        "--allow-changed-reference",
+        action="store_true",
+        help=(
+            "use the run's input files even if their bytes changed since it trained (config.json records their sha256)"
+        ),
+    )
     p.set_defaults(func=cmd_export)
 
 

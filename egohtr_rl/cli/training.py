@@ -11,21 +11,51 @@ from egohtr_rl.outputs import check_output_dir
 
 def add_train(sub) -> None:
     p = sub.add_parser("train", help="train each task's expert (MJX + brax PPO); resumes; several tasks form one queue")
-    p.add_argument("tasks", type=Path, nargs="+", metavar="TASK", help="task files (tasks/*.toml); several: one queue, one run each")
-    p.add_argument("--out", type=Path, default=None,
-                   help="one task: its run directory (default runs/<task name>); a queue: the directory of its runs and "
-                        "results (default runs/suite)")  # fmt: skip
+    p.add_argument(
+        "tasks",
+        type=Path,
+        nargs="+",
+        metavar="TASK",
+        help="task files (tasks/*.toml); several: one queue, one run each",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="one task: its run directory (default runs/<task name>); a queue: the directory of its runs and "
+        "results (default runs/suite)",
+    )
     p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
-    p.add_argument("--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)")
-    p.add_argument("--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)")
+    p.add_argument(
+        "--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)"
+    )
+    p.add_argument(
+        "--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)"
+    )
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
-    p.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
-                   help="per task: start no new iteration after MIN minutes of training wall-clock, summed over resumes")  # fmt: skip
-    p.add_argument("--runs-per-device", type=number(1, integer=True), default=None,
-                   help="queue: runs trained at once on each visible GPU (default 1)")  # fmt: skip
+    p.add_argument(
+        "--time-budget-min",
+        type=number(0, unit="minutes"),
+        default=None,
+        metavar="MIN",
+        help="per task: start no new iteration after MIN minutes of training wall-clock, summed over resumes",
+    )
+    p.add_argument(
+        "--runs-per-device",
+        type=number(1, integer=True),
+        default=None,
+        help="queue: runs trained at once on each visible GPU (default 1)",
+    )
     p.add_argument("--ray-address", default=None, help="queue: one Ray task (1 GPU) per run on this existing cluster")
-    p.add_argument("--store", type=Path, default=None, metavar="DIR",
-                   help="queue: keep each finished task's row and curve here (e.g. docs/results/suite) and skip tasks already in it")  # fmt: skip
+    p.add_argument(
+        "--store",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help=(
+            "queue: keep each finished task's row and curve here (e.g. docs/results/suite) and skip tasks already in it"
+        ),
+    )
     p.set_defaults(func=cmd_train)
 
 
@@ -77,16 +107,22 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     seen: dict[str, Path] = {}
     for task, cfg in zip(args.tasks, cfgs):
         if cfg.task.name in seen:
-            raise InputError(task, "name", f"task name {cfg.task.name!r} is also the name of {seen[cfg.task.name]}: each run needs its own")
+            raise InputError(
+                task,
+                "name",
+                f"task name {cfg.task.name!r} is also the name of {seen[cfg.task.name]}: each run needs its own",
+            )
         seen[cfg.task.name] = task
     out = args.out or Path("runs") / ("suite_smoke" if args.smoke else "suite")
     check_output_dir(out, "--out")
     if args.store is not None:
         check_output_dir(args.store, "--store")
     runs = [
-        RunSpec(cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name)
+        RunSpec(
+            cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name
+        )
         for task, cfg in zip(args.tasks, cfgs)
-    ]  # fmt: skip
+    ]
     out.mkdir(parents=True, exist_ok=True)
     store = None if args.store is None else ResultStore(args.store)
 
@@ -104,24 +140,53 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
 def add_ablate(sub) -> None:
     p = sub.add_parser("ablate", help="sweeps: root-position noise, contact reward")
     kinds = p.add_subparsers(dest="ablation", required=True)
-    for name, helptext in (("root-noise", "train on references with root-position noise"), ("contact-reward", "pi_0 (tracking only) vs pi_1 (+ contact reward)")):
+    for name, helptext in (
+        ("root-noise", "train on references with root-position noise"),
+        ("contact-reward", "pi_0 (tracking only) vs pi_1 (+ contact reward)"),
+    ):
         q = kinds.add_parser(name, help=helptext)
         q.add_argument("--task", type=Path, required=True, help="task file (tasks/*.toml)")
         q.add_argument("--seeds", type=number(1, integer=True), default=5, help="seeds per arm")
         q.add_argument("--out", type=Path, default=None, help="sweep directory (default runs/<task>_<ablation>)")
-        q.add_argument("--steps", type=number(1, integer=True), default=None, help="env steps per run (default: the task's ppo.num_timesteps)")
+        q.add_argument(
+            "--steps",
+            type=number(1, integer=True),
+            default=None,
+            help="env steps per run (default: the task's ppo.num_timesteps)",
+        )
         q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
-        q.add_argument("--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU")
+        q.add_argument(
+            "--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU"
+        )
         q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
-        q.add_argument("--time-budget-min", type=number(0, unit="minutes"), default=None, metavar="MIN",
-                       help="per run: training wall-clock (compilation included), summed over resumes")  # fmt: skip
-        q.add_argument("--store", type=Path, default=None, metavar="DIR",
-                       help="keep each finished run's results here (e.g. docs/results/ablations/NAME) and skip runs already in it")  # fmt: skip
+        q.add_argument(
+            "--time-budget-min",
+            type=number(0, unit="minutes"),
+            default=None,
+            metavar="MIN",
+            help="per run: training wall-clock (compilation included), summed over resumes",
+        )
+        q.add_argument(
+            "--store",
+            type=Path,
+            default=None,
+            metavar="DIR",
+            help="keep each finished run's results here (e.g. docs/results/ablations/NAME) and skip runs already in it",
+        )
         if name == "root-noise":
-            q.add_argument("--sigmas", type=number_list(0, unit="m"), default="0,0.025,0.05,0.1,0.2", help="comma-separated, metres")
-            q.add_argument("--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset")
-            q.add_argument("--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time")
+            q.add_argument(
+                "--sigmas",
+                type=number_list(0, unit="m"),
+                default="0,0.025,0.05,0.1,0.2",
+                help="comma-separated, metres",
+            )
+            q.add_argument(
+                "--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset"
+            )
+            q.add_argument(
+                "--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time"
+            )
         q.set_defaults(func=cmd_ablate)
     p.set_defaults(func=cmd_ablate)
 

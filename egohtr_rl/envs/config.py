@@ -36,9 +36,19 @@ class RewardConfig:
     undesired_contacts_ref_margin_m: float = 0.03  # the reference "touches" within this of the terrain
     # the reward terms (egohtr_rl/envs/terms.py), summed in this order; each weight is the field of its name
     terms: tuple[str, ...] = (
-        "anchor_pos", "anchor_ori", "body_pos", "body_ori", "body_lin_vel", "body_ang_vel", "feet_pos_w", "hands_pos_w",
-        "contact", "action_rate", "joint_limit", "undesired_contacts",
-    )  # fmt: skip
+        "anchor_pos",
+        "anchor_ori",
+        "body_pos",
+        "body_ori",
+        "body_lin_vel",
+        "body_ang_vel",
+        "feet_pos_w",
+        "hands_pos_w",
+        "contact",
+        "action_rate",
+        "joint_limit",
+        "undesired_contacts",
+    )
 
 
 @dataclass(frozen=True)
@@ -97,10 +107,22 @@ class EnvConfig:
     # observation terms (egohtr_rl/envs/terms.py) in vector order; each term says whether it feeds
     # the actor, the critic or both; the height scan only with height_scan = true
     observations: tuple[str, ...] = (
-        "base_ang_vel_b", "projected_gravity_b", "joint_pos_rel", "joint_vel", "last_action", "command", "anchor_pos_b",
-        "anchor_rot_b", "height_scan", "base_lin_vel_b", "body_pos_b", "body_rot_b", "body_lin_vel_w", "body_ang_vel_w",
+        "base_ang_vel_b",
+        "projected_gravity_b",
+        "joint_pos_rel",
+        "joint_vel",
+        "last_action",
+        "command",
+        "anchor_pos_b",
+        "anchor_rot_b",
+        "height_scan",
+        "base_lin_vel_b",
+        "body_pos_b",
+        "body_rot_b",
+        "body_lin_vel_w",
+        "body_ang_vel_w",
         "foot_loads",
-    )  # fmt: skip
+    )
     max_episode_s: float = 10.0  # episodes also end at the clip's last frame
     # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
     solver_iterations: int = 10

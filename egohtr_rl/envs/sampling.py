@@ -58,7 +58,9 @@ def update_failures(failures: jnp.ndarray, counts: jnp.ndarray, cfg: SamplingCon
     return (1.0 - cfg.smoothing) * failures + cfg.smoothing * spread
 
 
-def sample_frames(rng: jax.Array, probs: jnp.ndarray, bin_start: jnp.ndarray, bin_len: jnp.ndarray, valid_frame: jnp.ndarray, n: int) -> jnp.ndarray:
+def sample_frames(
+    rng: jax.Array, probs: jnp.ndarray, bin_start: jnp.ndarray, bin_len: jnp.ndarray, valid_frame: jnp.ndarray, n: int
+) -> jnp.ndarray:
     """Draw ``n`` start frames: a bin by ``probs``, then a uniform valid frame inside it."""
     k1, k2 = jax.random.split(rng)
     bins = jax.random.choice(k1, probs.shape[0], shape=(n,), p=probs)

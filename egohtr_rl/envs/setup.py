@@ -42,7 +42,10 @@ def flat_heightmap(motion: RobotMotion) -> Heightmap:
 
 def valid_start_frames(model: mujoco.MjModel, motion: RobotMotion, terrain_geoms: list[str], robot_geoms) -> np.ndarray:
     """Frames whose reference pose does not interpenetrate the terrain by more than 1 cm."""
-    ok = min_terrain_distance_m(model, qpos_from_motion(motion, model), robot_geoms, terrain_geoms) > -PENETRATION_LIMIT_M
+    ok = (
+        min_terrain_distance_m(model, qpos_from_motion(motion, model), robot_geoms, terrain_geoms)
+        > -PENETRATION_LIMIT_M
+    )
     ok[-1] = False  # an episode must have at least one step
     return ok
 

@@ -187,7 +187,9 @@ def anchor_rot_b(o: ObsInputs):
 def height_scan_m(o: ObsInputs):
     """Pelvis height above the terrain at the yaw-aligned scan points (m)."""
     root_pos, root_quat = o.qpos[0:3], o.qpos[3:7]
-    return height_scan(o.heights_m, o.heightmap_origin_w, o.heightmap_resolution_m, root_pos, jmath.yaw(root_quat), o.scan_offsets_b)
+    return height_scan(
+        o.heights_m, o.heightmap_origin_w, o.heightmap_resolution_m, root_pos, jmath.yaw(root_quat), o.scan_offsets_b
+    )
 
 
 @observation("base_lin_vel_b")
@@ -198,7 +200,9 @@ def base_lin_vel_b(o: ObsInputs):
 @observation("body_pos_b", groups=(CRITIC,))
 def body_pos_b(o: ObsInputs):
     q = o.body_quat_w[o.anchor]
-    return jmath.quat_rotate_inv(jnp.broadcast_to(q, o.body_quat_w.shape), o.body_pos_w - o.body_pos_w[o.anchor]).ravel()
+    return jmath.quat_rotate_inv(
+        jnp.broadcast_to(q, o.body_quat_w.shape), o.body_pos_w - o.body_pos_w[o.anchor]
+    ).ravel()
 
 
 @observation("body_rot_b", groups=(CRITIC,))
@@ -232,7 +236,9 @@ def anchor_pos(r: RewardInputs, c):
 
 @reward("anchor_ori")
 def anchor_ori(r: RewardInputs, c):
-    return R.reward_anchor_ori(jmath.quat_error_angle(r.body_quat_w[r.anchor], r.ref_quat_w[r.anchor]), c.anchor_ori_sigma_rad)
+    return R.reward_anchor_ori(
+        jmath.quat_error_angle(r.body_quat_w[r.anchor], r.ref_quat_w[r.anchor]), c.anchor_ori_sigma_rad
+    )
 
 
 @reward("body_pos")

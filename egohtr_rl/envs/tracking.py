@@ -102,7 +102,9 @@ class TrackingEnv(Env):
         self.soft_upper = jnp.asarray(mid + 0.9 * half, jnp.float32)
         self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
         self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in g1.FOOT_GEOMS]
-        self.penalised = penalised_contacts(mj_model, motion, g1.SUPPORT_GEOMS, config.rewards.undesired_contacts_ref_margin_m)
+        self.penalised = penalised_contacts(
+            mj_model, motion, g1.SUPPORT_GEOMS, config.rewards.undesired_contacts_ref_margin_m
+        )
         self.geom_penalised_body = jnp.asarray(self.penalised.geom_body)
         self.reference_touch = jnp.asarray(self.penalised.reference_touch)
         self.heights = jnp.asarray(heightmap.heights_m, jnp.float32)
@@ -116,7 +118,9 @@ class TrackingEnv(Env):
         self.max_episode_steps = int(round(config.max_episode_s / self.dt_s))
         self.actor_terms = T.observation_terms(config, T.ACTOR)
         self.critic_terms = T.observation_terms(config, T.CRITIC)
-        self._obs_terms = list({t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values())  # each computed once
+        self._obs_terms = list(
+            {t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values()
+        )  # each computed once
         self.reward_terms = T.active_rewards(config.rewards)
         self._obs_sizes = None
         self._term_sizes = None
@@ -148,8 +152,12 @@ class TrackingEnv(Env):
     # ------------------------------------------------------------------ reset
 
     def reset_at(
-        self, rng: jax.Array, frame: jax.Array, noise_scale: float | jax.Array = 1.0,
-        hardware_scale: float | jax.Array = 1.0, push_scale: float | jax.Array = 1.0,
+        self,
+        rng: jax.Array,
+        frame: jax.Array,
+        noise_scale: float | jax.Array = 1.0,
+        hardware_scale: float | jax.Array = 1.0,
+        push_scale: float | jax.Array = 1.0,
     ) -> State:
         """An episode at reference ``frame``: the reference state plus the reset noise times
         ``noise_scale`` (0: exactly the reference state). With the hardware variant,
@@ -162,19 +170,31 @@ class TrackingEnv(Env):
         root = g1.TRACKED_BODIES.index(g1.ROOT_BODY)
         pos = self.ref.body_pos_w[frame, root]
         quat = self.ref.body_quat_w[frame, root]
+
         def noise(key, shape, scale):
             return noise_scale * jax.random.uniform(key, shape, minval=-1, maxval=1) * scale
 
         pos = pos + noise(keys[0], (3,), jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m]))
         rpy = noise(keys[1], (3,), jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
         quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
-        joints = jnp.clip(self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad), self.soft_lower, self.soft_upper)
+        joints = jnp.clip(
+            self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad),
+            self.soft_lower,
+            self.soft_upper,
+        )
         lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), n.lin_vel_m_s)
         ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.qadr].set(joints)
         qvel = jnp.zeros(self.mj_model.nv, jnp.float32)
-        qvel = qvel.at[0:3].set(lin).at[3:6].set(jmath.quat_rotate_inv(quat, ang_w)).at[self.vadr].set(self.ref.joint_vel[frame])
+        qvel = (
+            qvel.at[0:3]
+            .set(lin)
+            .at[3:6]
+            .set(jmath.quat_rotate_inv(quat, ang_w))
+            .at[self.vadr]
+            .set(self.ref.joint_vel[frame])
+        )
         data = mjx.make_data(self.mx).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
         data = mjx.forward(self.mx, data)
         info = {
@@ -201,7 +221,9 @@ class TrackingEnv(Env):
         target = self.default_joint_pos + self.action_scale * action
         data0 = state.pipeline_state.replace(xfrc_applied=self._applied_wrenches(info["dr"]))
         mx = self._sim_model(info["dr"])
-        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(mx, self._actuate(d, target, info["dr"])), data0)
+        data = jax.lax.fori_loop(
+            0, self.substeps, lambda _, d: mjx.step(mx, self._actuate(d, target, info["dr"])), data0
+        )
         frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         loads = self._foot_loads(data)
         loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
@@ -218,10 +240,15 @@ class TrackingEnv(Env):
         # a non-finite state never leaves the env: keep the last finite one (the wrapper resets it)
         data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.pipeline_state)
         info.update(
-            rng=rng, frame=frame, steps=steps, last_action=action, load_history=history,
-            truncation=truncated.astype(jnp.float32), terminated=terminated.astype(jnp.float32),
+            rng=rng,
+            frame=frame,
+            steps=steps,
+            last_action=action,
+            load_history=history,
+            truncation=truncated.astype(jnp.float32),
+            terminated=terminated.astype(jnp.float32),
             nonfinite=(~finite).astype(jnp.float32),
-        )  # fmt: skip
+        )
         obs = self._observe(data, info, k_obs)
         obs = jax.tree_util.tree_map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), obs)  # never feed NaN to the policy
         metrics = {f"reward/{k}": jnp.where(finite, v, 0.0) for k, v in terms.items()}
@@ -247,12 +274,20 @@ class TrackingEnv(Env):
 
     # ------------------------------------------------------------------ hardware randomisation
 
-    def _draw_randomisation(self, rng, hardware_scale: float | jax.Array = 1.0, push_scale: float | jax.Array = 1.0) -> dict:
+    def _draw_randomisation(
+        self, rng, hardware_scale: float | jax.Array = 1.0, push_scale: float | jax.Array = 1.0
+    ) -> dict:
         """One episode's hardware randomisation: the nominal robot plus ``hardware_scale`` times the
         drawn deviation (observation noise scaled alike), foot pushes also times ``push_scale``."""
         hw = self.cfg.hardware
         n = self.action_size
-        nominal = {"kp": jnp.ones(n), "kd": jnp.ones(n), "mass_kg": jnp.zeros(()), "push_n": jnp.zeros((2, 2)), "friction": jnp.ones(())}
+        nominal = {
+            "kp": jnp.ones(n),
+            "kd": jnp.ones(n),
+            "mass_kg": jnp.zeros(()),
+            "push_n": jnp.zeros((2, 2)),
+            "friction": jnp.ones(()),
+        }
         if not hw.enabled:
             return nominal | {"obs_noise": jnp.zeros(())}
         k = jax.random.split(rng, 5)
@@ -337,17 +372,36 @@ class TrackingEnv(Env):
         t_pos, t_quat = self._relative_targets(pos, quat, frame)
         load_fraction = history.mean(axis=0)
         inputs = T.RewardInputs(
-            body_pos_w=pos, body_quat_w=quat, body_lin_vel_w=lin, body_ang_vel_w=ang, target_pos_w=t_pos, target_quat_w=t_quat,
-            ref_pos_w=ref_pos, ref_quat_w=ref_quat, ref_lin_vel_w=self.ref.body_lin_vel_w[frame], ref_ang_vel_w=self.ref.body_ang_vel_w[frame],
-            ref_contact=self.ref.contact[frame], load_fraction=load_fraction, joint_pos=data.qpos[self.qadr],
-            joint_soft_lower=self.soft_lower, joint_soft_upper=self.soft_upper, action=action, last_action=last_action,
-            undesired_contacts=self._undesired_contacts(data, frame), anchor=self.anchor, feet=self.feet, hands=self.hands,
-        )  # fmt: skip
+            body_pos_w=pos,
+            body_quat_w=quat,
+            body_lin_vel_w=lin,
+            body_ang_vel_w=ang,
+            target_pos_w=t_pos,
+            target_quat_w=t_quat,
+            ref_pos_w=ref_pos,
+            ref_quat_w=ref_quat,
+            ref_lin_vel_w=self.ref.body_lin_vel_w[frame],
+            ref_ang_vel_w=self.ref.body_ang_vel_w[frame],
+            ref_contact=self.ref.contact[frame],
+            load_fraction=load_fraction,
+            joint_pos=data.qpos[self.qadr],
+            joint_soft_lower=self.soft_lower,
+            joint_soft_upper=self.soft_upper,
+            action=action,
+            last_action=last_action,
+            undesired_contacts=self._undesired_contacts(data, frame),
+            anchor=self.anchor,
+            feet=self.feet,
+            hands=self.hands,
+        )
         quantities = {
-            "pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat,
+            "pos": pos,
+            "quat": quat,
+            "ref_pos": ref_pos,
+            "ref_quat": ref_quat,
             "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),
             "contact_agreement": R.reward_contact(self.ref.contact[frame], load_fraction),  # logged even for pi_0
-        }  # fmt: skip
+        }
         return inputs, quantities
 
     def _terminated(self, q) -> jnp.ndarray:
@@ -368,14 +422,27 @@ class TrackingEnv(Env):
         pos, quat, lin, ang = self._body_states(data)
         cmd_frames = jnp.minimum(target + jnp.arange(self.cfg.command_frames), self.ref.num_frames - 1)
         return T.ObsInputs(
-            qpos=data.qpos, qvel=data.qvel, joint_pos=data.qpos[self.qadr], joint_vel=data.qvel[self.vadr],
-            default_joint_pos=self.default_joint_pos, last_action=info["last_action"], body_pos_w=pos, body_quat_w=quat,
-            body_lin_vel_w=lin, body_ang_vel_w=ang, command_joint_pos=self.ref.joint_pos[cmd_frames],
-            command_joint_vel=self.ref.joint_vel[cmd_frames], ref_anchor_pos_w=self.ref.body_pos_w[target, self.anchor],
-            ref_anchor_quat_w=self.ref.body_quat_w[target, self.anchor], heights_m=self.heights, heightmap_origin_w=self.hm_origin,
-            scan_offsets_b=self.scan_offsets, foot_load_fraction=self._foot_loads(data) / self.body_weight_n,
-            anchor=self.anchor, heightmap_resolution_m=self.hm_res,
-        )  # fmt: skip
+            qpos=data.qpos,
+            qvel=data.qvel,
+            joint_pos=data.qpos[self.qadr],
+            joint_vel=data.qvel[self.vadr],
+            default_joint_pos=self.default_joint_pos,
+            last_action=info["last_action"],
+            body_pos_w=pos,
+            body_quat_w=quat,
+            body_lin_vel_w=lin,
+            body_ang_vel_w=ang,
+            command_joint_pos=self.ref.joint_pos[cmd_frames],
+            command_joint_vel=self.ref.joint_vel[cmd_frames],
+            ref_anchor_pos_w=self.ref.body_pos_w[target, self.anchor],
+            ref_anchor_quat_w=self.ref.body_quat_w[target, self.anchor],
+            heights_m=self.heights,
+            heightmap_origin_w=self.hm_origin,
+            scan_offsets_b=self.scan_offsets,
+            foot_load_fraction=self._foot_loads(data) / self.body_weight_n,
+            anchor=self.anchor,
+            heightmap_resolution_m=self.hm_res,
+        )
 
     def _observe(self, data, info, rng) -> dict:
         inputs = self._obs_inputs(data, info)
@@ -395,7 +462,9 @@ class TrackingEnv(Env):
         """Actor observation terms and sizes, in order (for export): sizes from the terms' outputs."""
         if self._term_sizes is None:
             state = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)))
-            shapes = jax.eval_shape(lambda s: {t.name: t.fn(self._obs_inputs(s.pipeline_state, s.info)) for t in self.actor_terms}, state)
+            shapes = jax.eval_shape(
+                lambda s: {t.name: t.fn(self._obs_inputs(s.pipeline_state, s.info)) for t in self.actor_terms}, state
+            )
             self._term_sizes = [(t.name, int(np.prod(shapes[t.name].shape))) for t in self.actor_terms]
         return list(self._term_sizes)
 

@@ -75,7 +75,11 @@ class AdaptiveStartWrapper(Wrapper):
         info["pool"] = self._fresh(k_pool, failures, pool) if pool else {}
         info["pool_next"] = jnp.zeros((), jnp.int32)
         info["episode_done"] = jnp.zeros(n)
-        info["episode_metrics"] = {"sum_reward": jnp.zeros(n), "length": jnp.zeros(n), **{k: jnp.zeros(n) for k in state.metrics}}
+        info["episode_metrics"] = {
+            "sum_reward": jnp.zeros(n),
+            "length": jnp.zeros(n),
+            **{k: jnp.zeros(n) for k in state.metrics},
+        }
         return state.replace(info=info)
 
     def begin_iteration(self, state: State) -> State:
@@ -99,7 +103,9 @@ class AdaptiveStartWrapper(Wrapper):
         done = nstate.done > 0
         terminated = nstate.info["terminated"] > 0
         # failures by the bin where the episode ended; they enter the distribution at the next iteration
-        counts = kept["bin_fail_counts"] + bin_failure_counts(self.tenv.frame_bins[nstate.info["frame"]], terminated, self.tenv.num_bins)
+        counts = kept["bin_fail_counts"] + bin_failure_counts(
+            self.tenv.frame_bins[nstate.info["frame"]], terminated, self.tenv.num_bins
+        )
         rng, k_fresh = jax.random.split(kept["wrapper_rng"])
         pool_next = kept["pool_next"]
         if kept["pool"]:
@@ -124,9 +130,14 @@ class AdaptiveStartWrapper(Wrapper):
         for k, v in nstate.metrics.items():
             em[k] = em[k] + v
         info.update(
-            episode_metrics=em, episode_done=nstate.done, bin_failures=kept["bin_failures"], bin_fail_counts=counts,
-            wrapper_rng=rng, pool=kept["pool"], pool_next=pool_next,
-        )  # fmt: skip
+            episode_metrics=em,
+            episode_done=nstate.done,
+            bin_failures=kept["bin_failures"],
+            bin_fail_counts=counts,
+            wrapper_rng=rng,
+            pool=kept["pool"],
+            pool_next=pool_next,
+        )
         return nstate.replace(pipeline_state=pipeline_state, obs=obs, info=info)
 
     @staticmethod

@@ -52,7 +52,8 @@ def metadata(cfg, env) -> dict[str, str]:
         meta["height_scan_size_m"] = _csv(env.scan.size_m)
         meta["height_scan_spacing_m"] = f"{env.scan.spacing_m:g}"
         meta["height_scan"] = (
-            f"grid {env.scan.size_m[0]:g}x{env.scan.size_m[1]:g} m at {env.scan.spacing_m:g} m, {env.scan.num_points} points, "
+            f"grid {env.scan.size_m[0]:g}x{env.scan.size_m[1]:g} m at {env.scan.spacing_m:g} m, {env.scan.num_points} "
+            "points, "
             "yaw-aligned at the pelvis (x forward, y left), x-major order, value = pelvis z - terrain height"
         )
     return meta
@@ -79,7 +80,9 @@ def record_observations(env, make_policy, params, n: int, seed: int = 0) -> np.n
     return np.asarray(rollout(jax.random.PRNGKey(seed))).reshape(-1, env.observation_size["state"][0])[:n]
 
 
-def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False, allow_changed_reference: bool = False) -> dict:
+def export_run(
+    run_dir: Path, out_path: Path, dynamic_batch: bool = False, allow_changed_reference: bool = False
+) -> dict:
     """Writes ``out_path`` and ``out_path.json`` together, after the checks ran on the file's bytes."""
     with atomic_paths(out_path, Path(str(out_path) + ".json")) as (onnx_tmp, report_tmp):
         report = _export_checked(run_dir, out_path, onnx_tmp, dynamic_batch, allow_changed_reference)
@@ -87,7 +90,9 @@ def export_run(run_dir: Path, out_path: Path, dynamic_batch: bool = False, allow
     return report
 
 
-def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool, allow_changed_reference: bool) -> dict:
+def _export_checked(
+    run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch: bool, allow_changed_reference: bool
+) -> dict:
     """The ONNX file at ``onnx_tmp``, then its checks (parity, latency, sim-to-sim); the report."""
     cfg, ckpt = load_run(run_dir, allow_changed_reference)
     env = make_env(cfg.task, cfg.env)
@@ -101,9 +106,20 @@ def _export_checked(run_dir: Path, out_path: Path, onnx_tmp: Path, dynamic_batch
     make_policy = make_inference(cfg, env)
     obs = record_observations(env, make_policy, params, PARITY_SAMPLES)
     policy = jax.jit(make_policy(params, deterministic=True))
-    jax_actions = np.asarray(policy({"state": jnp.asarray(obs), "privileged_state": jnp.zeros((len(obs), env.observation_size["privileged_state"][0]))}, jax.random.PRNGKey(0))[0])
+    jax_actions = np.asarray(
+        policy(
+            {
+                "state": jnp.asarray(obs),
+                "privileged_state": jnp.zeros((len(obs), env.observation_size["privileged_state"][0])),
+            },
+            jax.random.PRNGKey(0),
+        )[0]
+    )
     onnx_actions = np.concatenate(
-        [session.run(["actions"], {"obs": o[None].astype(np.float32), "time_step": np.array([[i]], np.float32)})[0] for i, o in enumerate(obs)]
+        [
+            session.run(["actions"], {"obs": o[None].astype(np.float32), "time_step": np.array([[i]], np.float32)})[0]
+            for i, o in enumerate(obs)
+        ]
     )
     parity = float(np.abs(onnx_actions - jax_actions).max())
     latency = []

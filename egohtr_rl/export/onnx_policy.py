@@ -34,9 +34,16 @@ def weights_from_brax(params) -> PolicyWeights:
     p = policy["params"]
     hidden = p["MLP_0"]
     names = sorted(hidden, key=lambda k: int(k.split("_")[1]))
-    kernels = [np.asarray(hidden[n]["kernel"], np.float32) for n in names] + [np.asarray(p["Dense_0"]["kernel"], np.float32)]
+    kernels = [np.asarray(hidden[n]["kernel"], np.float32) for n in names] + [
+        np.asarray(p["Dense_0"]["kernel"], np.float32)
+    ]
     biases = [np.asarray(hidden[n]["bias"], np.float32) for n in names] + [np.asarray(p["Dense_0"]["bias"], np.float32)]
-    return PolicyWeights(np.asarray(norm.mean["state"], np.float32), np.asarray(norm.std["state"], np.float32), tuple(kernels), tuple(biases))
+    return PolicyWeights(
+        np.asarray(norm.mean["state"], np.float32),
+        np.asarray(norm.std["state"], np.float32),
+        tuple(kernels),
+        tuple(biases),
+    )
 
 
 def numpy_policy(w: PolicyWeights, obs: np.ndarray) -> np.ndarray:
@@ -49,7 +56,9 @@ def numpy_policy(w: PolicyWeights, obs: np.ndarray) -> np.ndarray:
     return x
 
 
-def build_model(w: PolicyWeights, reference: dict[str, np.ndarray], metadata: dict[str, str], dynamic_batch: bool = False) -> onnx.ModelProto:
+def build_model(
+    w: PolicyWeights, reference: dict[str, np.ndarray], metadata: dict[str, str], dynamic_batch: bool = False
+) -> onnx.ModelProto:
     """``reference``: arrays (T, ...) for REFERENCE_OUTPUTS."""
     batch = "batch" if dynamic_batch else 1
     n_obs = w.obs_mean.shape[0]
@@ -59,7 +68,10 @@ def build_model(w: PolicyWeights, reference: dict[str, np.ndarray], metadata: di
         numpy_helper.from_array(np.array([0], np.int64), "zero_i64"),
         numpy_helper.from_array(np.array([reference["joint_pos"].shape[0] - 1], np.int64), "last_step"),
     ]
-    nodes = [helper.make_node("Sub", ["obs", "obs_mean"], ["obs_centred"]), helper.make_node("Div", ["obs_centred", "obs_std"], ["x0"])]
+    nodes = [
+        helper.make_node("Sub", ["obs", "obs_mean"], ["obs_centred"]),
+        helper.make_node("Div", ["obs_centred", "obs_std"], ["x0"]),
+    ]
     x = "x0"
     for i, (k, b) in enumerate(zip(w.kernels, w.biases)):
         inits += [numpy_helper.from_array(k, f"W{i}"), numpy_helper.from_array(b, f"b{i}")]
@@ -86,7 +98,10 @@ def build_model(w: PolicyWeights, reference: dict[str, np.ndarray], metadata: di
     graph = helper.make_graph(
         nodes,
         "egohtr_rl_policy",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [batch, n_obs]), helper.make_tensor_value_info("time_step", TensorProto.FLOAT, [batch, 1])],
+        [
+            helper.make_tensor_value_info("obs", TensorProto.FLOAT, [batch, n_obs]),
+            helper.make_tensor_value_info("time_step", TensorProto.FLOAT, [batch, 1]),
+        ],
         outputs,
         initializer=inits,
     )

@@ -49,7 +49,9 @@ class OnnxPolicy:
         return [(n.split(":")[0], int(n.split(":")[1])) for n in self.meta["observation_names"].split(",")]
 
     def act(self, obs: np.ndarray, t: int) -> np.ndarray:
-        return self.session.run(["actions"], {"obs": obs[None].astype(np.float32), "time_step": np.array([[t]], np.float32)})[0][0]
+        return self.session.run(
+            ["actions"], {"obs": obs[None].astype(np.float32), "time_step": np.array([[t]], np.float32)}
+        )[0][0]
 
 
 def load_onnx_policy(path: Path) -> OnnxPolicy:
@@ -58,7 +60,9 @@ def load_onnx_policy(path: Path) -> OnnxPolicy:
     try:
         model = onnx.load(str(path))
     except Exception as err:  # protobuf raises DecodeError and others for text or truncated files
-        raise InputError(path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}") from None
+        raise InputError(
+            path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}"
+        ) from None
     meta = {p.key: p.value for p in model.metadata_props}
     for key in ("joint_names", "observation_names", "default_joint_pos", "action_scale", "body_names", "motion_frames"):
         if key not in meta:
@@ -83,7 +87,9 @@ class Observer:
     functions (``egohtr_rl/envs/terms.py``), named by the file's ``observation_names``, on inputs
     gathered from plain MuJoCo and the reference baked into the policy file."""
 
-    def __init__(self, model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None):
+    def __init__(
+        self, model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None
+    ):
         self.model = model
         self.policy = policy
         joints = policy.names("joint_names")
@@ -93,14 +99,20 @@ class Observer:
         self.body_ids = np.array([model.body(b).id for b in bodies])
         self.anchor_ref = bodies.index(policy.meta["anchor_body_name"])
         self.anchor_id = model.body(policy.meta["anchor_body_name"]).id
-        self.root_id = int(model.body_rootid[self.anchor_id])  # the free-floating base, whose subtree COM cvel refers to
+        self.root_id = int(
+            model.body_rootid[self.anchor_id]
+        )  # the free-floating base, whose subtree COM cvel refers to
         self.default = policy.floats("default_joint_pos")
         by_joint = {model.joint(model.actuator_trnid[i, 0]).name: i for i in range(model.nu)}
         self.act_ids = np.array([by_joint[n] for n in joints])
         layout = policy.obs_layout()
         unknown = [name for name, _ in layout if name not in T.OBSERVATIONS]
         if unknown:
-            raise InputError(policy.path, "metadata.observation_names", f"unknown observation term(s) {', '.join(unknown)} (registered: {', '.join(T.OBSERVATIONS)})")
+            raise InputError(
+                policy.path,
+                "metadata.observation_names",
+                f"unknown observation term(s) {', '.join(unknown)} (registered: {', '.join(T.OBSERVATIONS)})",
+            )
         if "command_frames" in policy.meta:
             self.command_frames = int(policy.meta["command_frames"])
         else:  # files exported before the metadata carried it: positions and velocities of every joint per frame
@@ -118,28 +130,53 @@ class Observer:
         last = self.policy.num_frames - 1
         target = min(t + 1, last)  # the frame the next step is tracked against, for every reference term
         frames = np.minimum(target + np.arange(self.command_frames), last)
-        pos, quat, lin, ang = T.tracked_body_states(data.xpos, data.xquat, data.cvel, data.subtree_com[self.root_id], self.body_ids)
+        pos, quat, lin, ang = T.tracked_body_states(
+            data.xpos, data.xquat, data.cvel, data.subtree_com[self.root_id], self.body_ids
+        )
         f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731
         return T.ObsInputs(
-            qpos=f32(data.qpos), qvel=f32(data.qvel), joint_pos=f32(data.qpos[self.qadr]), joint_vel=f32(data.qvel[self.vadr]),
-            default_joint_pos=f32(self.default), last_action=f32(last_action), body_pos_w=f32(pos), body_quat_w=f32(quat),
-            body_lin_vel_w=f32(lin), body_ang_vel_w=f32(ang), command_joint_pos=f32(ref["joint_pos"][frames]),
-            command_joint_vel=f32(ref["joint_vel"][frames]), ref_anchor_pos_w=f32(ref["body_pos_w"][target, self.anchor_ref]),
-            ref_anchor_quat_w=f32(ref["body_quat_w"][target, self.anchor_ref]), heights_m=f32(self.heightmap.heights_m),
-            heightmap_origin_w=f32(self.heightmap.origin_w), scan_offsets_b=f32(self.scan_offsets),
+            qpos=f32(data.qpos),
+            qvel=f32(data.qvel),
+            joint_pos=f32(data.qpos[self.qadr]),
+            joint_vel=f32(data.qvel[self.vadr]),
+            default_joint_pos=f32(self.default),
+            last_action=f32(last_action),
+            body_pos_w=f32(pos),
+            body_quat_w=f32(quat),
+            body_lin_vel_w=f32(lin),
+            body_ang_vel_w=f32(ang),
+            command_joint_pos=f32(ref["joint_pos"][frames]),
+            command_joint_vel=f32(ref["joint_vel"][frames]),
+            ref_anchor_pos_w=f32(ref["body_pos_w"][target, self.anchor_ref]),
+            ref_anchor_quat_w=f32(ref["body_quat_w"][target, self.anchor_ref]),
+            heights_m=f32(self.heightmap.heights_m),
+            heightmap_origin_w=f32(self.heightmap.origin_w),
+            scan_offsets_b=f32(self.scan_offsets),
             foot_load_fraction=np.zeros(2, np.float32),  # a critic input; no actor term reads it
-            anchor=self.anchor_ref, heightmap_resolution_m=float(self.heightmap.resolution_m),
-        )  # fmt: skip
+            anchor=self.anchor_ref,
+            heightmap_resolution_m=float(self.heightmap.resolution_m),
+        )
 
     def __call__(self, data: mujoco.MjData, t: int, last_action: np.ndarray) -> np.ndarray:
         parts = [np.asarray(p, np.float64).ravel() for p in self._observe(self.inputs(data, t, last_action))]
         for (name, size), part in zip(self.policy.obs_layout(), parts):
             if part.size != size:
-                raise InputError(self.policy.path, "metadata.observation_names", f"term {name!r} is {part.size} values here, the file says {size}")
+                raise InputError(
+                    self.policy.path,
+                    "metadata.observation_names",
+                    f"term {name!r} is {part.size} values here, the file says {size}",
+                )
         return np.concatenate(parts)
 
 
-def rollout(model: mujoco.MjModel, policy: OnnxPolicy, heightmap: Heightmap | None, scan: ScanPattern | None, substeps: int = 4, max_anchor_err_m: float = 0.25):
+def rollout(
+    model: mujoco.MjModel,
+    policy: OnnxPolicy,
+    heightmap: Heightmap | None,
+    scan: ScanPattern | None,
+    substeps: int = 4,
+    max_anchor_err_m: float = 0.25,
+):
     """From the clip's first frame to its end; returns (success, body error mm, qpos trajectory)."""
     data = mujoco.MjData(model)
     ref = policy.reference
@@ -182,7 +219,11 @@ def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
         sx, sy = policy.floats("height_scan_size_m")
         scan = ScanPattern((float(sx), float(sy)), float(policy.meta["height_scan_spacing_m"]))
     elif "height_scan" in dict(policy.obs_layout()):
-        raise InputError(policy_path, "metadata.height_scan_size_m", "the policy observes a height scan but the file does not describe it; re-export it")
+        raise InputError(
+            policy_path,
+            "metadata.height_scan_size_m",
+            "the policy observes a height scan but the file does not describe it; re-export it",
+        )
     dt = float(policy.meta["control_dt"])
     substeps = int(round(dt / parts.model.opt.timestep))
     ok, err_mm, traj = rollout(parts.model, policy, parts.heightmap, scan, substeps)

@@ -89,7 +89,9 @@ def foot_skating_mm(pred: np.ndarray, gt: np.ndarray, js: JointSet, threshold_m:
     return float(pred_step[still].mean() * M_TO_MM) if still.any() else float("nan")
 
 
-def compute_metrics(pred: np.ndarray, gt: np.ndarray, fps: float, js: JointSet, options: MetricOptions = MetricOptions()) -> dict:
+def compute_metrics(
+    pred: np.ndarray, gt: np.ndarray, fps: float, js: JointSet, options: MetricOptions = MetricOptions()
+) -> dict:
     """pred, gt: (T, J, 3) metres, same joints in the same order, same frame rate."""
     if pred.shape != gt.shape:
         raise ValueError(f"shapes differ: {pred.shape} vs {gt.shape}")
@@ -118,12 +120,17 @@ def compute_metrics(pred: np.ndarray, gt: np.ndarray, fps: float, js: JointSet, 
     return {
         "summary": summary,
         "segments": per_segment,
-        "per_frame_mm": {"mpjpe": mp * M_TO_MM, "pa_mpjpe": pa * M_TO_MM, "w_mpjpe": np.concatenate(w_frames) * M_TO_MM},
+        "per_frame_mm": {
+            "mpjpe": mp * M_TO_MM,
+            "pa_mpjpe": pa * M_TO_MM,
+            "w_mpjpe": np.concatenate(w_frames) * M_TO_MM,
+        },
     }
 
 
 def estimate_lag_frames(pred: np.ndarray, gt: np.ndarray, max_lag: int) -> int:
     """Integer k maximising the correlation of joint-acceleration magnitudes, pred[t + k] ~ gt[t]."""
+
     def acc(x):
         a = np.linalg.norm(np.diff(x, n=2, axis=0), axis=-1).mean(axis=-1)
         return (a - a.mean()) / (a.std() + 1e-12)

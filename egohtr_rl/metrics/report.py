@@ -39,7 +39,9 @@ class Sequence:
     source: str
 
 
-def sequence_from_file(path: Path, skeleton: str = "auto", unit: str = "auto", up: str = "auto", smplx_model=None) -> Sequence:
+def sequence_from_file(
+    path: Path, skeleton: str = "auto", unit: str = "auto", up: str = "auto", smplx_model=None
+) -> Sequence:
     if not path.is_file():
         raise InputError(path, None, "file not found")
     if path.suffix == ".npz" and detect_format(path) == "robot_npz":
@@ -67,7 +69,9 @@ def load_joint_map(path: Path) -> tuple[dict[str, str], dict[str, object]]:
     return pairs, roles
 
 
-def pair(pred: Sequence, gt: Sequence, joint_map: dict[str, str] | None) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+def pair(
+    pred: Sequence, gt: Sequence, joint_map: dict[str, str] | None
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """(pred, gt, gt_names) with matching columns; pred resampled to the GT frame rate."""
     if joint_map is None:
         common = [n for n in gt.names if n in pred.names]
@@ -79,7 +83,11 @@ def pair(pred: Sequence, gt: Sequence, joint_map: dict[str, str] | None) -> tupl
     if missing_g:
         raise InputError(gt.source, "joint_names", f"joints not in the ground truth: {missing_g[:8]}")
     if len(joint_map) < 3:
-        raise InputError(gt.source, "joint_names", f"only {len(joint_map)} joints in common with {pred.source}; pass --joints MAP.toml")
+        raise InputError(
+            gt.source,
+            "joint_names",
+            f"only {len(joint_map)} joints in common with {pred.source}; pass --joints MAP.toml",
+        )
     p = pred.pos_w[:, [pred.names.index(n) for n in joint_map]]
     g = gt.pos_w[:, [gt.names.index(n) for n in joint_map.values()]]
     if pred.fps != gt.fps:
@@ -98,7 +106,9 @@ def joint_set(names: tuple[str, ...], roles: dict[str, object], source: str) -> 
         for cand in ROLE_CANDIDATES[role]:
             if cand in names:
                 return names.index(cand)
-        raise InputError(source, f"roles.{role}", f"no {role} joint among {list(names)[:10]}...; name it in --joints MAP [roles]")
+        raise InputError(
+            source, f"roles.{role}", f"no {role} joint among {list(names)[:10]}...; name it in --joints MAP [roles]"
+        )
 
     feet = roles.get("feet")
     missing = [f for f in feet or () if f not in names]
@@ -110,10 +120,17 @@ def joint_set(names: tuple[str, ...], roles: dict[str, object], source: str) -> 
 
 def _check_frames(g: np.ndarray, pred: Sequence, gt: Sequence) -> None:
     if len(g) < MIN_FRAMES:
-        raise InputError(gt.source, "frames", f"only {len(g)} frame(s) overlap with {pred.source}; the metrics need at least {MIN_FRAMES} (jitter is a third difference)")
+        raise InputError(
+            gt.source,
+            "frames",
+            f"only {len(g)} frame(s) overlap with {pred.source}; the metrics need at least {MIN_FRAMES} (jitter is a "
+            "third difference)",
+        )
 
 
-def evaluate(pred: Sequence, gt: Sequence, joint_map=None, roles=None, options=MetricOptions(), max_lag_s: float = 0.0) -> dict:
+def evaluate(
+    pred: Sequence, gt: Sequence, joint_map=None, roles=None, options=MetricOptions(), max_lag_s: float = 0.0
+) -> dict:
     p, g, names = pair(pred, gt, joint_map)
     _check_frames(g, pred, gt)
     lag = 0
@@ -131,11 +148,15 @@ def evaluate(pred: Sequence, gt: Sequence, joint_map=None, roles=None, options=M
 
 def format_table(summary: dict) -> str:
     rows = [
-        ("MPJPE", summary["mpjpe_mm"], "mm"), ("PA-MPJPE", summary["pa_mpjpe_mm"], "mm"),
-        ("W-MPJPE", summary["w_mpjpe_mm"], "mm"), ("WA-MPJPE", summary["wa_mpjpe_mm"], "mm"),
-        ("RTE", summary["rte_percent"], "%"), ("jitter", summary["jitter_m_s3"], "m/s^3"),
-        ("foot skating", summary["foot_skating_mm"], "mm/frame"), ("lag", summary["lag_s"], "s"),
-    ]  # fmt: skip
+        ("MPJPE", summary["mpjpe_mm"], "mm"),
+        ("PA-MPJPE", summary["pa_mpjpe_mm"], "mm"),
+        ("W-MPJPE", summary["w_mpjpe_mm"], "mm"),
+        ("WA-MPJPE", summary["wa_mpjpe_mm"], "mm"),
+        ("RTE", summary["rte_percent"], "%"),
+        ("jitter", summary["jitter_m_s3"], "m/s^3"),
+        ("foot skating", summary["foot_skating_mm"], "mm/frame"),
+        ("lag", summary["lag_s"], "s"),
+    ]
     return "\n".join(f"{name:14s}{value:12.3f} {unit}" for name, value, unit in rows)
 
 
@@ -175,11 +196,20 @@ def robot_vs_human(pred: Sequence, gt: Sequence, skeleton: str, pred_path: Path,
     robot_path = pred_path if robot is pred else gt_path
     transform = read_npz(robot_path).terrain_transform_w
     if "terrain_transform_w" not in (npz_keys(robot_path) or set()):
-        print(f"egohtr-rl metrics: warning: {robot_path} has no terrain_transform_w: the human is compared unscaled "
-              "(identity assumed), so errors include the human-to-robot scale", file=sys.stderr)  # fmt: skip
+        print(
+            f"egohtr-rl metrics: warning: {robot_path} has no terrain_transform_w: the human is compared unscaled "
+            "(identity assumed), so errors include the human-to-robot scale",
+            file=sys.stderr,
+        )
     bodies = [b for b in smap.bodies if b.robot in robot.names]
     pos = np.stack([mean_joint(human.pos_w, human.names, b.human) for b in bodies], axis=1)
-    scaled = Sequence(tuple(b.robot for b in bodies), apply_transform(pos, transform), human.fps, human.source + " (scaled)")
-    roles = {"left_hip": "left_hip_roll_link", "right_hip": "right_hip_roll_link", "feet": ["left_ankle_roll_link", "right_ankle_roll_link"]}
+    scaled = Sequence(
+        tuple(b.robot for b in bodies), apply_transform(pos, transform), human.fps, human.source + " (scaled)"
+    )
+    roles = {
+        "left_hip": "left_hip_roll_link",
+        "right_hip": "right_hip_roll_link",
+        "feet": ["left_ankle_roll_link", "right_ankle_roll_link"],
+    }
     joint_map = {b.robot: b.robot for b in bodies}
     return (robot, scaled, joint_map, roles) if robot is pred else (scaled, robot, joint_map, roles)

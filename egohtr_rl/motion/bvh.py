@@ -98,7 +98,9 @@ def parse_bvh(path: str | Path) -> tuple[BvhSkeleton, float, np.ndarray]:
     values = tokens[pos:]
     if len(values) != n_frames * n_channels:
         raise InputError(
-            path, "MOTION", f"expected {n_frames} frames x {n_channels} channels = {n_frames * n_channels} values, got {len(values)}"
+            path,
+            "MOTION",
+            f"expected {n_frames} frames x {n_channels} channels = {n_frames * n_channels} values, got {len(values)}",
         )
     try:
         data = np.array(values, dtype=np.float64).reshape(n_frames, n_channels)

@@ -17,7 +17,11 @@ class ContactOptions:
 
 
 def foot_contact_labels(
-    foot_w: np.ndarray, ground_z_m: np.ndarray, rest_height_m: float, fps: float, options: ContactOptions = ContactOptions()
+    foot_w: np.ndarray,
+    ground_z_m: np.ndarray,
+    rest_height_m: float,
+    fps: float,
+    options: ContactOptions = ContactOptions(),
 ) -> np.ndarray:
     """Contact (T,) bool for one foot point: low above the ground and slow.
 

@@ -46,7 +46,11 @@ class Converted:
 def warn_identity_transform(command: str, motion_path: str | Path, mesh_path: str | Path) -> None:
     """The one-line warning for a motion without ``terrain_transform_w`` used with a terrain mesh."""
 
-    print(f"egohtr-rl {command}: warning: {motion_path} has no terrain_transform_w; the identity is assumed for {mesh_path}", file=sys.stderr)
+    print(
+        f"egohtr-rl {command}: warning: {motion_path} has no terrain_transform_w; the identity is assumed for "
+        f"{mesh_path}",
+        file=sys.stderr,
+    )
 
 
 @dataclass(frozen=True)
@@ -76,7 +80,11 @@ def read_g1_file(path: str | Path, command: str = "convert") -> G1File:
         return G1File(path, "holosoma_npz", data, arrays)
     if "joint_pos" in arrays and "body_pos_w" in arrays:
         return G1File(path, "project_npz", data, arrays)
-    raise InputError(path, "joint_pos", f"expected joint_pos of 29 (this project) or 7 + 29 (holosoma) columns; arrays {sorted(arrays)}")
+    raise InputError(
+        path,
+        "joint_pos",
+        f"expected joint_pos of 29 (this project) or 7 + 29 (holosoma) columns; arrays {sorted(arrays)}",
+    )
 
 
 def detect_format(path: str | Path) -> str:
@@ -101,7 +109,10 @@ def _qpos(f: G1File, fps: float | None) -> tuple[np.ndarray, float, RobotMotion 
 
 
 def convert_g1_motion(
-    source: str | Path | G1File, fps: float | None = None, terrain_mesh: trimesh.Trimesh | None = None, fps_out: float = TRAIN_FPS,
+    source: str | Path | G1File,
+    fps: float | None = None,
+    terrain_mesh: trimesh.Trimesh | None = None,
+    fps_out: float = TRAIN_FPS,
     terrain_transform_w: np.ndarray | None = None,
 ) -> Converted:
     """Read any G1 layout (a path, or a file ``read_g1_file`` has read), resample to ``fps_out`` and

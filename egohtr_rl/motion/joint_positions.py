@@ -32,7 +32,9 @@ def check_finite(pos: np.ndarray, source: str, field: str, fill_nan: bool) -> np
         return pos
     if not fill_nan:
         raise InputError(
-            source, field, f"non-finite values at {bad.size} frame(s), first {bad[:10].tolist()}; pass --fill-nan to interpolate"
+            source,
+            field,
+            f"non-finite values at {bad.size} frame(s), first {bad[:10].tolist()}; pass --fill-nan to interpolate",
         )
     try:
         return fill_nan_frames(pos)
@@ -50,16 +52,22 @@ def load_joint_positions(
 ) -> HumanMotion:
     src = str(path)
     if smap.source is None:
-        raise InputError(smap.path, "source", "this skeleton map has no [source] section, needed for joint-position files")
+        raise InputError(
+            smap.path, "source", "this skeleton map has no [source] section, needed for joint-position files"
+        )
     pos = load_npy(path, "joint-position array (T, J, 3)")
     if not np.issubdtype(pos.dtype, np.number):
         raise InputError(src, "positions", f"expected numbers, got dtype {pos.dtype}")
     names = smap.source.joint_names
     if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[1] != len(names) or pos.shape[0] < 2:
-        raise InputError(src, "positions", f"expected shape (T>=2, {len(names)}, 3) for skeleton '{smap.name}', got {pos.shape}")
+        raise InputError(
+            src, "positions", f"expected shape (T>=2, {len(names)}, 3) for skeleton '{smap.name}', got {pos.shape}"
+        )
     fps = fps or smap.source.fps
     if not fps:
-        raise InputError(src, "fps", "a joint-position file carries no frame rate; pass --fps or set [source].fps in the map")
+        raise InputError(
+            src, "fps", "a joint-position file carries no frame rate; pass --fps or set [source].fps in the map"
+        )
     pos = check_finite(pos.astype(np.float64), src, "positions", fill_nan)
     up = smap.source.up if up == "auto" else up
     if up == "auto":

@@ -38,7 +38,9 @@ def detect_format(path: Path) -> str:
         if data.keys() & {"poses", "pose_body", *FPS_KEYS}:
             return "smplx"
         raise InputError(path, None, f"unknown npz contents {sorted(data)}: expected SMPL-X keys (poses, trans, ...)")
-    raise InputError(path, None, f"unsupported input '{suffix}': expected .bvh, .npy (joint positions) or .npz (SMPL-X)")
+    raise InputError(
+        path, None, f"unsupported input '{suffix}': expected .bvh, .npy (joint positions) or .npz (SMPL-X)"
+    )
 
 
 def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadOptions()) -> HumanMotion:
@@ -48,9 +50,15 @@ def load_human(path: str | Path, smap: SkeletonMap, options: LoadOptions = LoadO
     fmt = detect_format(path)
     if fmt == "bvh":
         motion = load_bvh(path, unit=options.unit, up=options.up, fill_nan=options.fill_nan)
-        return motion if options.fps is None else HumanMotion(options.fps, motion.joint_names, motion.pos_w, motion.quat_w, motion.source)
+        return (
+            motion
+            if options.fps is None
+            else HumanMotion(options.fps, motion.joint_names, motion.pos_w, motion.quat_w, motion.source)
+        )
     if fmt == "joint_positions":
-        return load_joint_positions(path, smap, fps=options.fps, unit=options.unit, up=options.up, fill_nan=options.fill_nan)
+        return load_joint_positions(
+            path, smap, fps=options.fps, unit=options.unit, up=options.up, fill_nan=options.fill_nan
+        )
     if fmt == "smplx":
         return load_smplx_npz(path, options.smplx_model, options.smplx_keys, fps=options.fps, fill_nan=options.fill_nan)
     raise InputError(path, None, ROBOT_MOTION_FOR_RETARGET)
@@ -75,7 +83,11 @@ def pick_skeleton_map(name: str, input_path: Path) -> SkeletonMap:
         for m in map(load_skeleton_map, shipped_maps()):
             if m.source is not None and len(shape) == 3 and shape[1] == len(m.source.joint_names):
                 return m
-        raise InputError(input_path, "skeleton", f"no shipped map has {shape[1] if len(shape) == 3 else '?'} joints; pass --skeleton MAP.toml")
+        raise InputError(
+            input_path,
+            "skeleton",
+            f"no shipped map has {shape[1] if len(shape) == 3 else '?'} joints; pass --skeleton MAP.toml",
+        )
     for m in map(load_skeleton_map, shipped_maps()):
         if m.source is None and m.name != "smplx" and m.required_joints() <= names:
             return m

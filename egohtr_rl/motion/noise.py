@@ -19,7 +19,9 @@ def iid_offsets(num_frames: int, sigma_m: float, rng: np.random.Generator) -> np
     return rng.normal(scale=sigma_m, size=(num_frames, 3))
 
 
-def drift_offsets(num_frames: int, sigma_m: float, corr_time_s: float, fps: float, rng: np.random.Generator) -> np.ndarray:
+def drift_offsets(
+    num_frames: int, sigma_m: float, corr_time_s: float, fps: float, rng: np.random.Generator
+) -> np.ndarray:
     """(T, 3) stationary AR(1) (discretised Ornstein-Uhlenbeck) offsets: std ``sigma_m`` per axis and
     autocorrelation exp(-lag / corr_time_s), as slowly drifting monocular reconstructions produce."""
     a = np.exp(-1.0 / (fps * corr_time_s))

@@ -50,7 +50,9 @@ def _joint_names(data: dict, src: str) -> tuple[str, ...]:
     known = set(g1.SDK_JOINT_ORDER)
     unknown = [n for n in names if n not in known]
     if unknown or len(set(names)) != N_JOINTS or len(names) != N_JOINTS:
-        raise InputError(src, "joint_names", f"expected the 29 G1 joint names once each, got {len(names)} (unknown: {unknown[:5]})")
+        raise InputError(
+            src, "joint_names", f"expected the 29 G1 joint names once each, got {len(names)} (unknown: {unknown[:5]})"
+        )
     return names
 
 
@@ -67,7 +69,9 @@ def holosoma_qpos(data: dict, src: str) -> tuple[np.ndarray, float]:
     jp = _array(data["joint_pos"], src, "joint_pos", (None, 7 + N_JOINTS))
     if "joint_vel" in data:
         _array(data["joint_vel"], src, "joint_vel", (jp.shape[0], 6 + N_JOINTS))
-    return qpos_from_root_joints(jp[:, :3], jp[:, 3:7], jp[:, 7:], _joint_names(data, src)), _fps(data["fps"], src, "fps")
+    return qpos_from_root_joints(jp[:, :3], jp[:, 3:7], jp[:, 7:], _joint_names(data, src)), _fps(
+        data["fps"], src, "fps"
+    )
 
 
 def gmr_qpos(obj: dict, src: str) -> tuple[np.ndarray, float]:
@@ -94,5 +98,7 @@ def gmr_from_bytes(data: bytes, path: str | Path) -> tuple[np.ndarray, float]:
     build any other object (and so could run code) is refused."""
     obj = data_pickle(data, path, "GMR motion pickle")
     if not isinstance(obj, dict):
-        raise InputError(path, None, f"not a GMR motion pickle: expected a dict with {list(GMR_KEYS)}, got {type(obj).__name__}")
+        raise InputError(
+            path, None, f"not a GMR motion pickle: expected a dict with {list(GMR_KEYS)}, got {type(obj).__name__}"
+        )
     return gmr_qpos(obj, str(path))

@@ -39,7 +39,9 @@ def _check_shapes(data: dict, src: str) -> None:
     if jp.ndim != 2 or jp.shape[0] < 1 or len(data["joint_names"]) != jp.shape[1]:
         raise InputError(src, "joint_pos", f"expected shape (T>=1, {len(data['joint_names'])} joints), got {jp.shape}")
     if bp.ndim != 3 or bp.shape[2] != 3 or bp.shape[:2] != (jp.shape[0], len(data["body_names"])):
-        raise InputError(src, "body_pos_w", f"expected shape ({jp.shape[0]}, {len(data['body_names'])} bodies, 3), got {bp.shape}")
+        raise InputError(
+            src, "body_pos_w", f"expected shape ({jp.shape[0]}, {len(data['body_names'])} bodies, 3), got {bp.shape}"
+        )
 
 
 def read_npz(path: str | Path, command: str = "this command") -> RobotMotion:
@@ -101,7 +103,9 @@ def lafan_from_bytes(data: bytes, src: str, fps: float | None = None) -> RobotMo
     except (UnicodeDecodeError, ValueError) as err:
         raise InputError(src, None, f"cannot read CSV: {err}") from None
     if rows.shape[1] != 7 + len(g1.SDK_JOINT_ORDER) or rows.shape[0] < 2:
-        raise InputError(src, "columns", f"expected >=2 rows of 36 columns (x y z qx qy qz qw + 29 joints), got {rows.shape}")
+        raise InputError(
+            src, "columns", f"expected >=2 rows of 36 columns (x y z qx qy qz qw + 29 joints), got {rows.shape}"
+        )
     bad = np.unique(np.argwhere(~np.isfinite(rows))[:, 0])
     if bad.size:
         raise InputError(src, "rows", f"non-finite values at row(s) {bad[:10].tolist()}")

@@ -19,9 +19,21 @@ from egohtr_rl.schema import Table, load_toml, suggestion
 
 FRAMES = ("none", "pelvis", "torso", "left_foot", "right_foot")
 LANDMARKS = (
-    "root", "left_hip", "right_hip", "spine", "neck", "head", "left_shoulder", "right_shoulder",
-    "left_knee", "right_knee", "left_ankle", "right_ankle", "left_toe", "right_toe",
-)  # fmt: skip
+    "root",
+    "left_hip",
+    "right_hip",
+    "spine",
+    "neck",
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_toe",
+    "right_toe",
+)
 
 
 @dataclass(frozen=True)
@@ -84,8 +96,12 @@ def resolve_map_path(name_or_path: str) -> Path:
         return Path(f"{name_or_path}.toml")
     ref = resources.files("egohtr_rl.skeletons") / f"{name_or_path.replace('-', '_')}.toml"
     if not ref.is_file():
-        raise InputError(None, "--skeleton", f"unknown skeleton '{name_or_path}'{suggestion(name_or_path.replace('-', '_'), shipped_maps())}; "
-                         f"shipped maps: {shipped_maps()}, or pass a map .toml")  # fmt: skip
+        raise InputError(
+            None,
+            "--skeleton",
+            f"unknown skeleton '{name_or_path}'{suggestion(name_or_path.replace('-', '_'), shipped_maps())}; "
+            f"shipped maps: {shipped_maps()}, or pass a map .toml",
+        )
     return Path(str(ref))
 
 
@@ -115,7 +131,10 @@ def load_skeleton_map(name_or_path: str) -> SkeletonMap:
         s = raw.table("source").only(SOURCE_KEYS)
         fps = s.number("fps", None, positive=True, unit="frames per second")
         source = SourceSpec(
-            s.names("joint_names"), None if fps is None else float(fps), s.string("unit", "auto", choices=UNITS), s.string("up", "auto", choices=("auto", "y", "z"))
+            s.names("joint_names"),
+            None if fps is None else float(fps),
+            s.string("unit", "auto", choices=UNITS),
+            s.string("up", "auto", choices=("auto", "y", "z")),
         )
     return SkeletonMap(raw.string("name", path.stem), str(path), landmarks, head_top, tuple(bodies), source)
 
@@ -123,7 +142,9 @@ def load_skeleton_map(name_or_path: str) -> SkeletonMap:
 def check_joints(smap: SkeletonMap, joint_names: tuple[str, ...], source: str) -> None:
     missing = sorted(smap.required_joints() - set(joint_names))
     if missing:
-        raise InputError(source, "joint_names", f"skeleton map '{smap.name}' needs joints {missing} that the motion lacks")
+        raise InputError(
+            source, "joint_names", f"skeleton map '{smap.name}' needs joints {missing} that the motion lacks"
+        )
 
 
 def validate_robot_bodies(smap: SkeletonMap, robot_bodies: tuple[str, ...]) -> None:
@@ -149,7 +170,10 @@ def bone_height(motion, smap: SkeletonMap) -> float:
     """
     lm = smap.landmarks
     j = motion.joint
-    legs = [_bone(j(lm[f"{s}_ankle"]), j(lm[f"{s}_knee"])) + _bone(j(lm[f"{s}_knee"]), j(lm[f"{s}_hip"])) for s in ("left", "right")]
+    legs = [
+        _bone(j(lm[f"{s}_ankle"]), j(lm[f"{s}_knee"])) + _bone(j(lm[f"{s}_knee"]), j(lm[f"{s}_hip"]))
+        for s in ("left", "right")
+    ]
     hip_mid = 0.5 * (j(lm["left_hip"]) + j(lm["right_hip"]))
     trunk = _bone(j(lm["spine"]), hip_mid) + _bone(j(lm["spine"]), j(lm["neck"])) + _bone(j(lm["neck"]), j(lm["head"]))
     return float(np.mean(legs)) + trunk

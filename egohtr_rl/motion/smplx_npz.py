@@ -47,7 +47,11 @@ def _full_pose(data, keys: SmplxKeys, src: str) -> np.ndarray:
         t = root.shape[0]
         hands = np.asarray(data[keys.pose_hand], dtype=np.float64) if keys.pose_hand in data else np.zeros((t, 90))
         if root.shape != (t, 3) or body.shape != (t, 63) or hands.shape != (t, 90):
-            raise InputError(src, keys.pose_body, f"expected root (T,3), body (T,63), hands (T,90); got {root.shape}, {body.shape}, {hands.shape}")
+            raise InputError(
+                src,
+                keys.pose_body,
+                f"expected root (T,3), body (T,63), hands (T,90); got {root.shape}, {body.shape}, {hands.shape}",
+            )
         return np.hstack([root, body, np.zeros((t, 9)), hands])
     raise InputError(src, keys.poses, f"missing: expected '{keys.poses}' or '{keys.root_orient}' + '{keys.pose_body}'")
 
@@ -84,25 +88,38 @@ def load_smplx_npz(
         import smplx
         import torch
     except ImportError:
-        raise InputError(src, "model_path", "SMPL-X input needs the smplx package: pip install 'egohtr-rl[smplx]'") from None
+        raise InputError(
+            src, "model_path", "SMPL-X input needs the smplx package: pip install 'egohtr-rl[smplx]'"
+        ) from None
     model_path = Path(model_path)
     if not model_path.exists():
         raise InputError(model_path, "model_path", "SMPL-X model path not found")
     try:
         model = smplx.create(
-            str(model_path), model_type="smplx", gender=gender, use_pca=False, flat_hand_mean=True,
-            num_betas=len(betas), batch_size=t, use_face_contour=False,
-        )  # fmt: skip
+            str(model_path),
+            model_type="smplx",
+            gender=gender,
+            use_pca=False,
+            flat_hand_mean=True,
+            num_betas=len(betas),
+            batch_size=t,
+            use_face_contour=False,
+        )
     except (OSError, AssertionError, KeyError, ValueError) as err:
         raise InputError(model_path, "model_path", f"cannot load the SMPL-X model: {err}") from None
     p = torch.as_tensor(poses, dtype=torch.float32)
     with torch.no_grad():
         out = model(
-            global_orient=p[:, :3], body_pose=p[:, 3:66], jaw_pose=p[:, 66:69], leye_pose=p[:, 69:72],
-            reye_pose=p[:, 72:75], left_hand_pose=p[:, 75:120], right_hand_pose=p[:, 120:165],
+            global_orient=p[:, :3],
+            body_pose=p[:, 3:66],
+            jaw_pose=p[:, 66:69],
+            leye_pose=p[:, 69:72],
+            reye_pose=p[:, 72:75],
+            left_hand_pose=p[:, 75:120],
+            right_hand_pose=p[:, 120:165],
             transl=torch.as_tensor(trans, dtype=torch.float32),
             betas=torch.as_tensor(np.tile(betas, (t, 1)), dtype=torch.float32),
-        )  # fmt: skip
+        )
     joints = out.joints[:, :NUM_JOINTS].numpy().astype(np.float64)
     parents = model.parents.numpy()
     rot_local = rotvec_to_matrix(poses.reshape(t, NUM_JOINTS, 3))
@@ -111,4 +128,6 @@ def load_smplx_npz(
         rot_w[:, j] = rot_local[:, j] if parents[j] < 0 else rot_w[:, parents[j]] @ rot_local[:, j]
     from smplx.joint_names import JOINT_NAMES  # lazy: the optional [smplx] extra
 
-    return HumanMotion(fps=fps, joint_names=tuple(JOINT_NAMES[:NUM_JOINTS]), pos_w=joints, quat_w=quat_from_matrix(rot_w), source=src)
+    return HumanMotion(
+        fps=fps, joint_names=tuple(JOINT_NAMES[:NUM_JOINTS]), pos_w=joints, quat_w=quat_from_matrix(rot_w), source=src
+    )

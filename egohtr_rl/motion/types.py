@@ -55,7 +55,9 @@ class HumanMotion:
         try:
             return self.joint_names.index(name)
         except ValueError:
-            raise InputError(self.source, "joint_names", f"joint '{name}' not found; have {list(self.joint_names)}") from None
+            raise InputError(
+                self.source, "joint_names", f"joint '{name}' not found; have {list(self.joint_names)}"
+            ) from None
 
     def joint(self, name: str) -> np.ndarray:
         """(T, 3) world positions of one joint."""

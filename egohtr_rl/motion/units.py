@@ -23,10 +23,11 @@ def detect_unit(height_in_units: float, source: str, field: str = "unit") -> str
         return fits[0]
     if not fits:
         raise InputError(
-            source, field,
+            source,
+            field,
             f"skeleton height {height_in_units:.3g} (file units) fits no unit {list(METRES_PER_UNIT)}; "
             "is this a human skeleton? pass --unit",
-        )  # fmt: skip
+        )
     raise InputError(source, field, f"skeleton height {height_in_units:.3g} is ambiguous between {fits}; pass --unit")
 
 
@@ -40,9 +41,10 @@ def check_height(height_m: float, source: str, unit: str) -> None:
     lo, hi = HUMAN_HEIGHT_RANGE_M
     if not lo <= height_m <= hi:
         raise InputError(
-            source, "unit",
+            source,
+            "unit",
             f"skeleton height {height_m:.3f} m in unit '{unit}' is implausible (expected {lo}-{hi} m)",
-        )  # fmt: skip
+        )
 
 
 def detect_up(extent_by_axis: np.ndarray, source: str) -> str:

@@ -38,7 +38,10 @@ class TerrainClearanceLimit(Limit):
 
     def distances_m(self, data: mujoco.MjData) -> np.ndarray:
         return np.array(
-            [mujoco.mj_geomDistance(self.model, data, a, b, self.detection_distance_m, self._fromto) for a, b in self.pairs]
+            [
+                mujoco.mj_geomDistance(self.model, data, a, b, self.detection_distance_m, self._fromto)
+                for a, b in self.pairs
+            ]
         )
 
     def compute_qp_inequalities(self, configuration, dt: float) -> Constraint:

@@ -55,7 +55,9 @@ def build_frames(
         return mean_joint(pos_w, joint_names, (lm[key],))
 
     frames = {
-        "pelvis": frame_from_lateral_up(j("left_hip") - j("right_hip"), j("spine") - 0.5 * (j("left_hip") + j("right_hip"))),
+        "pelvis": frame_from_lateral_up(
+            j("left_hip") - j("right_hip"), j("spine") - 0.5 * (j("left_hip") + j("right_hip"))
+        ),
         "torso": frame_from_lateral_up(j("left_shoulder") - j("right_shoulder"), j("neck") - j("spine")),
     }
     for i, side in enumerate(("left", "right")):

@@ -88,9 +88,7 @@ class Solver:
                 detection_distance_m=options.terrain_detection_distance_m,
             )
             self.limits_init.append(self.collision)
-        self.limits = self.limits_init + [
-            mink.VelocityLimit(model, {j: options.max_joint_speed_rad_s for j in joints})
-        ]
+        self.limits = self.limits_init + [mink.VelocityLimit(model, {j: options.max_joint_speed_rad_s for j in joints})]
         self.tasks = [*self.frame_tasks, self.posture]
 
     def _set_targets(self, t: int) -> None:
@@ -137,7 +135,9 @@ class Solver:
                 self._iterate(k, self.dt_s / k, self.limits)
                 # a fast approach can overshoot the linearised collision bound: settle it here
                 extra = 0
-                while extra < self.options.max_extra_iterations and self.penetration_m() > self.options.max_penetration_m:
+                while (
+                    extra < self.options.max_extra_iterations and self.penetration_m() > self.options.max_penetration_m
+                ):
                     self._iterate(1, self.dt_s / k, self.limits_init)
                     extra += 1
             out[t] = self.configuration.q

@@ -126,7 +126,11 @@ def prepare(
     ankle_ground = ground(ankle_w[..., :2])
     ankle_height = float(np.percentile(ankle_w[..., 2] - ankle_ground, 5))
     contact = np.stack(
-        [contact_mod.foot_contact_labels(ankle_w[:, i], ankle_ground[:, i], ankle_height, h.fps, options.contact) for i in range(2)], 1
+        [
+            contact_mod.foot_contact_labels(ankle_w[:, i], ankle_ground[:, i], ankle_height, h.fps, options.contact)
+            for i in range(2)
+        ],
+        1,
     )
 
     # 3. body targets
@@ -180,9 +184,18 @@ def retarget(
     ik_s = time.perf_counter() - t_ik
     kin = g1.kinematic_model()
     qpos_kin = to_kinematic_qpos(qpos, pb.model, kin)
-    motion = motion_from_qpos(qpos_kin, h.fps, contact=pb.contact, terrain_transform_w=pb.transform, model=kin, source=human.source)
+    motion = motion_from_qpos(
+        qpos_kin, h.fps, contact=pb.contact, terrain_transform_w=pb.transform, model=kin, source=human.source
+    )
     report = quality_report(
-        motion, pb.model, qpos, pb.targets.bodies, pb.human_target_pos_w, pb.contact, options.collision_geoms, pb.terrain_geoms
+        motion,
+        pb.model,
+        qpos,
+        pb.targets.bodies,
+        pb.human_target_pos_w,
+        pb.contact,
+        options.collision_geoms,
+        pb.terrain_geoms,
     )
     total_s = time.perf_counter() - t_start
     report.update(

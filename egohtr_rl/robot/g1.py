@@ -32,11 +32,21 @@ HAND_SITES = ("left_palm", "right_palm")
 END_EFFECTOR_BODIES = (*FOOT_BODIES, *HAND_BODIES)
 # BeyondMimic / mjlab G1 tracking bodies; the root body first
 TRACKED_BODIES = (
-    "pelvis", "left_hip_roll_link", "left_knee_link", "left_ankle_roll_link",
-    "right_hip_roll_link", "right_knee_link", "right_ankle_roll_link", "torso_link",
-    "left_shoulder_roll_link", "left_elbow_link", "left_wrist_yaw_link",
-    "right_shoulder_roll_link", "right_elbow_link", "right_wrist_yaw_link",
-)  # fmt: skip
+    "pelvis",
+    "left_hip_roll_link",
+    "left_knee_link",
+    "left_ankle_roll_link",
+    "right_hip_roll_link",
+    "right_knee_link",
+    "right_ankle_roll_link",
+    "torso_link",
+    "left_shoulder_roll_link",
+    "left_elbow_link",
+    "left_wrist_yaw_link",
+    "right_shoulder_roll_link",
+    "right_elbow_link",
+    "right_wrist_yaw_link",
+)
 # collision geoms (g1_mjx.xml names): each foot's, the hands', and those that may touch the terrain
 FOOT_GEOMS = (
     ("left_foot1_collision", "left_foot2_collision", "left_foot3_collision"),
@@ -44,24 +54,56 @@ FOOT_GEOMS = (
 )
 HAND_GEOMS = ("left_hand_collision", "right_hand_collision")
 SUPPORT_GEOMS = (*FOOT_GEOMS[0], *FOOT_GEOMS[1], *HAND_GEOMS)  # terrain contact with these is never penalised
+# the retargeter's clearance geoms
 TERRAIN_CONTACT_GEOMS = (
-    *SUPPORT_GEOMS, "left_shin_collision", "right_shin_collision", "left_linkage_brace_collision",
-    "right_linkage_brace_collision", "pelvis_collision", "torso_collision",
-)  # fmt: skip  # the retargeter's clearance geoms
-TRAIN_CONTACT_GEOMS = (*SUPPORT_GEOMS, "left_shin_collision", "right_shin_collision", "pelvis_collision", "torso_collision")
+    *SUPPORT_GEOMS,
+    "left_shin_collision",
+    "right_shin_collision",
+    "left_linkage_brace_collision",
+    "right_linkage_brace_collision",
+    "pelvis_collision",
+    "torso_collision",
+)
+TRAIN_CONTACT_GEOMS = (
+    *SUPPORT_GEOMS,
+    "left_shin_collision",
+    "right_shin_collision",
+    "pelvis_collision",
+    "torso_collision",
+)
 
 # Unitree SDK motor order (unitree_sdk2 G1 29-DoF "JointIndex"), by name.
 SDK_JOINT_ORDER = (
-    "left_hip_pitch_joint", "left_hip_roll_joint", "left_hip_yaw_joint", "left_knee_joint",
-    "left_ankle_pitch_joint", "left_ankle_roll_joint",
-    "right_hip_pitch_joint", "right_hip_roll_joint", "right_hip_yaw_joint", "right_knee_joint",
-    "right_ankle_pitch_joint", "right_ankle_roll_joint",
-    "waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint",
-    "left_shoulder_pitch_joint", "left_shoulder_roll_joint", "left_shoulder_yaw_joint", "left_elbow_joint",
-    "left_wrist_roll_joint", "left_wrist_pitch_joint", "left_wrist_yaw_joint",
-    "right_shoulder_pitch_joint", "right_shoulder_roll_joint", "right_shoulder_yaw_joint", "right_elbow_joint",
-    "right_wrist_roll_joint", "right_wrist_pitch_joint", "right_wrist_yaw_joint",
-)  # fmt: skip
+    "left_hip_pitch_joint",
+    "left_hip_roll_joint",
+    "left_hip_yaw_joint",
+    "left_knee_joint",
+    "left_ankle_pitch_joint",
+    "left_ankle_roll_joint",
+    "right_hip_pitch_joint",
+    "right_hip_roll_joint",
+    "right_hip_yaw_joint",
+    "right_knee_joint",
+    "right_ankle_pitch_joint",
+    "right_ankle_roll_joint",
+    "waist_yaw_joint",
+    "waist_roll_joint",
+    "waist_pitch_joint",
+    "left_shoulder_pitch_joint",
+    "left_shoulder_roll_joint",
+    "left_shoulder_yaw_joint",
+    "left_elbow_joint",
+    "left_wrist_roll_joint",
+    "left_wrist_pitch_joint",
+    "left_wrist_yaw_joint",
+    "right_shoulder_pitch_joint",
+    "right_shoulder_roll_joint",
+    "right_shoulder_yaw_joint",
+    "right_elbow_joint",
+    "right_wrist_roll_joint",
+    "right_wrist_pitch_joint",
+    "right_wrist_yaw_joint",
+)
 
 # Default standing pose (BeyondMimic G1 init state), by joint-name pattern; unnamed joints are 0.
 DEFAULT_POSE_RAD = {
@@ -115,9 +157,7 @@ def kinematic_model() -> mujoco.MjModel:
 def actuated_joint_names(model: mujoco.MjModel | None = None) -> tuple[str, ...]:
     """Hinge joints in MuJoCo (depth-first) order."""
     model = model or kinematic_model()
-    return tuple(
-        model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
-    )
+    return tuple(model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)
 
 
 def body_names(model: mujoco.MjModel | None = None) -> tuple[str, ...]:

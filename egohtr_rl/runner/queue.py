@@ -40,7 +40,9 @@ def local_devices() -> list[str]:
     if visible:
         return [d for d in visible.split(",") if d.strip()]
     try:
-        out = subprocess.run(["nvidia-smi", "--query-gpu=index", "--format=csv,noheader"], capture_output=True, text=True, timeout=20)
+        out = subprocess.run(
+            ["nvidia-smi", "--query-gpu=index", "--format=csv,noheader"], capture_output=True, text=True, timeout=20
+        )
         ids = [line.strip() for line in out.stdout.splitlines() if line.strip()]
         if out.returncode == 0 and ids:
             return ids
@@ -73,7 +75,11 @@ def unfinished(runs: list[RunSpec], out_dir: Path) -> list[RunSpec]:
 
 
 def run_local(
-    runs: list[RunSpec], out_dir: Path, runs_per_device: int = 1, devices: list[str] | None = None, on_finish: OnFinish | None = None
+    runs: list[RunSpec],
+    out_dir: Path,
+    runs_per_device: int = 1,
+    devices: list[str] | None = None,
+    on_finish: OnFinish | None = None,
 ) -> None:
     """Run every unfinished run as a subprocess, ``runs_per_device`` at a time per device."""
     devices = devices or local_devices()
@@ -110,7 +116,10 @@ def _spawn(spec: RunSpec, out_dir: Path, device: str, runs_per_device: int = 1) 
     write_spec(run_dir, spec)
     env = child_env(dict(os.environ), device, runs_per_device)
     log = open(run_dir / "log.txt", "a")
-    log.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} start on device {device} (CUDA_VISIBLE_DEVICES={env.get('CUDA_VISIBLE_DEVICES', '')})\n")
+    log.write(
+        f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} start on device {device} "
+        f"(CUDA_VISIBLE_DEVICES={env.get('CUDA_VISIBLE_DEVICES', '')})\n"
+    )
     log.flush()
     cmd = [sys.executable, "-m", "egohtr_rl.runner.run_one", str(run_dir)]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -141,8 +150,14 @@ def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinis
 
 
 def run_with_results(
-    runs: list[RunSpec], out_dir: Path, store: ResultStore | None = None, on_change: Callable[[dict[str, RunResult]], None] | None = None,
-    runs_per_device: int = 1, ray_address: str | None = None, noun: str = "runs", prepare: Callable[[list[RunSpec]], None] | None = None,
+    runs: list[RunSpec],
+    out_dir: Path,
+    store: ResultStore | None = None,
+    on_change: Callable[[dict[str, RunResult]], None] | None = None,
+    runs_per_device: int = 1,
+    ray_address: str | None = None,
+    noun: str = "runs",
+    prepare: Callable[[list[RunSpec]], None] | None = None,
 ) -> dict[str, RunResult]:
     """Run every run that has no results row yet; returns run name -> ``RunResult``.
 
@@ -153,7 +168,10 @@ def run_with_results(
     noisy clips, say), so that a run already stored needs none.
     """
     if store is not None and (legacy := store.legacy_rows()):
-        print(f"{store.runs_dir}: {len(legacy)} rows from an earlier egohtr-rl (no 'format'): those runs are trained again")
+        print(
+            f"{store.runs_dir}: {len(legacy)} rows from an earlier egohtr-rl (no 'format'): those runs are trained "
+            "again"
+        )
     rows = {r.name: row for r in runs if store is not None and (row := store.get(r)) is not None}
 
     def add(spec: RunSpec, run_dir: Path) -> None:

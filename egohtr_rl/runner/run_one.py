@@ -35,8 +35,12 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     task = cfg.task
     if spec.reference is not None:
         # Only the reference is substituted: terrain crop and contact pairs come from the task's clip.
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(task, reference=Path(spec.reference), world_reference=task.reference))
-    final = train(cfg, run_dir, progress=False, time_budget_s=spec.time_budget_s, reference_origin=spec.reference_origin or None)
+        cfg = dataclasses.replace(
+            cfg, task=dataclasses.replace(task, reference=Path(spec.reference), world_reference=task.reference)
+        )
+    final = train(
+        cfg, run_dir, progress=False, time_budget_s=spec.time_budget_s, reference_origin=spec.reference_origin or None
+    )
     if spec.reference is not None:  # does the policy still do the task's own motion on its terrain?
         task_cfg = dataclasses.replace(cfg, task=task)
         env = make_env(task, cfg.env)

@@ -54,7 +54,11 @@ class ResultStore:
             row = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(row, dict) or row.pop("format", None) != STORE_FORMAT or row.pop("key", None) != run_key(spec):
+        if (
+            not isinstance(row, dict)
+            or row.pop("format", None) != STORE_FORMAT
+            or row.pop("key", None) != run_key(spec)
+        ):
             return None
         try:
             return RunResult.from_dict(row)
@@ -65,5 +69,7 @@ class ResultStore:
         """Store ``row`` and its SR curve (``<run>.csv``: env_steps, wall_s, success_rate)."""
         curve = row.curve()
         columns = list(curve)
-        write_csv(self.runs_dir / f"{spec.name}.csv", columns, [dict(zip(columns, values)) for values in zip(*curve.values())])
+        write_csv(
+            self.runs_dir / f"{spec.name}.csv", columns, [dict(zip(columns, values)) for values in zip(*curve.values())]
+        )
         write_json(self.runs_dir / f"{spec.name}.json", row.to_dict() | {"key": run_key(spec), "format": STORE_FORMAT})

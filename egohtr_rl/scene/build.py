@@ -73,7 +73,9 @@ def footprint_from_motion(motion) -> Footprint:
     idx = [motion.body_index(b) for b in (g1.ROOT_BODY, *g1.FOOT_BODIES)]
     pts = motion.body_pos_w[:, idx].reshape(-1, 3)
     feet = motion.body_pos_w[:, idx[1:]].reshape(-1, 3)
-    return Footprint(tuple(pts[:, :2].min(0)), tuple(pts[:, :2].max(0)), float(feet[:, 2].min()), float(pts[:, 2].max()))
+    return Footprint(
+        tuple(pts[:, :2].min(0)), tuple(pts[:, :2].max(0)), float(feet[:, 2].min()), float(pts[:, 2].max())
+    )
 
 
 def crop(mesh: trimesh.Trimesh, fp: Footprint | None, options: CropOptions) -> tuple[trimesh.Trimesh, np.ndarray]:
@@ -114,8 +116,9 @@ def crop(mesh: trimesh.Trimesh, fp: Footprint | None, options: CropOptions) -> t
     kept = [mesh.submesh([np.flatnonzero(keep)], append=True)] if keep.any() else []
     out = trimesh.util.concatenate(kept + [c for c in cut_solids if len(c.faces)])
     if len(out.faces) > options.max_faces:
-
-        v, f = fast_simplification.simplify(out.vertices, out.faces, target_reduction=1 - options.max_faces / len(out.faces))
+        v, f = fast_simplification.simplify(
+            out.vertices, out.faces, target_reduction=1 - options.max_faces / len(out.faces)
+        )
         out = trimesh.Trimesh(v, f)
     return out, np.array([lo, hi])
 
@@ -174,7 +177,9 @@ def _inside_convex(piece: trimesh.Trimesh, pts: np.ndarray) -> np.ndarray:
     return np.all(np.einsum("fk,pfk->pf", normals, pts[:, None, :] - origins[None]) <= 1e-9, axis=1)
 
 
-def fidelity_report(original_solid: trimesh.Trimesh, pieces: list[trimesh.Trimesh], hm: Heightmap, floor_z: float, n: int, seed: int = 0) -> dict:
+def fidelity_report(
+    original_solid: trimesh.Trimesh, pieces: list[trimesh.Trimesh], hm: Heightmap, floor_z: float, n: int, seed: int = 0
+) -> dict:
     rng = np.random.default_rng(seed)
     lo, hi = original_solid.bounds
     pts = rng.uniform(lo, hi, size=(n, 3))
@@ -208,7 +213,9 @@ def fidelity_report(original_solid: trimesh.Trimesh, pieces: list[trimesh.Trimes
     }
 
 
-def build_terrain(mesh: trimesh.Trimesh, footprint: Footprint | None = None, options: SceneOptions = SceneOptions(), progress=None) -> Terrain:
+def build_terrain(
+    mesh: trimesh.Trimesh, footprint: Footprint | None = None, options: SceneOptions = SceneOptions(), progress=None
+) -> Terrain:
     """Crop, solidify, convexify, bake the heightmap and measure fidelity. ``progress(step)`` if given."""
     step = progress or (lambda _name: None)
     t0 = time.perf_counter()
@@ -256,7 +263,11 @@ def cache_key(mesh_path: Path, transform: np.ndarray, footprint: Footprint | Non
     h.update(CACHE_VERSION.encode())
     h.update(Path(mesh_path).read_bytes())
     h.update(np.ascontiguousarray(transform, dtype=np.float64).tobytes())
-    h.update(json.dumps([None if footprint is None else asdict(footprint), asdict(options)], sort_keys=True, default=str).encode())
+    h.update(
+        json.dumps(
+            [None if footprint is None else asdict(footprint), asdict(options)], sort_keys=True, default=str
+        ).encode()
+    )
     return h.hexdigest()[:32]
 
 
@@ -292,11 +303,18 @@ def _write_terrain(terrain: Terrain, tmp: Path, extra) -> None:
 def load_terrain(directory: Path) -> Terrain:
     meta = json.loads((directory / "meta.json").read_text())
     hulls = [trimesh.load(p, force="mesh") for p in sorted((directory / "hulls").glob("*.stl"))]
-    boxes = [BoxGeom(tuple(b["center_w"]), tuple(b["quat_w"]), tuple(b["half_size_m"])) for b in json.loads((directory / "boxes.json").read_text())]
+    boxes = [
+        BoxGeom(tuple(b["center_w"]), tuple(b["quat_w"]), tuple(b["half_size_m"]))
+        for b in json.loads((directory / "boxes.json").read_text())
+    ]
     return Terrain(
-        hulls, boxes, float(meta["floor_z_m"]), Heightmap.load(directory / "heightmap.npz"), np.array(meta["bounds_w"]),
+        hulls,
+        boxes,
+        float(meta["floor_z_m"]),
+        Heightmap.load(directory / "heightmap.npz"),
+        np.array(meta["bounds_w"]),
         json.loads((directory / "report.json").read_text()),
-    )  # fmt: skip
+    )
 
 
 def terrain_mjcf(terrain: Terrain) -> str:
@@ -304,12 +322,22 @@ def terrain_mjcf(terrain: Terrain) -> str:
 
     spec = mujoco.MjSpec()
     spec.modelname = "terrain"
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, terrain.floor_z_m])
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, terrain.floor_z_m]
+    )
     for i, b in enumerate(terrain.boxes):
-        spec.worldbody.add_geom(name=f"terrain_box_{i:03d}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(b.center_w), quat=list(b.quat_w), size=list(b.half_size_m))
+        spec.worldbody.add_geom(
+            name=f"terrain_box_{i:03d}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(b.center_w),
+            quat=list(b.quat_w),
+            size=list(b.half_size_m),
+        )
     for i, hull in enumerate(terrain.hulls):
         spec.add_mesh(name=f"terrain_hull_{i:03d}", uservert=np.asarray(hull.vertices, np.float64).ravel().tolist())
-        spec.worldbody.add_geom(name=f"terrain_hull_{i:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"terrain_hull_{i:03d}")
+        spec.worldbody.add_geom(
+            name=f"terrain_hull_{i:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"terrain_hull_{i:03d}"
+        )
     spec.compile()
     return spec.to_xml()
 
@@ -323,7 +351,11 @@ class LowFidelityError(InputError):
     def __init__(self, mesh_path: Path, terrain: Terrain, min_iou: float):
         self.terrain = terrain
         iou = terrain.report["volume_iou"]
-        super().__init__(mesh_path, None, f"volume IoU {iou} of the convex terrain against the cropped mesh is below {min_iou} (--min-iou)")
+        super().__init__(
+            mesh_path,
+            None,
+            f"volume IoU {iou} of the convex terrain against the cropped mesh is below {min_iou} (--min-iou)",
+        )
 
 
 def build_cached(

@@ -74,11 +74,20 @@ def stones_under_footholds(
     """(terrain, lifted clip): a square stone of side ``stone_m`` under every foothold, stones closer
     than ``min_gap_m`` merged into one, so every gap left is one the robot must step across."""
     half = stone_m / 2
-    boxes = [np.array([f.pos_w[0] - half, f.pos_w[1] - half, f.pos_w[0] + half, f.pos_w[1] + half]) for f in footholds(motion)]
+    boxes = [
+        np.array([f.pos_w[0] - half, f.pos_w[1] - half, f.pos_w[0] + half, f.pos_w[1] + half])
+        for f in footholds(motion)
+    ]
     boxes = _merge_boxes(boxes, min_gap_m)
     if len(boxes) < 2:
-        raise InputError(motion.source, "contact", "every foothold falls on one stone: the clip does not step far enough for stepping stones")
-    stones = [box([(x0 + x1) / 2, (y0 + y1) / 2, height_m / 2], [x1 - x0, y1 - y0, height_m]) for x0, y0, x1, y1 in boxes]
+        raise InputError(
+            motion.source,
+            "contact",
+            "every foothold falls on one stone: the clip does not step far enough for stepping stones",
+        )
+    stones = [
+        box([(x0 + x1) / 2, (y0 + y1) / 2, height_m / 2], [x1 - x0, y1 - y0, height_m]) for x0, y0, x1, y1 in boxes
+    ]
     terrain = trimesh.util.concatenate(stones)
     return terrain, lifted(motion, height_m)
 
@@ -98,7 +107,11 @@ def beam_under_path(
     offset = (across.max() + across.min()) / 2
     width = across.max() - across.min() + 2 * FOOT_WIDTH_M
     if width > max_width_m:
-        raise InputError(motion.source, "body_pos_w", f"its footholds spread {width:.2f} m across their path; a beam is at most {max_width_m} m wide")
+        raise InputError(
+            motion.source,
+            "body_pos_w",
+            f"its footholds spread {width:.2f} m across their path; a beam is at most {max_width_m} m wide",
+        )
     length = along.max() - along.min() + 2 * end_m
     mid = center + axis * (along.max() + along.min()) / 2 + normal * offset
     rot = np.eye(4)
@@ -117,13 +130,19 @@ def _stances(motion: RobotMotion) -> list[tuple[int, int, np.ndarray, np.ndarray
         group = [f for f in holds if f.frames[0] < b and f.frames[1] > a]
         pos = np.array([f.pos_w for f in group])
         if np.linalg.norm(pos[:, :2] - pos[:, :2].mean(0), axis=1).max() > FOOT_LENGTH_M:
-            raise InputError(motion.source, "contact", f"frames {a}-{b}: the feet stand apart along the path (walking); "
-                             "stairs are fitted to a clip whose feet land together (hops)")  # fmt: skip
+            raise InputError(
+                motion.source,
+                "contact",
+                f"frames {a}-{b}: the feet stand apart along the path (walking); "
+                "stairs are fitted to a clip whose feet land together (hops)",
+            )
         stances.append((a, b, pos.mean(0), pos))
     return stances
 
 
-def stairs_under_hops(motion: RobotMotion, rise_m: float = 0.12, width_m: float = 1.2, min_tread_m: float = 0.25) -> tuple[trimesh.Trimesh, RobotMotion]:
+def stairs_under_hops(
+    motion: RobotMotion, rise_m: float = 0.12, width_m: float = 1.2, min_tread_m: float = 0.25
+) -> tuple[trimesh.Trimesh, RobotMotion]:
     """(terrain, clip): a staircase for a clip of two-footed hops along a line, one step per landing.
 
     Stance k of the clip lands on step k (``k * rise_m`` above the floor; treads split halfway between
@@ -164,7 +183,9 @@ def stairs_under_hops(motion: RobotMotion, rise_m: float = 0.12, width_m: float 
     cut = _first_frames(motion, last)
     pos = cut.body_pos_w + dz[:, None, None] * np.array([0.0, 0.0, 1.0])
     vel = cut.body_lin_vel_w + (np.gradient(dz, 1.0 / motion.fps)[:, None, None] * np.array([0.0, 0.0, 1.0]))
-    return trimesh.util.concatenate(steps), replace(cut, body_pos_w=pos, body_lin_vel_w=vel, terrain_transform_w=np.eye(4))
+    return trimesh.util.concatenate(steps), replace(
+        cut, body_pos_w=pos, body_lin_vel_w=vel, terrain_transform_w=np.eye(4)
+    )
 
 
 def _first_frames(motion: RobotMotion, n: int) -> RobotMotion:

@@ -29,13 +29,22 @@ class Heightmap:
 
     def save(self, path: str | Path) -> None:
         with atomic_open(path) as f:
-            np.savez(f, heights_m=self.heights_m.astype(np.float32), origin_w=self.origin_w, resolution_m=np.array(self.resolution_m))
+            np.savez(
+                f,
+                heights_m=self.heights_m.astype(np.float32),
+                origin_w=self.origin_w,
+                resolution_m=np.array(self.resolution_m),
+            )
 
     @staticmethod
     def load(path: str | Path) -> "Heightmap":
         try:
             with np.load(path) as d:
-                return Heightmap(np.asarray(d["heights_m"], np.float64), np.asarray(d["origin_w"], np.float64), float(d["resolution_m"]))
+                return Heightmap(
+                    np.asarray(d["heights_m"], np.float64),
+                    np.asarray(d["origin_w"], np.float64),
+                    float(d["resolution_m"]),
+                )
         except (OSError, KeyError, ValueError) as err:
             raise InputError(path, None, f"not a heightmap npz (heights_m, origin_w, resolution_m): {err}") from None
 
@@ -64,7 +73,10 @@ def bilinear(heights_m, origin_w, resolution_m: float, xy_w, xp=np):
     fx, fy = u - x0, v - y0
     h = heights_m
     return (
-        h[y0, x0] * (1 - fx) * (1 - fy) + h[y0, x0 + 1] * fx * (1 - fy) + h[y0 + 1, x0] * (1 - fx) * fy + h[y0 + 1, x0 + 1] * fx * fy
+        h[y0, x0] * (1 - fx) * (1 - fy)
+        + h[y0, x0 + 1] * fx * (1 - fy)
+        + h[y0 + 1, x0] * (1 - fx) * fy
+        + h[y0 + 1, x0 + 1] * fx * fy
     )
 
 

@@ -69,7 +69,11 @@ def load_mesh(path: str | Path, transform: np.ndarray | None = None) -> trimesh.
         mesh.apply_transform(check_transform(transform, src))
     extent = float(np.max(mesh.extents))
     if extent > MAX_PLAUSIBLE_EXTENT_M:
-        raise InputError(src, "vertices", f"extent {extent:.0f} is implausible for metres; convert the mesh or pass a scaling transform")
+        raise InputError(
+            src,
+            "vertices",
+            f"extent {extent:.0f} is implausible for metres; convert the mesh or pass a scaling transform",
+        )
     return mesh
 
 

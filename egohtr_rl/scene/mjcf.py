@@ -44,32 +44,50 @@ def add_terrain(
     names = []
     if floor_z_m is not None:
         spec.worldbody.add_geom(
-            name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, floor_z_m],
-            contype=0, conaffinity=0, rgba=[0.35, 0.4, 0.45, 1],
-        )  # fmt: skip
+            name=FLOOR_GEOM,
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[0, 0, 0.05],
+            pos=[0, 0, floor_z_m],
+            contype=0,
+            conaffinity=0,
+            rgba=[0.35, 0.4, 0.45, 1],
+        )
         names.append(FLOOR_GEOM)
     for i, box in enumerate(boxes):
         name = f"{prefix}_box_{i:03d}"
         spec.worldbody.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.center_w), quat=list(box.quat_w),
-            size=list(box.half_size_m), contype=0, conaffinity=0, rgba=[0.6, 0.5, 0.4, 1],
-        )  # fmt: skip
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(box.center_w),
+            quat=list(box.quat_w),
+            size=list(box.half_size_m),
+            contype=0,
+            conaffinity=0,
+            rgba=[0.6, 0.5, 0.4, 1],
+        )
         names.append(name)
     for i, hull in enumerate(hulls):
         mesh_name = f"{prefix}_hull_{i:03d}"
         spec.add_mesh(name=mesh_name, uservert=np.asarray(hull.vertices, np.float64).ravel().tolist())
         spec.worldbody.add_geom(
-            name=mesh_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name,
-            contype=0, conaffinity=0, rgba=[0.6, 0.5, 0.4, 1],
-        )  # fmt: skip
+            name=mesh_name,
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh_name,
+            contype=0,
+            conaffinity=0,
+            rgba=[0.6, 0.5, 0.4, 1],
+        )
         names.append(mesh_name)
     for terrain_geom in names:
         for robot_geom in contact.robot_geoms:
             spec.add_pair(
-                name=f"{robot_geom}__{terrain_geom}", geomname1=robot_geom, geomname2=terrain_geom,
-                condim=contact.condim, friction=_pair_friction(contact.friction),
+                name=f"{robot_geom}__{terrain_geom}",
+                geomname1=robot_geom,
+                geomname2=terrain_geom,
+                condim=contact.condim,
+                friction=_pair_friction(contact.friction),
                 solref=list(contact.solref),
-            )  # fmt: skip
+            )
     return names
 
 
@@ -89,7 +107,9 @@ def min_terrain_distance_m(
     fromto = np.zeros(6)
     out = np.full(qpos.shape[0], query_m)
     for t, data in enumerate(posed_frames(model, qpos)):
-        out[t] = min((mujoco.mj_geomDistance(model, data, a, b, query_m, fromto) for a in rg for b in tg), default=query_m)
+        out[t] = min(
+            (mujoco.mj_geomDistance(model, data, a, b, query_m, fromto) for a in rg for b in tg), default=query_m
+        )
     return out
 
 

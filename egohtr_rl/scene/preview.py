@@ -13,7 +13,12 @@ def write_preview(path: Path, hm: Heightmap, motion=None) -> Path:
     plt = pyplot()
 
     ny, nx = hm.shape
-    extent = [hm.origin_w[0], hm.origin_w[0] + (nx - 1) * hm.resolution_m, hm.origin_w[1], hm.origin_w[1] + (ny - 1) * hm.resolution_m]
+    extent = [
+        hm.origin_w[0],
+        hm.origin_w[0] + (nx - 1) * hm.resolution_m,
+        hm.origin_w[1],
+        hm.origin_w[1] + (ny - 1) * hm.resolution_m,
+    ]
     fig, ax = plt.subplots(figsize=(7, 7 * ny / max(nx, 1) + 0.8))
     im = ax.imshow(hm.heights_m, origin="lower", extent=extent, cmap="terrain")
     fig.colorbar(im, ax=ax, label="height (m)", shrink=0.8)

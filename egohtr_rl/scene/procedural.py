@@ -32,7 +32,9 @@ def stepping_stones(
     return trimesh.util.concatenate(parts)
 
 
-def beam(length_m: float = 3.0, width_m: float = 0.15, height_m: float = 0.3, platform_m: float = 1.0) -> trimesh.Trimesh:
+def beam(
+    length_m: float = 3.0, width_m: float = 0.15, height_m: float = 0.3, platform_m: float = 1.0
+) -> trimesh.Trimesh:
     """A narrow beam between two platforms along +x, standing on z=0."""
     return trimesh.util.concatenate(
         [
@@ -43,7 +45,9 @@ def beam(length_m: float = 3.0, width_m: float = 0.15, height_m: float = 0.3, pl
     )
 
 
-def rough_ground(size_m: float = 20.0, num_faces: int = 1_000_000, amplitude_m: float = 0.15, seed: int = 0) -> trimesh.Trimesh:
+def rough_ground(
+    size_m: float = 20.0, num_faces: int = 1_000_000, amplitude_m: float = 0.15, seed: int = 0
+) -> trimesh.Trimesh:
     """A scanned-looking open surface: a grid heightfield with smooth noise, about ``num_faces`` triangles."""
     n = int(np.sqrt(num_faces / 2)) + 1
     rng = np.random.default_rng(seed)
@@ -62,14 +66,25 @@ def rough_ground(size_m: float = 20.0, num_faces: int = 1_000_000, amplitude_m: 
 
 
 def slab_and_ramp(
-    slab_size_m: float = 15.0, slab_thickness_m: float = 0.04, ramp_length_m: float = 2.0, ramp_width_m: float = 1.5,
-    ramp_height_m: float = 0.3, ramp_start_x_m: float = 1.0, platform_m: float = 1.0,
+    slab_size_m: float = 15.0,
+    slab_thickness_m: float = 0.04,
+    ramp_length_m: float = 2.0,
+    ramp_width_m: float = 1.5,
+    ramp_height_m: float = 0.3,
+    ramp_start_x_m: float = 1.0,
+    platform_m: float = 1.0,
 ) -> trimesh.Trimesh:
     """A thin ground slab (top at z = 0, ``slab_size_m`` square) and on it a ramp rising along +x into a
     platform at ``ramp_height_m`` (one convex trapezoidal prism): a scanned floor as a thin solid,
     larger than any clip's crop."""
     slab = box([0.0, 0.0, -slab_thickness_m / 2], [slab_size_m, slab_size_m, slab_thickness_m])
-    x0, x1, x2, w, h = ramp_start_x_m, ramp_start_x_m + ramp_length_m, ramp_start_x_m + ramp_length_m + platform_m, ramp_width_m / 2, ramp_height_m
+    x0, x1, x2, w, h = (
+        ramp_start_x_m,
+        ramp_start_x_m + ramp_length_m,
+        ramp_start_x_m + ramp_length_m + platform_m,
+        ramp_width_m / 2,
+        ramp_height_m,
+    )
     profile = [(x0, 0.0), (x2, 0.0), (x2, h), (x1, h)]  # x, z
     ramp = trimesh.convex.convex_hull(np.array([(x, y, z) for x, z in profile for y in (-w, w)]))
     return trimesh.util.concatenate([slab, ramp])

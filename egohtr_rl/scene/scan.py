@@ -31,7 +31,9 @@ class ScanPattern:
         return len(self.offsets_b())
 
 
-def sample_bilinear(heights_m: jnp.ndarray, origin_w: jnp.ndarray, resolution_m: float, xy_w: jnp.ndarray) -> jnp.ndarray:
+def sample_bilinear(
+    heights_m: jnp.ndarray, origin_w: jnp.ndarray, resolution_m: float, xy_w: jnp.ndarray
+) -> jnp.ndarray:
     """Heights at world points (..., 2) in JAX: ``heightmap.bilinear`` on jax.numpy."""
     return bilinear(heights_m, origin_w, resolution_m, xy_w, xp=jnp)
 

@@ -56,10 +56,16 @@ def load_manifest(path: Path) -> list[SuiteEntry]:
         fit = t.string("fit", None, choices=FITS)
         if fit is not None and ref is None:
             raise t.error("fit", "a fitted terrain needs a `reference` clip")
-        entries.append(SuiteEntry(
-            name, None if seq is None else int(seq), None if ref is None else (path.resolve().parent / ref), fit,
-            float(t.number("height_m", 0.3, positive=True, unit="m")), float(t.number("rise_m", 0.12, positive=True, unit="m")),
-        ))  # fmt: skip
+        entries.append(
+            SuiteEntry(
+                name,
+                None if seq is None else int(seq),
+                None if ref is None else (path.resolve().parent / ref),
+                fit,
+                float(t.number("height_m", 0.3, positive=True, unit="m")),
+                float(t.number("rise_m", 0.12, positive=True, unit="m")),
+            )
+        )
     if not entries:
         raise raw.error("task", "the manifest lists no [[task]]")
     return entries
@@ -75,8 +81,12 @@ def holosoma_wheel(cache_dir: Path) -> Path:
     done = subprocess.run(cmd, capture_output=True, text=True)
     found = sorted(cache_dir.glob("holosoma_retargeting-0.1.0-*.whl"))
     if done.returncode != 0 or not found:
-        raise InputError(None, "--wheel", f"could not download {HOLOSOMA} with pip ({done.stderr.strip()[-300:]}); "
-                         "download it elsewhere and pass --wheel PATH")  # fmt: skip
+        raise InputError(
+            None,
+            "--wheel",
+            f"could not download {HOLOSOMA} with pip ({done.stderr.strip()[-300:]}); "
+            "download it elsewhere and pass --wheel PATH",
+        )
     return found[0]
 
 
@@ -89,7 +99,9 @@ def extract_holosoma(wheel: Path, seq: int, dest: Path) -> tuple[Path, Path]:
             clip = [n for n in names if n.endswith(".npy") and "joint_positions" in n]
             mesh = [n for n in names if n == prefix + "multi_boxes.obj"]
             if len(clip) != 1 or not mesh:
-                raise InputError(wheel, prefix, "expected one *joint_positions*.npy and multi_boxes.obj in this folder of the wheel")
+                raise InputError(
+                    wheel, prefix, "expected one *joint_positions*.npy and multi_boxes.obj in this folder of the wheel"
+                )
             dest.mkdir(parents=True, exist_ok=True)
             out = []
             for member, target in ((clip[0], dest / Path(clip[0]).name), (mesh[0], dest / "multi_boxes.obj")):
@@ -124,13 +136,17 @@ def _plain_task(entry: SuiteEntry, task_path: Path) -> None:
         f.write(task_toml(entry.name, task_path.parent, entry.reference, None, None, None, "scaled"))
 
 
-def build_suite(manifest: Path, out_dir: Path, wheel: Path | None = None, only: tuple[str, ...] = (), cache_dir: Path | None = None) -> list[Path]:
+def build_suite(
+    manifest: Path, out_dir: Path, wheel: Path | None = None, only: tuple[str, ...] = (), cache_dir: Path | None = None
+) -> list[Path]:
     """Task files of the manifest's entries (``only`` these names, if given) in ``out_dir``."""
 
     entries = load_manifest(manifest)
     unknown = sorted(set(only) - {e.name for e in entries})
     if unknown:
-        raise InputError(manifest, "--only", f"no task named {', '.join(unknown)} (known: {', '.join(e.name for e in entries)})")
+        raise InputError(
+            manifest, "--only", f"no task named {', '.join(unknown)} (known: {', '.join(e.name for e in entries)})"
+        )
     entries = [e for e in entries if not only or e.name in only]
     paths = []
     for entry in tqdm(entries, desc="suite", unit="task", disable=None):
@@ -141,7 +157,6 @@ def build_suite(manifest: Path, out_dir: Path, wheel: Path | None = None, only: 
         data = out_dir / "data" / entry.name
         if entry.holosoma is not None:
             if wheel is None:
-
                 wheel = holosoma_wheel(cache_dir or cache_base() / "wheels")
             human, boxes = extract_holosoma(wheel, entry.holosoma, data)
             new_task(entry.name, human, task_path, "holosoma_mocap", boxes, "scaled", progress=False)

@@ -14,9 +14,22 @@ from egohtr_rl.runner.spec import RunSpec
 
 SUMMARY_FILES = ("results.json", "results.csv", "results.md", "sr_curves.png")
 FIELDS = (
-    "task", "terrain", "clip_s", "success_rate", "bin_success_rate", "env_steps_to_sr50", "wall_s_to_sr50", "best_success_rate",
-    "env_steps_to_best", "wall_s_to_best", "body_pos_error_mm", "contact_agreement_pct", "env_steps", "wall_s", "device",
-)  # fmt: skip
+    "task",
+    "terrain",
+    "clip_s",
+    "success_rate",
+    "bin_success_rate",
+    "env_steps_to_sr50",
+    "wall_s_to_sr50",
+    "best_success_rate",
+    "env_steps_to_best",
+    "wall_s_to_best",
+    "body_pos_error_mm",
+    "contact_agreement_pct",
+    "env_steps",
+    "wall_s",
+    "device",
+)
 
 
 def _pct(v) -> str:
@@ -33,7 +46,8 @@ def _minutes(v) -> str:
 
 def markdown_table(rows: list[RunResult]) -> str:
     lines = [
-        "| task | terrain | clip (s) | SR (%) | SR per bin (%) | to SR 50 % (env steps / min) | best SR (%) at (env steps / min) "
+        "| task | terrain | clip (s) | SR (%) | SR per bin (%) | to SR 50 % (env steps / min) | best SR (%) at (env "
+        "steps / min) "
         "| body error (mm) | contact agreement (%) | device |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]

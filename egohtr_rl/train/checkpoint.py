@@ -30,11 +30,16 @@ LEGACY_SUFFIX = ".pkl"
 # what a legacy checkpoint pickle may reconstruct (module, name)
 _LEGACY_GLOBALS = DATA_GLOBALS | {
     ("jax._src.array", "_reconstruct_array"),
-    ("brax.training.acme.running_statistics", "RunningStatisticsState"), ("brax.training.acme.running_statistics", "NormalizationMode"),
-    ("brax.training.types", "UInt64"), ("brax.training.agents.ppo.losses", "PPONetworkParams"),
-    ("egohtr_rl.train.learner", "LearnerState"), ("optax._src.base", "EmptyState"), ("optax._src.transform", "ScaleByAdamState"),
-    ("optax.schedules._inject", "InjectStatefulHyperparamsState"), ("optax._src.transform", "ScaleByScheduleState"),
-}  # fmt: skip
+    ("brax.training.acme.running_statistics", "RunningStatisticsState"),
+    ("brax.training.acme.running_statistics", "NormalizationMode"),
+    ("brax.training.types", "UInt64"),
+    ("brax.training.agents.ppo.losses", "PPONetworkParams"),
+    ("egohtr_rl.train.learner", "LearnerState"),
+    ("optax._src.base", "EmptyState"),
+    ("optax._src.transform", "ScaleByAdamState"),
+    ("optax.schedules._inject", "InjectStatefulHyperparamsState"),
+    ("optax._src.transform", "ScaleByScheduleState"),
+}
 
 
 def checkpoint_step(path: Path) -> int:
@@ -52,14 +57,19 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return found[-1] if found else None
 
 
-def save_checkpoint(run_dir: Path, step: int, params, learner_state, bin_failures, metrics: dict, keep: int = 1) -> Path:
+def save_checkpoint(
+    run_dir: Path, step: int, params, learner_state, bin_failures, metrics: dict, keep: int = 1
+) -> Path:
     """Writes ``step_<step>.msgpack`` (atomically), then removes all but the newest ``keep``."""
     path = run_dir / "checkpoints" / f"step_{step:012d}{SUFFIX}"
     content = {
-        "format": FORMAT, "step": int(step), "params": flax.serialization.to_state_dict(jax.device_get(params)),
-        "learner": flax.serialization.to_state_dict(jax.device_get(learner_state)), "bin_failures": np.asarray(bin_failures),
+        "format": FORMAT,
+        "step": int(step),
+        "params": flax.serialization.to_state_dict(jax.device_get(params)),
+        "learner": flax.serialization.to_state_dict(jax.device_get(learner_state)),
+        "bin_failures": np.asarray(bin_failures),
         "metrics": {k: float(v) for k, v in metrics.items()},
-    }  # fmt: skip
+    }
     with atomic_open(path) as f:
         f.write(flax.serialization.msgpack_serialize(content))
     for old in all_checkpoints(run_dir)[:-keep] if keep > 0 else []:
@@ -79,13 +89,17 @@ def load_checkpoint(path: Path, learner_template=None) -> dict:
         return raw
     try:
         out = {
-            "step": int(raw["step"]), "params": _params(raw["params"]), "bin_failures": np.asarray(raw.get("bin_failures", [])),
+            "step": int(raw["step"]),
+            "params": _params(raw["params"]),
+            "bin_failures": np.asarray(raw.get("bin_failures", [])),
             "metrics": dict(raw.get("metrics", {})),
-        }  # fmt: skip
+        }
         if learner_template is not None:
             out["learner"] = flax.serialization.from_state_dict(learner_template, raw["learner"])
     except (KeyError, TypeError, ValueError) as err:
-        raise InputError(path, None, f"checkpoint does not match this run's networks: {type(err).__name__}: {err}") from None
+        raise InputError(
+            path, None, f"checkpoint does not match this run's networks: {type(err).__name__}: {err}"
+        ) from None
     return out
 
 

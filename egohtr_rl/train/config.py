@@ -64,7 +64,9 @@ def _check_ppo(ppo: PPOConfig, source: str) -> PPOConfig:
         if isinstance(v, bool):
             continue
         if isinstance(v, (int, float)) and v < (1 if f.name in _POSITIVE_PPO else 0):
-            raise InputError(source, f"ppo.{f.name}", f"expected {'>= 1' if f.name in _POSITIVE_PPO else '>= 0'}, got {v!r}")
+            raise InputError(
+                source, f"ppo.{f.name}", f"expected {'>= 1' if f.name in _POSITIVE_PPO else '>= 0'}, got {v!r}"
+            )
         if isinstance(v, tuple) and (not v or min(v) < 1):
             raise InputError(source, f"ppo.{f.name}", f"expected a non-empty list of layer sizes >= 1, got {list(v)}")
     if ppo.num_envs % ppo.num_minibatches:
@@ -82,7 +84,9 @@ def _check_env(env: EnvConfig, source: str) -> EnvConfig:
     return env
 
 
-def load_run_config(path: str | Path, overrides: dict | None = None, overrides_source: str = "<overrides>") -> RunConfig:
+def load_run_config(
+    path: str | Path, overrides: dict | None = None, overrides_source: str = "<overrides>"
+) -> RunConfig:
     """A task file's [env] and [ppo] tables over the defaults, then ``overrides`` (same layout) read
     from ``overrides_source`` (named in errors); unknown keys and wrong types are ``InputError``s."""
     task = load_task(path)
@@ -119,7 +123,11 @@ def options_dict(cfg: RunConfig) -> dict:
 def input_records(task: TaskSpec) -> dict:
     """Each input file of ``task`` that exists, with its SHA-256."""
     paths = {name: getattr(task, name) for name in INPUT_FIELDS}
-    return {name: {"path": str(p), "sha256": file_sha256(p)} for name, p in paths.items() if p is not None and Path(p).is_file()}
+    return {
+        name: {"path": str(p), "sha256": file_sha256(p)}
+        for name, p in paths.items()
+        if p is not None and Path(p).is_file()
+    }
 
 
 def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_origin: dict | None = None) -> dict:
@@ -180,11 +188,20 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
     t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
     path_or_none = lambda key: None if t.raw.get(key) is None else Path(t.string(key))  # noqa: E731
     task = TaskSpec(
-        name=t.string("name"), path=t.string("path"), motion_source=path_or_none("motion_source"), skeleton=t.string("skeleton", "auto"),
-        reference=Path(t.string("reference")), terrain_mesh=path_or_none("terrain_mesh"), terrain_scale=t.string("terrain_scale", "scaled"),
-        pair_margin_m=_margin(t), world_reference=path_or_none("world_reference"),
-    )  # fmt: skip
-    env = _check_env(override_dataclass(EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")), str(cfg_path))
+        name=t.string("name"),
+        path=t.string("path"),
+        motion_source=path_or_none("motion_source"),
+        skeleton=t.string("skeleton", "auto"),
+        reference=Path(t.string("reference")),
+        terrain_mesh=path_or_none("terrain_mesh"),
+        terrain_scale=t.string("terrain_scale", "scaled"),
+        pair_margin_m=_margin(t),
+        world_reference=path_or_none("world_reference"),
+    )
+    env = _check_env(
+        override_dataclass(EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")),
+        str(cfg_path),
+    )
     ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
     inputs = raw.table("inputs")
     for name in inputs.keys():
@@ -194,6 +211,9 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
             raise InputError(path, None, f"the run's {name.replace('_', ' ')} (recorded in {cfg_path}) is missing")
         if not allow_changed_reference and file_sha256(path) != digest:
             raise InputError(
-                path, None, f"changed since the run trained (its sha256 in {cfg_path} differs); pass --allow-changed-reference to use it anyway"
+                path,
+                None,
+                f"changed since the run trained (its sha256 in {cfg_path} differs); pass --allow-changed-reference to "
+                "use it anyway",
             )
     return RunConfig(task, env, ppo)

@@ -18,11 +18,17 @@ def scalars(result: dict) -> dict:
     return {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
 
 
-def write_eval_outputs(run_dir: Path, result: dict, frame_bins: np.ndarray, fps: float, extra: dict | None = None) -> dict:
+def write_eval_outputs(
+    run_dir: Path, result: dict, frame_bins: np.ndarray, fps: float, extra: dict | None = None
+) -> dict:
     """eval.json (scalars, ``extra`` and the per-bin rows), eval_bins.csv and eval_bins.png, written together."""
     rows = bin_table(result, frame_bins, fps)
     out = {**scalars(result), **(extra or {}), "bins": rows}
-    with atomic_paths(run_dir / "eval.json", run_dir / "eval_bins.csv", run_dir / "eval_bins.png") as (json_tmp, csv_tmp, png_tmp):
+    with atomic_paths(run_dir / "eval.json", run_dir / "eval_bins.csv", run_dir / "eval_bins.png") as (
+        json_tmp,
+        csv_tmp,
+        png_tmp,
+    ):
         write_json(json_tmp, out)
         write_csv(csv_tmp, BIN_FIELDS, rows)
         plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin")
@@ -32,7 +38,9 @@ def write_eval_outputs(run_dir: Path, result: dict, frame_bins: np.ndarray, fps:
 def plot_bins(rows: list[dict], path: Path, title: str) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(4.0, 0.45 * len(rows) + 2), 3.2))
-    bars = ax.bar([r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue")
+    bars = ax.bar(
+        [r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue"
+    )
     ax.bar_label(bars, fmt="%.0f", fontsize=7)  # a bar at 0 % stays readable
     ax.set_xlabel("start time in the clip (s)")
     ax.set_ylabel("success to the clip's end (%)")

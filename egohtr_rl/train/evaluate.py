@@ -111,7 +111,9 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             "mean_end_frame": jnp.mean(end_frame[first].astype(jnp.float32)),
             "noise_free_end_frame": end_frame[-1].astype(jnp.float32),
             "bin_success_rate": jnp.where(per_bin > 0, s @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan),
-            "bin_end_frame": jnp.where(per_bin > 0, end_frame.astype(jnp.float32) @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan),
+            "bin_end_frame": jnp.where(
+                per_bin > 0, end_frame.astype(jnp.float32) @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan
+            ),
             "qpos_noise_free": out["qpos_noise_free"],
         }
 
@@ -124,5 +126,12 @@ def bin_table(result: dict, frame_bins: np.ndarray, fps: float) -> list[dict]:
     rows = []
     for b, (sr, end) in enumerate(zip(np.asarray(result["bin_success_rate"]), np.asarray(result["bin_end_frame"]))):
         if np.isfinite(sr):
-            rows.append({"bin": b, "start_s": round(float(start[b] / fps), 3), "success_rate": float(sr), "mean_end_frame": float(end)})
+            rows.append(
+                {
+                    "bin": b,
+                    "start_s": round(float(start[b] / fps), 3),
+                    "success_rate": float(sr),
+                    "mean_end_frame": float(end),
+                }
+            )
     return rows

@@ -22,7 +22,9 @@ def load_run(run_dir: Path, allow_changed_reference: bool = False):
     """(RunConfig, checkpoint dict) of a run directory, from its own records (``read_run_config``); a
     missing, empty or corrupt config.json or checkpoint is an ``InputError``."""
     if not run_dir.is_dir():
-        raise InputError(run_dir, None, "run directory not found" if not run_dir.exists() else "expected a run directory, got a file")
+        raise InputError(
+            run_dir, None, "run directory not found" if not run_dir.exists() else "expected a run directory, got a file"
+        )
     cfg = read_run_config(run_dir, allow_changed_reference)
     ckpt_path = latest_checkpoint(run_dir)
     if ckpt_path is None:
@@ -37,7 +39,11 @@ def make_inference(cfg, env):
 
 
 def evaluate_run(
-    run_dir: Path, num_envs: int = 256, video: Path | None = None, noisy: bool = True, allow_changed_reference: bool = False
+    run_dir: Path,
+    num_envs: int = 256,
+    video: Path | None = None,
+    noisy: bool = True,
+    allow_changed_reference: bool = False,
 ) -> dict:
     """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
     eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""

@@ -136,8 +136,12 @@ class Learner:
 
     def init(self, seed: int) -> LearnerState:
         key_policy, key_value, key = jax.random.split(jax.random.PRNGKey(seed), 3)
-        params = ppo_losses.PPONetworkParams(policy=self.network.policy_network.init(key_policy), value=self.network.value_network.init(key_value))
-        obs_spec = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s, jnp.float32), self.obs_size, is_leaf=lambda x: isinstance(x, tuple))
+        params = ppo_losses.PPONetworkParams(
+            policy=self.network.policy_network.init(key_policy), value=self.network.value_network.init(key_value)
+        )
+        obs_spec = jax.tree_util.tree_map(
+            lambda s: jax.ShapeDtypeStruct(s, jnp.float32), self.obs_size, is_leaf=lambda x: isinstance(x, tuple)
+        )
         state = LearnerState(
             optimizer_state=self.optimizer.init(params),
             params=params,
@@ -155,7 +159,9 @@ class Learner:
         optimizer_state, params, key = carry
         key, key_loss = jax.random.split(key)
         (_, metrics), grads = self._loss_and_grad(params, normalizer_params, data, key_loss)
-        optimizer_state, lr = ppo_optimizer.adaptive_kl_learning_rate(optimizer_state, metrics["kl_mean"], self.cfg.desired_kl)
+        optimizer_state, lr = ppo_optimizer.adaptive_kl_learning_rate(
+            optimizer_state, metrics["kl_mean"], self.cfg.desired_kl
+        )
         updates, optimizer_state = self.optimizer.update(grads, optimizer_state)
         metrics["learning_rate"] = lr
         return (optimizer_state, optax.apply_updates(params, updates), key), metrics
@@ -182,12 +188,20 @@ class Learner:
 
         # one unroll of every env per iteration (brax's independent batch_size, several unrolls, is not offered)
         key_generate, _ = jax.random.split(key_unroll)
-        env_state, data = acting.generate_unroll(self.env, env_state, policy, key_generate, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS)
-        data = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)  # (T, envs, ...) -> (envs, T, ...): one row per env
+        env_state, data = acting.generate_unroll(
+            self.env, env_state, policy, key_generate, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS
+        )
+        data = jax.tree_util.tree_map(
+            lambda x: jnp.swapaxes(x, 0, 1), data
+        )  # (T, envs, ...) -> (envs, T, ...): one row per env
         sgd = functools.partial(self._sgd_pass, data=data, normalizer_params=state.normalizer_params)
-        (optimizer_state, params, _), metrics = jax.lax.scan(sgd, (state.optimizer_state, state.params, key_sgd), (), length=self.cfg.num_updates_per_batch)
+        (optimizer_state, params, _), metrics = jax.lax.scan(
+            sgd, (state.optimizer_state, state.params, key_sgd), (), length=self.cfg.num_updates_per_batch
+        )
         normalizer_params = running_statistics.update(state.normalizer_params, data.observation)
-        state = LearnerState(optimizer_state=optimizer_state, params=params, normalizer_params=normalizer_params, key=key)
+        state = LearnerState(
+            optimizer_state=optimizer_state, params=params, normalizer_params=normalizer_params, key=key
+        )
         out = {"loss": jax.tree_util.tree_map(jnp.mean, metrics), "episodes": episode_sums(data.extras["state_extras"])}
         return (state, env_state), out
 
@@ -209,7 +223,10 @@ class Learner:
 def combine_iterations(outs: list[dict]) -> dict:
     """Per-iteration metrics of ``Learner.iterate`` -> loss terms averaged, episode sums added."""
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *outs)
-    return {"loss": jax.tree_util.tree_map(jnp.mean, stacked["loss"]), "episodes": jax.tree_util.tree_map(jnp.sum, stacked["episodes"])}
+    return {
+        "loss": jax.tree_util.tree_map(jnp.mean, stacked["loss"]),
+        "episodes": jax.tree_util.tree_map(jnp.sum, stacked["episodes"]),
+    }
 
 
 def steps_per_epoch(ppo: PPOConfig) -> int:

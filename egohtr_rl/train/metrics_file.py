@@ -11,14 +11,29 @@ import numpy as np
 from egohtr_rl.atomic import write_csv
 from egohtr_rl.plots import pyplot, save_figure
 
-CSV_FIELDS = ("env_steps", "wall_s", "steps_per_s", "interval_steps_per_s", "success_rate", "success_noise_free", "success_rate_all_bins",
-              "body_pos_error_mm", "contact_agreement_pct", "mean_episode_fraction", "mean_end_frame", "noise_free_end_frame",
-              "episode_reward", "episode_length")  # fmt: skip
+CSV_FIELDS = (
+    "env_steps",
+    "wall_s",
+    "steps_per_s",
+    "interval_steps_per_s",
+    "success_rate",
+    "success_noise_free",
+    "success_rate_all_bins",
+    "body_pos_error_mm",
+    "contact_agreement_pct",
+    "mean_episode_fraction",
+    "mean_end_frame",
+    "noise_free_end_frame",
+    "episode_reward",
+    "episode_length",
+)
 
 
 def write_curve(run_dir: Path) -> Path | None:
     """curve.png: success rate and body-position error against env steps (top) and wall-clock (bottom)."""
-    steps, wall_s, sr, sr_bins, body_mm = metric_columns(run_dir, "env_steps", "wall_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm")
+    steps, wall_s, sr, sr_bins, body_mm = metric_columns(
+        run_dir, "env_steps", "wall_s", "success_rate", "success_rate_all_bins", "body_pos_error_mm"
+    )
     if not len(steps):
         return None
     plt = pyplot()

@@ -5,11 +5,18 @@ import tomllib
 # A CPU smoke run: compiles the whole pipeline and takes a few PPO updates (CI).
 SMOKE = {
     "ppo": {
-        "num_timesteps": 2048, "num_envs": 8, "num_minibatches": 2, "unroll_length": 8, "num_updates_per_batch": 1,
-        "num_evals": 3, "eval_envs": 4, "policy_hidden": [32, 32], "value_hidden": [32, 32],
+        "num_timesteps": 2048,
+        "num_envs": 8,
+        "num_minibatches": 2,
+        "unroll_length": 8,
+        "num_updates_per_batch": 1,
+        "num_evals": 3,
+        "eval_envs": 4,
+        "policy_hidden": [32, 32],
+        "value_hidden": [32, 32],
     },
     "env": {"max_episode_s": 2.0},
-}  # fmt: skip
+}
 
 
 def parse_set(items: list[str]) -> dict:

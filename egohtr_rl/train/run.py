@@ -42,7 +42,12 @@ MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
 
 
 def train(
-    cfg: RunConfig, run_dir: Path, progress: bool = True, env=None, time_budget_s: float | None = None, keep_checkpoints: int = 1,
+    cfg: RunConfig,
+    run_dir: Path,
+    progress: bool = True,
+    env=None,
+    time_budget_s: float | None = None,
+    keep_checkpoints: int = 1,
     reference_origin: dict | None = None,
 ) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
@@ -78,7 +83,14 @@ def train(
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
     eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
     writer = _tensorboard(run_dir)
-    bar = tqdm(total=p.num_timesteps, initial=step, unit="step", unit_scale=True, desc=cfg.task.name, disable=None if progress else True)
+    bar = tqdm(
+        total=p.num_timesteps,
+        initial=step,
+        unit="step",
+        unit_scale=True,
+        desc=cfg.task.name,
+        disable=None if progress else True,
+    )
     t0, offset = time.perf_counter(), step
     final = (ckpt or {}).get("metrics", {})
     last_result = None
@@ -95,15 +107,22 @@ def train(
         session_s = time.perf_counter() - t0
         row = {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
         row.update(
-            env_steps=step, wall_s=round(wall_s(), 2), steps_per_s=round((step - offset) / session_s, 1) if step > offset else 0.0,
-            interval_steps_per_s=round(interval_sps, 1), episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
+            env_steps=step,
+            wall_s=round(wall_s(), 2),
+            steps_per_s=round((step - offset) / session_s, 1) if step > offset else 0.0,
+            interval_steps_per_s=round(interval_sps, 1),
+            episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
             episode_length=train_metrics.get("episode/length", float("nan")),
-        )  # fmt: skip
+        )
         append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
         save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)
         np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_noise_free"]))
-        terms = {k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}" for k in MAIN_TERMS if f"episode/{k}" in train_metrics}
+        terms = {
+            k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}"
+            for k in MAIN_TERMS
+            if f"episode/{k}" in train_metrics
+        }
         bar.n = step
         bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{interval_sps:,.0f}", **terms)
         bar.refresh()
@@ -156,15 +175,22 @@ def check_resume(run_dir: Path, cfg: RunConfig) -> None:
         changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now)) if recorded.get(k) != now.get(k)]
     if changed:
         raise InputError(
-            run_dir / "config.json", None,
-            f"this run trained with another configuration ({', '.join(changed)} {'differs' if len(changed) == 1 else 'differ'}); "
+            run_dir / "config.json",
+            None,
+            f"this run trained with another configuration ({', '.join(changed)} "
+            f"{'differs' if len(changed) == 1 else 'differ'}); "
             "resume with the same one or train into a new --out",
-        )  # fmt: skip
+        )
 
 
 def evaluation_due(
-    step: int, next_eval_step: int, num_timesteps: int, wall_s: float, last_eval_wall_s: float,
-    eval_every_s: float | None, time_budget_s: float | None,
+    step: int,
+    next_eval_step: int,
+    num_timesteps: int,
+    wall_s: float,
+    last_eval_wall_s: float,
+    eval_every_s: float | None,
+    time_budget_s: float | None,
 ) -> bool:
     """After an iteration: evaluate at the step schedule's next point, at the end of the run, when
     ``eval_every_s`` of wall-clock has passed since the last evaluation, or when the budget is spent."""

@@ -73,7 +73,9 @@ def test_noisy_reference_trains_in_the_clean_world(tmp_path):
     noisy_task = dataclasses.replace(task, reference=noisy_path)
     want, got = build_parts(task), build_parts(noisy_task, world_motion=clean)
     np.testing.assert_array_equal(got.heightmap.heights_m, want.heightmap.heights_m)
-    assert [got.model.pair(i).name for i in range(got.model.npair)] == [want.model.pair(i).name for i in range(want.model.npair)]
+    assert [got.model.pair(i).name for i in range(got.model.npair)] == [
+        want.model.pair(i).name for i in range(want.model.npair)
+    ]
     np.testing.assert_allclose(got.motion.body_pos_w, read_npz(noisy_path).body_pos_w)
 
 
@@ -81,7 +83,9 @@ def fake_run(run_dir, steps, sr, final: dict | None = None):
     run_dir.mkdir(parents=True, exist_ok=True)
     rows = ["env_steps,wall_s,success_rate"] + [f"{s:.0f},{10.0 * i},{v}" for i, (s, v) in enumerate(zip(steps, sr))]
     (run_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
-    (run_dir / "eval.json").write_text(json.dumps({"success_rate": sr[-1], "env_steps": int(steps[-1]), "device": "cpu"} | (final or {})))
+    (run_dir / "eval.json").write_text(
+        json.dumps({"success_rate": sr[-1], "env_steps": int(steps[-1]), "device": "cpu"} | (final or {}))
+    )
 
 
 def test_max_sr_and_conv_on_synthetic_curves(tmp_path):
@@ -100,7 +104,11 @@ def test_max_sr_and_conv_on_synthetic_curves(tmp_path):
     never = np.array([0.0, 0.2, 0.45, 0.3])
     fake_run(tmp_path / "b", steps[:4], never)
     row = run_result(tmp_path / "b", RunSpec("sigma=0", 0, str(task)))
-    assert row.env_steps_to_sr50 is None and row.success_rate_task_reference == 0.3 and sigma_of(row.reference_origin) == 0.0
+    assert (
+        row.env_steps_to_sr50 is None
+        and row.success_rate_task_reference == 0.3
+        and sigma_of(row.reference_origin) == 0.0
+    )
     assert run_result(tmp_path / "never_ran", RunSpec("sigma=0", 0, str(task))) is None
     s = summarize([4e7, None, 6e7])
     assert s == {"mean": 5e7, "std": 1e7, "n": 2, "of": 3}
@@ -113,7 +121,9 @@ def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
     from egohtr_rl.tasks import load_task
 
     task = REPO / "tasks" / "flat_cmu_01_01.toml"
-    runs = root_noise_runs(task, tmp_path, [0.0, 0.05], 2, RootNoise(0.0, "drift", 0.5), {"ppo": {"num_envs": 8}}, 100, None)
+    runs = root_noise_runs(
+        task, tmp_path, [0.0, 0.05], 2, RootNoise(0.0, "drift", 0.5), {"ppo": {"num_envs": 8}}, 100, None
+    )
     assert [r.name for r in runs] == ["sigma_0__seed0", "sigma_0__seed1", "sigma_0.05__seed0", "sigma_0.05__seed1"]
     assert runs[0].reference is None and runs[0].reference_origin == {}
     assert runs[3].reference == str(tmp_path / "sigma_0.05__seed1" / "reference_noisy.npz")
@@ -129,7 +139,9 @@ def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
     assert Path(runs[3].reference).stat().st_mtime_ns == before and Path(runs[2].reference).is_file()
     arms = contact_reward_runs(task, 1, {"env": {"rewards": {"body_pos": 2.0}}}, None, 60.0)
     assert [a.arm for a in arms] == ["pi0 tracking only", "pi1 + contact reward"]
-    assert arms[0].overrides == {"env": {"rewards": {"body_pos": 2.0, "contact": 0.0}}} and arms[1].overrides == {"env": {"rewards": {"body_pos": 2.0}}}
+    assert arms[0].overrides == {"env": {"rewards": {"body_pos": 2.0, "contact": 0.0}}} and arms[1].overrides == {
+        "env": {"rewards": {"body_pos": 2.0}}
+    }
 
 
 def test_assignment_one_run_per_device_with_eight_fake_devices():
@@ -144,8 +156,12 @@ def test_child_env_pins_the_device_and_splits_memory_only_when_packed():
     alone = child_env({"PATH": "/bin"}, "3")
     assert alone == {"PATH": "/bin", "CUDA_VISIBLE_DEVICES": "3"}
     packed = child_env({}, "1", runs_per_device=4)
-    assert packed["CUDA_VISIBLE_DEVICES"] == "1" and float(packed["XLA_PYTHON_CLIENT_MEM_FRACTION"]) == pytest.approx(0.225)
-    assert child_env({"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.1"}, "0", 4)["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.1"  # the user's wins
+    assert packed["CUDA_VISIBLE_DEVICES"] == "1" and float(packed["XLA_PYTHON_CLIENT_MEM_FRACTION"]) == pytest.approx(
+        0.225
+    )
+    assert (
+        child_env({"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.1"}, "0", 4)["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.1"
+    )  # the user's wins
     assert "CUDA_VISIBLE_DEVICES" not in child_env({}, "cpu", 4)
 
 
@@ -177,7 +193,15 @@ def test_store_keys_runs_by_their_arguments(tmp_path):
     from egohtr_rl.runner.store import ResultStore, run_key
 
     origin = {"sigma_m": 0.1, "kind": "iid", "corr_time_s": 1.0, "seed": 1002}
-    spec = RunSpec("sigma=0.1", 2, "/here/tasks/climb_box_up.toml", {"ppo": {"num_envs": 8}}, "/here/sweep/a/reference_noisy.npz", origin, 100)
+    spec = RunSpec(
+        "sigma=0.1",
+        2,
+        "/here/tasks/climb_box_up.toml",
+        {"ppo": {"num_envs": 8}},
+        "/here/sweep/a/reference_noisy.npz",
+        origin,
+        100,
+    )
     fake_run(tmp_path / "run", [0, 50, 100], [0.0, 0.25, 0.5])
     row = run_result(tmp_path / "run", dataclasses.replace(spec, task=str(REPO / "tasks" / "climb_box_up.toml")))
     store = ResultStore(tmp_path / "store")
@@ -186,12 +210,17 @@ def test_store_keys_runs_by_their_arguments(tmp_path):
     assert store.get(spec) == row and isinstance(store.get(spec), RunResult)
     stored = json.loads((tmp_path / "store" / "runs" / "sigma_0.1__seed2.json").read_text())
     assert stored["key"] == run_key(spec) and stored["format"] == 2 and stored["best_success_rate"] == 0.5
-    moved = dataclasses.replace(spec, task="/elsewhere/climb_box_up.toml", reference="/elsewhere/sweep/a/reference_noisy.npz")
+    moved = dataclasses.replace(
+        spec, task="/elsewhere/climb_box_up.toml", reference="/elsewhere/sweep/a/reference_noisy.npz"
+    )
     assert store.get(moved) is not None  # the same run from another clone
     changed_args = (
-        {"num_timesteps": 200}, {"time_budget_s": 60.0}, {"overrides": {"ppo": {"num_envs": 16}}},
-        {"reference_origin": origin | {"sigma_m": 0.2}}, {"reference": None},
-    )  # fmt: skip
+        {"num_timesteps": 200},
+        {"time_budget_s": 60.0},
+        {"overrides": {"ppo": {"num_envs": 16}}},
+        {"reference_origin": origin | {"sigma_m": 0.2}},
+        {"reference": None},
+    )
     for changed in changed_args:
         assert store.get(dataclasses.replace(spec, **changed)) is None  # other arguments: trained again
     lines = (tmp_path / "store" / "runs" / "sigma_0.1__seed2.csv").read_text().splitlines()
@@ -208,8 +237,23 @@ def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path, monkeypatch):
 
     out, store = tmp_path / "sweep", tmp_path / "store"
     # two seeds of one arm: the same compiled programs (the persistent JAX cache) keep CI short
-    argv = ["ablate", "root-noise", "--task", str(REPO / "tasks" / "climb_box_up.toml"), "--smoke", "--sigmas", "0", "--seeds", "2",
-            "--runs-per-device", "2", "--out", str(out), "--store", str(store)]  # fmt: skip
+    argv = [
+        "ablate",
+        "root-noise",
+        "--task",
+        str(REPO / "tasks" / "climb_box_up.toml"),
+        "--smoke",
+        "--sigmas",
+        "0",
+        "--seeds",
+        "2",
+        "--runs-per-device",
+        "2",
+        "--out",
+        str(out),
+        "--store",
+        str(store),
+    ]
     assert main(argv) == 0
     results = json.loads((out / "results.json").read_text())
     assert [(r["arm"], r["seed"]) for r in results["runs"]] == [("sigma=0", 0), ("sigma=0", 1)]

@@ -38,7 +38,11 @@ def test_error_angle_yaw_and_euler():
     mujoco.mju_mulQuat(q, qz, qy)  # intrinsic z-y-x: yaw about z, then pitch about the new y
     np.testing.assert_allclose(jmath.quat_from_euler_small(0.0, pitch_rad, yaw_rad), q, atol=1e-6)
     np.testing.assert_allclose(jmath.yaw(jnp.asarray(q)), yaw_rad, atol=1e-6)
-    np.testing.assert_allclose(jmath.yaw_quat(jnp.asarray(q)), [np.cos(yaw_rad / 2), 0, 0, np.sin(yaw_rad / 2)], atol=1e-6)
+    np.testing.assert_allclose(
+        jmath.yaw_quat(jnp.asarray(q)), [np.cos(yaw_rad / 2), 0, 0, np.sin(yaw_rad / 2)], atol=1e-6
+    )
     identity = jnp.array([1.0, 0, 0, 0])
     np.testing.assert_allclose(jmath.quat_error_angle(jnp.asarray(q), identity), 2 * np.arccos(abs(q[0])), atol=1e-5)
-    np.testing.assert_allclose(jmath.quat_error_angle(-jnp.asarray(q), jnp.asarray(q)), 0.0, atol=1e-6)  # q and -q agree
+    np.testing.assert_allclose(
+        jmath.quat_error_angle(-jnp.asarray(q), jnp.asarray(q)), 0.0, atol=1e-6
+    )  # q and -q agree

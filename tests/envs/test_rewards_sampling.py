@@ -16,18 +16,22 @@ from egohtr_rl.envs.sampling import (
     bin_probabilities,
     sample_frames,
     update_failures,
-)  # fmt: skip
+)
 
 
 def test_exp_rewards_match_hand_values():
-    assert float(R.reward_anchor_pos(jnp.array([0.1, 0.0, 0.0]), jnp.zeros(3), 0.3)) == pytest.approx(np.exp(-0.01 / 0.09))
+    assert float(R.reward_anchor_pos(jnp.array([0.1, 0.0, 0.0]), jnp.zeros(3), 0.3)) == pytest.approx(
+        np.exp(-0.01 / 0.09)
+    )
     assert float(R.reward_anchor_ori(jnp.array(0.2), 0.4)) == pytest.approx(np.exp(-0.04 / 0.16))
     body = jnp.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0]])
     assert float(R.reward_body_pos(body, jnp.zeros((2, 3)), 0.3)) == pytest.approx(np.exp(-(0.09 / 2) / 0.09))
     assert float(R.reward_body_ori(jnp.array([0.4, 0.0]), 0.4)) == pytest.approx(np.exp(-0.08 / 0.16))
     assert float(R.reward_body_vel(jnp.ones((2, 3)), jnp.zeros((2, 3)), 1.0)) == pytest.approx(np.exp(-3.0))
     assert float(R.penalty_action_rate(jnp.array([1.0, 2.0]), jnp.array([0.0, 0.0]))) == pytest.approx(5.0)
-    assert float(R.penalty_joint_limit(jnp.array([-2.0, 0.5, 3.0]), jnp.array([-1.0] * 3), jnp.array([1.0] * 3))) == pytest.approx(3.0)
+    assert float(
+        R.penalty_joint_limit(jnp.array([-2.0, 0.5, 3.0]), jnp.array([-1.0] * 3), jnp.array([1.0] * 3))
+    ) == pytest.approx(3.0)
 
 
 def test_contact_reward_hovering_vs_loaded():

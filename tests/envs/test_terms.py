@@ -83,12 +83,16 @@ def test_the_added_reward_is_summed_and_logged(env, stepped):
     expected = np.exp(-((anchor_z - ref_z) ** 2) / 0.2**2)  # the anchor's height error alone
     assert float(s.metrics["reward/test_upright"]) == pytest.approx(expected, rel=1e-4)
     weights = {name: getattr(CFG.rewards, name) for name in CFG.rewards.terms}
-    total = sum(weights[k.split("/", 1)[1]] * float(v) for k, v in s.metrics.items() if k.startswith("reward/")) * env.dt_s
+    total = (
+        sum(weights[k.split("/", 1)[1]] * float(v) for k, v in s.metrics.items() if k.startswith("reward/")) * env.dt_s
+    )
     assert float(s.reward) == pytest.approx(total, rel=1e-5)
 
 
 def test_a_zero_weight_drops_a_term_and_unknown_names_are_refused(parts):
-    pi0 = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(rewards=RewardConfig(contact=0.0)))
+    pi0 = TrackingEnv(
+        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(rewards=RewardConfig(contact=0.0))
+    )
     assert "reward/contact" not in pi0.metric_names() and "reward/body_pos" in pi0.metric_names()
     with pytest.raises(T.TermError, match="env.observations: unknown term 'no_such_term'"):
         T.check_terms(replace(EnvConfig(), observations=("no_such_term",)))
@@ -108,9 +112,11 @@ def test_onnx_metadata_and_the_sim2sim_observer_follow(env, stepped, tmp_path):
     meta = metadata(cfg, env)
     assert "test_pelvis_height_m:1" in meta["observation_names"].split(",")
     reference = {
-        "joint_pos": np.asarray(env.ref.joint_pos), "joint_vel": np.asarray(env.ref.joint_vel),
-        "body_pos_w": np.asarray(env.ref.body_pos_w), "body_quat_w": np.asarray(env.ref.body_quat_w),
-    }  # fmt: skip
+        "joint_pos": np.asarray(env.ref.joint_pos),
+        "joint_vel": np.asarray(env.ref.joint_vel),
+        "body_pos_w": np.asarray(env.ref.body_pos_w),
+        "body_quat_w": np.asarray(env.ref.body_quat_w),
+    }
     policy = OnnxPolicy(None, meta, reference, tmp_path / "policy.onnx")
     heightmap = Heightmap(np.asarray(env.heights, np.float64), np.asarray(env.hm_origin, np.float64), env.hm_res)
     observer = Observer(env.mj_model, policy, heightmap, ScanPattern(CFG.scan_size_m, CFG.scan_spacing_m))

@@ -110,7 +110,11 @@ def test_interpenetration_filter(parts):
     moved = replace(m, body_pos_w=sunk)
     from egohtr_rl.robot.g1 import TRAIN_CONTACT_GEOMS
 
-    names = [parts.model.geom(i).name for i in range(parts.model.ngeom) if parts.model.geom(i).name.startswith(("floor", "terrain"))]
+    names = [
+        parts.model.geom(i).name
+        for i in range(parts.model.ngeom)
+        if parts.model.geom(i).name.startswith(("floor", "terrain"))
+    ]
     valid = valid_start_frames(parts.model, moved, names, TRAIN_CONTACT_GEOMS)
     assert not valid[5:8].any() and valid[:5].all() and not valid[-1]
 
@@ -135,7 +139,9 @@ def test_numpy_observer_matches_the_jax_env(env, fns, tmp_path):
 
     cfg = load_run_config(REPO / "tasks" / "climb_box_up.toml")
     n = env.observation_size["state"][0]
-    w = PolicyWeights(np.zeros(n, np.float32), np.ones(n, np.float32), (np.zeros((n, 29), np.float32),), (np.zeros(29, np.float32),))
+    w = PolicyWeights(
+        np.zeros(n, np.float32), np.ones(n, np.float32), (np.zeros((n, 29), np.float32),), (np.zeros(29, np.float32),)
+    )
     reference = {k: np.asarray(getattr(env.ref, k)) for k in REFERENCE_OUTPUTS}
     path = tmp_path / "p.onnx"
     path.write_bytes(build_model(w, reference, metadata(cfg, env)).SerializeToString())
@@ -147,7 +153,9 @@ def test_numpy_observer_matches_the_jax_env(env, fns, tmp_path):
     mjx.get_data_into(data, env.mj_model, s.pipeline_state)  # body poses as the step left them (as mj_step does)
     from egohtr_rl.scene.scan import ScanPattern
 
-    observer = Observer(env.mj_model, policy, parts_heightmap(env), ScanPattern(cfg.env.scan_size_m, cfg.env.scan_spacing_m))
+    observer = Observer(
+        env.mj_model, policy, parts_heightmap(env), ScanPattern(cfg.env.scan_size_m, cfg.env.scan_spacing_m)
+    )
     ours = observer(data, int(s.info["frame"]), np.asarray(s.info["last_action"]))
     np.testing.assert_allclose(ours, np.asarray(s.obs["state"]), atol=2e-4)
 
@@ -168,7 +176,9 @@ def test_evaluation_randomisation_scales(parts):
     pushes (evaluation); the default keeps the training draw."""
     from egohtr_rl.envs.config import HardwareConfig
 
-    hw = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True)))
+    hw = TrackingEnv(
+        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
+    )
     key = jax.random.PRNGKey(9)
     train, evaluation, nominal = (hw._draw_randomisation(key, h, p) for h, p in ((1.0, 1.0), (1.0, 0.0), (0.0, 0.0)))
     assert float(jnp.abs(train["push_n"]).min()) > 0 and float(jnp.abs(evaluation["push_n"]).max()) == 0.0
@@ -186,7 +196,9 @@ def test_evaluation_randomisation_scales(parts):
 def test_hardware_variant_randomises_and_hides_base_velocity(parts):
     from egohtr_rl.envs.config import HardwareConfig
 
-    hw = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True)))
+    hw = TrackingEnv(
+        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
+    )
     names = dict(hw.observation_names())
     assert "base_lin_vel_b" not in names
     s = jax.jit(hw.reset_at)(jax.random.PRNGKey(4), 10)

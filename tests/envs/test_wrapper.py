@@ -22,7 +22,9 @@ N = 4
 @pytest.fixture(scope="module")
 def wrapped():
     # a negative anchor threshold ends every episode at its first step
-    cfg = EnvConfig(terminations=TerminationConfig(anchor_height_m=-1.0), sampling=SamplingConfig(reset_pool_fraction=1.0))
+    cfg = EnvConfig(
+        terminations=TerminationConfig(anchor_height_m=-1.0), sampling=SamplingConfig(reset_pool_fraction=1.0)
+    )
     env = make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg)
     w = AdaptiveStartWrapper(env)
     return w, jax.jit(w.reset), jax.jit(w.begin_iteration), jax.jit(w.step)
@@ -46,8 +48,12 @@ def test_ended_episodes_take_the_pool_in_order_and_failures_wait_for_the_iterati
     # failures are counted per bin, but the distribution has not moved during the iteration
     np.testing.assert_array_equal(np.asarray(s2.info["bin_failures"]), failures0)
     counts = np.asarray(s2.info["bin_fail_counts"])
-    ended_bins = np.asarray(w.tenv.frame_bins)[np.concatenate([np.asarray(s.info["frame"]) + 1, pool["info"]["frame"] + 1])]
-    np.testing.assert_allclose(counts, np.asarray(bin_failure_counts(jnp.asarray(ended_bins), jnp.ones(2 * N, bool), w.tenv.num_bins)))
+    ended_bins = np.asarray(w.tenv.frame_bins)[
+        np.concatenate([np.asarray(s.info["frame"]) + 1, pool["info"]["frame"] + 1])
+    ]
+    np.testing.assert_allclose(
+        counts, np.asarray(bin_failure_counts(jnp.asarray(ended_bins), jnp.ones(2 * N, bool), w.tenv.num_bins))
+    )
     s3 = begin(s2)
     expected = update_failures(jnp.asarray(failures0), jnp.asarray(counts), w.tenv.cfg.sampling)
     np.testing.assert_allclose(np.asarray(s3.info["bin_failures"]), np.asarray(expected), rtol=1e-6)

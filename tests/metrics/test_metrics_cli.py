@@ -34,6 +34,11 @@ def test_cli_finds_a_known_lag_on_the_shipped_clip(tmp_path, demo_human_path):
     np.save(tmp_path / "gt.npy", clean[:900])
     np.save(tmp_path / "pred.npy", clean[12:912])  # pred[t] = gt[t + 12]: 0.1 s early
     out = tmp_path / "r.json"
-    assert main(["metrics", str(tmp_path / "pred.npy"), str(tmp_path / "gt.npy"), "--out", str(out), "--lag-search", "0.5"]) == 0
+    assert (
+        main(
+            ["metrics", str(tmp_path / "pred.npy"), str(tmp_path / "gt.npy"), "--out", str(out), "--lag-search", "0.5"]
+        )
+        == 0
+    )
     s = json.loads(out.read_text())["summary"]
     assert s["lag_frames"] == -12 and s["mpjpe_mm"] < 1e-3

@@ -60,7 +60,11 @@ def test_unit_and_up_detection(tmp_path):
     frames = np.zeros((3, 12))
     m = load_bvh(write_bvh(tmp_path / "cm.bvh", HIER, frames))  # 170 units tall, y-up -> cm
     np.testing.assert_allclose(m.pos_w[0, 2], [0, 0, 1.5], atol=1e-9)
-    z_up = HIER.replace("OFFSET 0 100 0", "OFFSET 0 0 1.0").replace("OFFSET 0 50 0", "OFFSET 0 0 0.5").replace("OFFSET 0 20 0", "OFFSET 0 0 0.2")
+    z_up = (
+        HIER.replace("OFFSET 0 100 0", "OFFSET 0 0 1.0")
+        .replace("OFFSET 0 50 0", "OFFSET 0 0 0.5")
+        .replace("OFFSET 0 20 0", "OFFSET 0 0 0.2")
+    )
     m = load_bvh(write_bvh(tmp_path / "m.bvh", z_up, frames))  # 1.7 tall along z -> metres, z-up
     np.testing.assert_allclose(m.pos_w[0, 2], [0, 0, 1.5], atol=1e-9)
 
@@ -78,9 +82,20 @@ def test_cmu_bvh_detected_as_cmu_units_y_up():
     [
         (lambda s: s.replace("Frame Time:", "Frame Tim:"), "MOTION"),
         (lambda s: s.rsplit("\n", 2)[0] + "\n", "expected 2 frames"),
-        (lambda s: s.replace("Zrotation Xrotation Yrotation\n      End", "Qrotation Xrotation Yrotation\n      End"), "unknown channel"),
+        (
+            lambda s: s.replace("Zrotation Xrotation Yrotation\n      End", "Qrotation Xrotation Yrotation\n      End"),
+            "unknown channel",
+        ),
         (lambda s: "HELLO\n" + s, "not a BVH"),
-        (lambda s: s.replace("0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000\n", "0 0 0 0 0 0 0 0 0 0 0 x\n", 1), "non-numeric"),
+        (
+            lambda s: s.replace(
+                "0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 "
+                "0.000000\n",
+                "0 0 0 0 0 0 0 0 0 0 0 x\n",
+                1,
+            ),
+            "non-numeric",
+        ),
     ],
 )
 def test_bad_bvh_names_file_and_field(tmp_path, mutate, needle):

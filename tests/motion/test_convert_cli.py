@@ -12,7 +12,21 @@ def test_convert_csv_with_terrain_warns_identity_and_derives_contacts(tmp_path, 
     demo = read_npz(DEMO / "climb_box_up_g1.npz")
     write_lafan_csv(tmp_path / "clip.csv", demo)
     out = tmp_path / "clip.npz"
-    assert main(["convert", str(tmp_path / "clip.csv"), "--out", str(out), "--fps", "50", "--terrain", str(DEMO / "climb_boxes.obj")]) == 0
+    assert (
+        main(
+            [
+                "convert",
+                str(tmp_path / "clip.csv"),
+                "--out",
+                str(out),
+                "--fps",
+                "50",
+                "--terrain",
+                str(DEMO / "climb_boxes.obj"),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert captured.err.count("\n") == 1 and "identity is assumed" in captured.err
     assert "LAFAN1-G1 CSV" in captured.out and "derived from the feet" in captured.out
@@ -23,7 +37,19 @@ def test_convert_csv_with_terrain_warns_identity_and_derives_contacts(tmp_path, 
 
 def test_convert_own_npz_with_its_terrain_does_not_warn(tmp_path, capsys):
     out = tmp_path / "clip.npz"
-    assert main(["convert", str(DEMO / "climb_box_up_g1.npz"), "--out", str(out), "--terrain", str(DEMO / "climb_boxes.obj")]) == 0
+    assert (
+        main(
+            [
+                "convert",
+                str(DEMO / "climb_box_up_g1.npz"),
+                "--out",
+                str(out),
+                "--terrain",
+                str(DEMO / "climb_boxes.obj"),
+            ]
+        )
+        == 0
+    )
     assert capsys.readouterr().err == ""
     assert out.is_file()
 

@@ -82,8 +82,14 @@ def test_own_npz_keeps_its_contacts_and_transform(demo):
 def test_synthetic_gmr_pickle_converts(tmp_path, demo):
     sdk = g1.reorder(demo.joint_pos, demo.joint_names, g1.SDK_JOINT_ORDER)
     q = demo.root_quat_w
-    clip = {"fps": 50, "root_pos": demo.root_pos_w, "root_rot": np.hstack([q[:, 1:], q[:, :1]]), "dof_pos": sdk,
-            "local_body_pos": None, "link_body_list": None}  # fmt: skip
+    clip = {
+        "fps": 50,
+        "root_pos": demo.root_pos_w,
+        "root_rot": np.hstack([q[:, 1:], q[:, :1]]),
+        "dof_pos": sdk,
+        "local_body_pos": None,
+        "link_body_list": None,
+    }
     with open(tmp_path / "clip.pkl", "wb") as f:
         pickle.dump(clip, f)
     out = convert_g1_motion(tmp_path / "clip.pkl")
@@ -93,7 +99,12 @@ def test_synthetic_gmr_pickle_converts(tmp_path, demo):
 
 
 def _gmr(tmp_path, **changes):
-    clip = {"fps": 30.0, "root_pos": np.zeros((10, 3)), "root_rot": np.tile([0, 0, 0, 1.0], (10, 1)), "dof_pos": np.zeros((10, 29))}
+    clip = {
+        "fps": 30.0,
+        "root_pos": np.zeros((10, 3)),
+        "root_rot": np.tile([0, 0, 0, 1.0], (10, 1)),
+        "dof_pos": np.zeros((10, 29)),
+    }
     clip.update(changes)
     clip = {k: v for k, v in clip.items() if v is not None}
     with open(tmp_path / "bad.pkl", "wb") as f:
@@ -126,7 +137,13 @@ def test_bad_holosoma_and_csv_inputs(tmp_path, demo):
     np.savez(tmp_path / "nofps.npz", **{k: v for k, v in data.items() if k != "fps"})
     np.savez(tmp_path / "other.npz", joint_pos=np.zeros((5, 12)))
     (tmp_path / "short.csv").write_text("0,0,0.8,0,0,0,1\n" * 3)
-    cases = {"names.npz": "joint_names", "vel.npz": "joint_vel", "nofps.npz": "fps", "other.npz": "joint_pos", "short.csv": "columns"}
+    cases = {
+        "names.npz": "joint_names",
+        "vel.npz": "joint_vel",
+        "nofps.npz": "fps",
+        "other.npz": "joint_pos",
+        "short.csv": "columns",
+    }
     for name, field in cases.items():
         with pytest.raises(InputError) as err:
             convert_g1_motion(tmp_path / name)

@@ -66,7 +66,16 @@ def test_convert_transform_is_written_and_silences_the_warning(tmp_path, flat_cs
     t[:3, 3] = [0.5, -1.0, 0.02]
     np.save(tmp_path / "t.npy", t)
     out = tmp_path / "walk.npz"
-    args = ["convert", str(flat_csv), "--out", str(out), "--terrain", str(DEMO / "climb_boxes.obj"), "--transform", str(tmp_path / "t.npy")]
+    args = [
+        "convert",
+        str(flat_csv),
+        "--out",
+        str(out),
+        "--terrain",
+        str(DEMO / "climb_boxes.obj"),
+        "--transform",
+        str(tmp_path / "t.npy"),
+    ]
     assert main(args) == 0
     assert "warning" not in capsys.readouterr().err
     np.testing.assert_allclose(read_npz(out).terrain_transform_w, t)

@@ -40,7 +40,9 @@ def test_csv_round_trip_uses_sdk_order_by_name(motion, tmp_path):
     rows = np.loadtxt(tmp_path / "m.csv", delimiter=",")
     assert rows.shape == (6, 36)
     knee = g1.SDK_JOINT_ORDER.index("right_knee_joint")
-    np.testing.assert_allclose(rows[:, 7 + knee], motion.joint_pos[:, motion.joint_names.index("right_knee_joint")], atol=1e-6)
+    np.testing.assert_allclose(
+        rows[:, 7 + knee], motion.joint_pos[:, motion.joint_names.index("right_knee_joint")], atol=1e-6
+    )
     np.testing.assert_allclose(rows[:, 6], motion.root_quat_w[:, 0], atol=1e-6)  # qw last
     back = read_lafan_csv(tmp_path / "m.csv", fps=50.0)
     np.testing.assert_allclose(back.body_pos_w, motion.body_pos_w, atol=1e-5)

@@ -14,7 +14,9 @@ pytest.importorskip("torch")
 
 NUM_VERTICES = 10475  # smplx's extra joints index fixed vertex ids, so the count must be SMPL-X's
 # A valid kinematic tree for 55 joints (SMPL-X's body part; hands hang off the wrists).
-PARENTS = np.array([-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 15, 15, 15] + [20] * 15 + [21] * 15)
+PARENTS = np.array(
+    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 15, 15, 15] + [20] * 15 + [21] * 15
+)
 
 
 @pytest.fixture(scope="module")
@@ -30,13 +32,22 @@ def tiny_model(tmp_path_factory):
     weights[np.arange(NUM_VERTICES), np.arange(NUM_VERTICES) % NUM_JOINTS] = 1.0
     np.savez(
         root / "smplx" / "SMPLX_NEUTRAL.npz",
-        v_template=v_template, f=np.array([[0, 1, 2]]), J_regressor=j_reg, weights=weights,
+        v_template=v_template,
+        f=np.array([[0, 1, 2]]),
+        J_regressor=j_reg,
+        weights=weights,
         kintree_table=np.stack([np.where(PARENTS < 0, 2**32 - 1, PARENTS), np.arange(NUM_JOINTS)]).astype(np.int64),
-        shapedirs=np.zeros((NUM_VERTICES, 3, 310), np.float32), posedirs=np.zeros((NUM_VERTICES, 3, 486), np.float32),
-        hands_componentsl=np.eye(45), hands_componentsr=np.eye(45), hands_meanl=np.zeros(45), hands_meanr=np.zeros(45),
-        lmk_faces_idx=np.zeros(51, np.int64), lmk_bary_coords=np.full((51, 3), 1 / 3),
-        dynamic_lmk_faces_idx=np.zeros((79, 17), np.int64), dynamic_lmk_bary_coords=np.full((79, 17, 3), 1 / 3),
-    )  # fmt: skip
+        shapedirs=np.zeros((NUM_VERTICES, 3, 310), np.float32),
+        posedirs=np.zeros((NUM_VERTICES, 3, 486), np.float32),
+        hands_componentsl=np.eye(45),
+        hands_componentsr=np.eye(45),
+        hands_meanl=np.zeros(45),
+        hands_meanr=np.zeros(45),
+        lmk_faces_idx=np.zeros(51, np.int64),
+        lmk_bary_coords=np.full((51, 3), 1 / 3),
+        dynamic_lmk_faces_idx=np.zeros((79, 17), np.int64),
+        dynamic_lmk_bary_coords=np.full((79, 17, 3), 1 / 3),
+    )
     return root, v_template[:NUM_JOINTS]
 
 
@@ -72,7 +83,11 @@ def test_joint_positions_match_independent_fk(tiny_model, tmp_path):
     model_dir, rest = tiny_model
     clip = write_clip(tmp_path / "clip.npz")
     m = load_smplx_npz(tmp_path / "clip.npz", model_dir)
-    assert m.fps == 60.0 and m.pos_w.shape == (4, NUM_JOINTS, 3) and m.joint_names[:3] == ("pelvis", "left_hip", "right_hip")
+    assert (
+        m.fps == 60.0
+        and m.pos_w.shape == (4, NUM_JOINTS, 3)
+        and m.joint_names[:3] == ("pelvis", "left_hip", "right_hip")
+    )
     # the regressed rest joints are the template vertices; smplx re-centres nothing else
     np.testing.assert_allclose(m.pos_w, rigid_fk(rest, clip["poses"], clip["trans"]), atol=1e-4)
 
@@ -81,7 +96,9 @@ def test_mocap_framerate_spelling_and_split_pose_keys(tiny_model, tmp_path):
     model_dir, rest = tiny_model
     rng = np.random.default_rng(3)
     root, body = rng.normal(size=(2, 3)) * 0.2, rng.normal(size=(2, 63)) * 0.2
-    np.savez(tmp_path / "c.npz", root_orient=root, pose_body=body, trans=np.zeros((2, 3)), mocap_framerate=np.array(30.0))
+    np.savez(
+        tmp_path / "c.npz", root_orient=root, pose_body=body, trans=np.zeros((2, 3)), mocap_framerate=np.array(30.0)
+    )
     m = load_smplx_npz(tmp_path / "c.npz", model_dir)
     full = np.hstack([root, body, np.zeros((2, 99))])
     assert m.fps == 30.0
@@ -90,7 +107,11 @@ def test_mocap_framerate_spelling_and_split_pose_keys(tiny_model, tmp_path):
 
 @pytest.mark.parametrize(
     ("overrides", "field"),
-    [({"mocap_frame_rate": None}, "mocap_frame_rate"), ({"trans": None}, "trans"), ({"poses": np.zeros((4, 10))}, "poses")],
+    [
+        ({"mocap_frame_rate": None}, "mocap_frame_rate"),
+        ({"trans": None}, "trans"),
+        ({"poses": np.zeros((4, 10))}, "poses"),
+    ],
 )
 def test_bad_smplx_inputs(tiny_model, tmp_path, overrides, field):
     write_clip(tmp_path / "bad.npz", **overrides)

@@ -79,5 +79,7 @@ def test_stairs_put_landing_k_on_step_k(jumps):
 
 
 def test_stairs_refuse_a_walking_clip():
-    with pytest.raises(InputError, match=r"field 'contact': frames 0-\d+: the feet stand apart along the path \(walking\)"):
+    with pytest.raises(
+        InputError, match=r"field 'contact': frames 0-\d+: the feet stand apart along the path \(walking\)"
+    ):
         fitted.stairs_under_hops(read_npz(DEMO / "climb_box_up_g1.npz"))

@@ -51,7 +51,12 @@ def test_transform_and_crop(tmp_path, demo_boxes_path):
     mesh = load_mesh(demo_boxes_path, transform=t)
     raw = load_mesh(demo_boxes_path)
     np.testing.assert_allclose(mesh.bounds, raw.bounds * 0.5 + [10, 0, 0], atol=1e-9)
-    far = trimesh.util.concatenate([raw, trimesh.creation.box(extents=[1, 1, 1], transform=trimesh.transformations.translation_matrix([30, 0, 0.5]))])
+    far = trimesh.util.concatenate(
+        [
+            raw,
+            trimesh.creation.box(extents=[1, 1, 1], transform=trimesh.transformations.translation_matrix([30, 0, 0.5])),
+        ]
+    )
     fp = Footprint((-1.0, -1.0), (0.5, 0.5), 0.0, 1.5)
     cropped, bounds = crop(far, fp, CropOptions(margin_m=0.5))
     assert cropped.bounds[1, 0] < 5.0  # the far box is gone
@@ -61,7 +66,11 @@ def test_transform_and_crop(tmp_path, demo_boxes_path):
 
 @pytest.mark.parametrize("name", ["boxes", "stepping_stones", "beam"])
 def test_fidelity_targets(name, demo_boxes_path):
-    mesh = {"boxes": lambda: load_mesh(demo_boxes_path), "stepping_stones": procedural.stepping_stones, "beam": procedural.beam}[name]()
+    mesh = {
+        "boxes": lambda: load_mesh(demo_boxes_path),
+        "stepping_stones": procedural.stepping_stones,
+        "beam": procedural.beam,
+    }[name]()
     r = build_terrain(mesh, None, FAST).report
     assert r["pieces"] <= 32 and r["volume_iou"] >= 0.95
     assert r["surface_deviation_max_m"] <= 0.02 and r["heightmap_error_p95_m"] <= 0.01
@@ -72,9 +81,15 @@ def test_non_convex_piece_goes_through_coacd():
     from egohtr_rl.scene.convex import ConvexOptions, convex_pieces, is_convex_piece
 
     parts = [
-        trimesh.creation.box(extents=[1.0, 0.2, 0.3], transform=trimesh.transformations.translation_matrix([0, -0.4, 0])),
-        trimesh.creation.box(extents=[1.0, 0.2, 0.3], transform=trimesh.transformations.translation_matrix([0, 0.4, 0])),
-        trimesh.creation.box(extents=[0.2, 1.0, 0.3], transform=trimesh.transformations.translation_matrix([-0.4, 0, 0])),
+        trimesh.creation.box(
+            extents=[1.0, 0.2, 0.3], transform=trimesh.transformations.translation_matrix([0, -0.4, 0])
+        ),
+        trimesh.creation.box(
+            extents=[1.0, 0.2, 0.3], transform=trimesh.transformations.translation_matrix([0, 0.4, 0])
+        ),
+        trimesh.creation.box(
+            extents=[0.2, 1.0, 0.3], transform=trimesh.transformations.translation_matrix([-0.4, 0, 0])
+        ),
     ]
     u_shape = trimesh.boolean.union(parts, engine="manifold")
     assert len(u_shape.split()) == 1 and not is_convex_piece(u_shape)
@@ -91,7 +106,9 @@ def test_cache_hit_miss_and_rebuild(tmp_path, monkeypatch, demo_boxes_path):
     assert hit and again == key_dir and len(terrain.boxes) == 3
     _, hit, _ = build_cached(demo_boxes_path, options=FAST, rebuild=True)
     assert not hit
-    _, hit, other = build_cached(demo_boxes_path, options=SceneOptions(report_samples=20_000, heightmap_resolution_m=0.05))
+    _, hit, other = build_cached(
+        demo_boxes_path, options=SceneOptions(report_samples=20_000, heightmap_resolution_m=0.05)
+    )
     assert not hit and other != key_dir
 
 

@@ -20,7 +20,11 @@ CRAWL = Footprint(xy_min=(-1.0, -0.4), xy_max=(4.0, 0.4), z_min=0.0, z_max=0.45)
 def test_cut_slab_keeps_its_thickness_and_the_build_matches_the_mesh():
     terrain = build_terrain(slab_and_ramp(slab_thickness_m=SLAB_M), CRAWL)
     assert terrain.report["volume_iou"] >= 0.95, terrain.report
-    slab = [b for b in terrain.boxes if np.isclose(2 * b.half_size_m[2], SLAB_M, atol=1e-6) or np.isclose(2 * min(b.half_size_m), SLAB_M, atol=1e-6)]
+    slab = [
+        b
+        for b in terrain.boxes
+        if np.isclose(2 * b.half_size_m[2], SLAB_M, atol=1e-6) or np.isclose(2 * min(b.half_size_m), SLAB_M, atol=1e-6)
+    ]
     assert len(slab) == 1
     lo, hi = terrain.bounds_w[0, :2], terrain.bounds_w[1, :2]
     half = np.asarray(slab[0].half_size_m)

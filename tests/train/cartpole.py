@@ -59,9 +59,12 @@ class CartPole:
         s = _fresh(keys[0], n)
         zeros = jnp.zeros(n)
         info = {
-            "rng": keys[0], "steps": zeros, "truncation": zeros, "episode_done": zeros,
+            "rng": keys[0],
+            "steps": zeros,
+            "truncation": zeros,
+            "episode_done": zeros,
             "episode_metrics": {"sum_reward": zeros, "length": zeros},
-        }  # fmt: skip
+        }
         return State(pipeline_state=s, obs=self._obs(s), reward=zeros, done=zeros, metrics={}, info=info)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -77,10 +80,15 @@ class CartPole:
         rng, key = jax.random.split(state.info["rng"])
         s = jnp.where(done[:, None], _fresh(key, s.shape[0]), s)
         info = {
-            "rng": rng, "steps": jnp.where(done, 0.0, steps), "truncation": truncated.astype(jnp.float32),
-            "episode_done": done.astype(jnp.float32), "episode_metrics": em,
-        }  # fmt: skip
-        return State(pipeline_state=s, obs=self._obs(s), reward=reward, done=done.astype(jnp.float32), metrics={}, info=info)
+            "rng": rng,
+            "steps": jnp.where(done, 0.0, steps),
+            "truncation": truncated.astype(jnp.float32),
+            "episode_done": done.astype(jnp.float32),
+            "episode_metrics": em,
+        }
+        return State(
+            pipeline_state=s, obs=self._obs(s), reward=reward, done=done.astype(jnp.float32), metrics={}, info=info
+        )
 
 
 def greedy_episode_length(make_policy, params, num_envs: int = 64, seed: int = 0) -> float:

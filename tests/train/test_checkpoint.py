@@ -25,7 +25,10 @@ def test_a_saved_state_restores_and_continues_identically(learner, tmp_path):  #
     params = learner.inference_params(state)
     for step in (100, 200, 300):
         save_checkpoint(tmp_path, step, params, state, np.arange(3.0), {"success_rate": 0.5}, keep=2)
-    assert [p.name for p in sorted((tmp_path / "checkpoints").iterdir())] == ["step_000000000200.msgpack", "step_000000000300.msgpack"]
+    assert [p.name for p in sorted((tmp_path / "checkpoints").iterdir())] == [
+        "step_000000000200.msgpack",
+        "step_000000000300.msgpack",
+    ]
     path = latest_checkpoint(tmp_path)
     ckpt = load_checkpoint(path, learner_template=learner.init(seed=0))
     assert ckpt["step"] == 300 and ckpt["metrics"] == {"success_rate": 0.5}
@@ -48,7 +51,11 @@ def test_an_old_pickled_checkpoint_is_read_through_the_allowlist(learner, tmp_pa
     state = learner.init(seed=2)
     (tmp_path / "checkpoints").mkdir()
     old = tmp_path / "checkpoints" / "step_000000000007.pkl"
-    old.write_bytes(pickle.dumps({"step": 7, "params": jax.device_get(learner.inference_params(state)), "learner": jax.device_get(state)}))
+    old.write_bytes(
+        pickle.dumps(
+            {"step": 7, "params": jax.device_get(learner.inference_params(state)), "learner": jax.device_get(state)}
+        )
+    )
     assert latest_checkpoint(tmp_path) == old
     assert load_checkpoint(old)["step"] == 7
 

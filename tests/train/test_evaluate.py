@@ -102,7 +102,11 @@ def test_noise_free_start_is_the_reference_state(flat_parts):
     clean = reset_at(jax.random.PRNGKey(3), 40, 0.0).pipeline_state
     noisy = reset_at(jax.random.PRNGKey(3), 40, 1.0).pipeline_state
     np.testing.assert_allclose(np.asarray(clean.qpos[:3]), motion.root_pos_w[40], atol=1e-6)
-    np.testing.assert_allclose(np.asarray(clean.qpos[env.qadr]), motion.joint_pos[40][[motion.joint_names.index(n) for n in env.joint_names]], atol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(clean.qpos[env.qadr]),
+        motion.joint_pos[40][[motion.joint_names.index(n) for n in env.joint_names]],
+        atol=1e-6,
+    )
     assert np.abs(np.asarray(noisy.qpos[:3]) - motion.root_pos_w[40]).max() > 1e-3
 
 
@@ -113,8 +117,10 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
     that lies on the floor within 1.5 m of the reference pelvis, as the noise-free one ends up."""
     parts, motion, valid = flat_parts
     cfg = EnvConfig(
-        terminations=replace(NEVER_FALLS, anchor_height_m=1.5), reset_noise=ResetNoise(pos_z_m=4.0), max_episode_s=1.0,
-    )  # fmt: skip
+        terminations=replace(NEVER_FALLS, anchor_height_m=1.5),
+        reset_noise=ResetNoise(pos_z_m=4.0),
+        max_episode_s=1.0,
+    )
     env = TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
     result = jax.device_get(make_eval_fn(env, zero_policy, 2 * NOISY_EPISODES)(None, jax.random.PRNGKey(0)))
     assert result["success_noise_free"] == 1.0
@@ -125,5 +131,7 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
 def test_a_run_recorded_before_the_declared_terms_still_loads():
     from egohtr_rl.train.config import migrate_env
 
-    assert migrate_env({"contact_reward": False, "rewards": {"body_pos": 1.0}}) == {"rewards": {"body_pos": 1.0, "contact": 0.0}}
+    assert migrate_env({"contact_reward": False, "rewards": {"body_pos": 1.0}}) == {
+        "rewards": {"body_pos": 1.0, "contact": 0.0}
+    }
     assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True}

@@ -17,9 +17,17 @@ from egohtr_rl.train.learner import Learner
 from tests.train.cartpole import MAX_STEPS, CartPole, greedy_episode_length
 
 PPO = PPOConfig(
-    num_envs=128, num_minibatches=4, unroll_length=32, num_updates_per_batch=4, learning_rate=1e-3,
-    entropy_cost=1e-3, discounting=0.99, policy_hidden=(32, 32), value_hidden=(32, 32), init_noise_std=1.0,
-)  # fmt: skip
+    num_envs=128,
+    num_minibatches=4,
+    unroll_length=32,
+    num_updates_per_batch=4,
+    learning_rate=1e-3,
+    entropy_cost=1e-3,
+    discounting=0.99,
+    policy_hidden=(32, 32),
+    value_hidden=(32, 32),
+    init_noise_std=1.0,
+)
 ITERATIONS_PER_EPOCH = 10
 EPOCHS = 4  # 4 * 10 * 128 * 32 = 163,840 env steps
 SOLVED_FRACTION = 0.95

@@ -23,7 +23,9 @@ FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
 
 def noisy_run_dir(tmp_path, sigma_m: float = 0.05):
     """A run directory as ``runner.run_one`` leaves it for a noisy-reference run (before training)."""
-    cfg = load_run_config(FLAT, {"ppo": {"num_envs": 8, "num_minibatches": 2, "eval_envs": 4, "policy_hidden": [8], "value_hidden": [8]}})
+    cfg = load_run_config(
+        FLAT, {"ppo": {"num_envs": 8, "num_minibatches": 2, "eval_envs": 4, "policy_hidden": [8], "value_hidden": [8]}}
+    )
     run = tmp_path / "run"
     run.mkdir()
     noisy_path = run / "reference_noisy.npz"
@@ -37,7 +39,10 @@ def noisy_run_dir(tmp_path, sigma_m: float = 0.05):
 def test_the_run_is_read_from_its_own_record(tmp_path):
     run, cfg = noisy_run_dir(tmp_path)
     recorded = json.loads((run / "config.json").read_text())
-    assert set(recorded["inputs"]) == {"reference", "world_reference"} and len(recorded["inputs"]["reference"]["sha256"]) == 64
+    assert (
+        set(recorded["inputs"]) == {"reference", "world_reference"}
+        and len(recorded["inputs"]["reference"]["sha256"]) == 64
+    )
     assert recorded["reference_origin"] == {"sigma_m": 0.05, "seed": 3}
     back = read_run_config(run)
     assert back == cfg and back.task.reference == run / "reference_noisy.npz"
@@ -59,11 +64,17 @@ def test_a_resume_with_another_configuration_is_refused(tmp_path):
     run, cfg = noisy_run_dir(tmp_path)
     (run / "checkpoints").mkdir()
     (run / "checkpoints" / "step_000000000008.msgpack").write_bytes(b"x")
-    check_resume(run, dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_timesteps=10**9, num_evals=7)))  # allowed
-    other = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, learning_rate=3e-4), env=dataclasses.replace(cfg.env, height_scan=False))
+    check_resume(
+        run, dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_timesteps=10**9, num_evals=7))
+    )  # allowed
+    other = dataclasses.replace(
+        cfg, ppo=dataclasses.replace(cfg.ppo, learning_rate=3e-4), env=dataclasses.replace(cfg.env, height_scan=False)
+    )
     with pytest.raises(InputError, match=r"env\.height_scan, ppo\.learning_rate differ"):
         check_resume(run, other)
-    clean = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, reference=FLAT.parent / "../assets/demo/flat_cmu_01_01_g1.npz"))
+    clean = dataclasses.replace(
+        cfg, task=dataclasses.replace(cfg.task, reference=FLAT.parent / "../assets/demo/flat_cmu_01_01_g1.npz")
+    )
     with pytest.raises(InputError, match="task.reference"):
         check_resume(run, clean)
 
@@ -89,8 +100,12 @@ def test_eval_of_a_noisy_run_scores_the_noisy_clip_as_training_did(tmp_path):
     state = learner.init(cfg.ppo.seed)
     params = learner.inference_params(state)
     step = 1234
-    in_training = jax.device_get(make_eval_fn(env, learner.make_policy, cfg.ppo.eval_envs)(params, evaluation_key(cfg.ppo.seed, step)))
-    save_checkpoint(run, step, params, state, np.zeros(env.num_bins), {"success_rate": float(in_training["success_rate"])})
+    in_training = jax.device_get(
+        make_eval_fn(env, learner.make_policy, cfg.ppo.eval_envs)(params, evaluation_key(cfg.ppo.seed, step))
+    )
+    save_checkpoint(
+        run, step, params, state, np.zeros(env.num_bins), {"success_rate": float(in_training["success_rate"])}
+    )
     result = evaluate_run(run, cfg.ppo.eval_envs)
     for key in ("success_rate", "success_noise_free", "body_pos_error_mm", "mean_end_frame"):
         assert result[key] == pytest.approx(float(in_training[key]), rel=1e-6), key
