@@ -48,6 +48,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("envs", ("envs",)),
     ("train", ("train",)),
     ("export", ("export",)),
+    ("viewer", ("viewer",)),
     ("queues", ("runner",)),
     ("ablations, suites and task building", ("ablate", "task_new", "suite")),
     ("cli", ("cli",)),

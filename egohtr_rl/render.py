@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -27,23 +28,30 @@ RENDERER_NEEDS = {
 }
 
 
+VIDEO_NEEDS = (
+    "video needs MuJoCo's offscreen renderer: EGL (apt install libegl1 libgl1, then MUJOCO_GL=egl) or OSMesa "
+    "(apt install libosmesa6, then MUJOCO_GL=osmesa); `egohtr-rl view` shows the same in a browser without either"
+)
+
+
 def check_renderer() -> None:
     """Start MuJoCo's offscreen renderer on a one-geom model; an ``InputError`` naming the backend
     (``$MUJOCO_GL``) and what it needs if it cannot start. Call before any long work."""
 
-    backend = os.environ.get("MUJOCO_GL") or "glfw"
+    backend = (os.environ.get("MUJOCO_GL") or "glfw").lower()
+    if backend == "disable":
+        raise InputError("MUJOCO_GL=disable", None, f"rendering is switched off; {VIDEO_NEEDS}")
     try:
         model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=".1"/></worldbody></mujoco>')
         with mujoco.Renderer(model, 16, 16):
             pass
     except Exception as err:  # OpenGL, mujoco and ctypes raise their own types
-        needs = RENDERER_NEEDS.get(backend.lower(), "one of MUJOCO_GL=egl, osmesa or glfw")
+        needs = RENDERER_NEEDS.get(backend, "one of MUJOCO_GL=egl, osmesa or glfw")
         detail = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
         raise InputError(
+            f"MUJOCO_GL={backend}",
             None,
-            "MUJOCO_GL",
-            f"the '{backend}' offscreen renderer cannot start ({detail}); it needs {needs}, or set MUJOCO_GL to a "
-            "renderer that is installed",
+            f"the offscreen renderer cannot start ({detail}); it needs {needs}; {VIDEO_NEEDS}",
         ) from None
 
 
@@ -92,7 +100,11 @@ def render_qpos(
     camera = mujoco.MjvCamera()
     camera.distance, camera.elevation, camera.azimuth = 3.0, -20.0, 135.0
     stride = max(1, int(round(fps / video_fps)))
-    with mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
+    # The encoder is an ffmpeg subprocess (fork, then exec at once): JAX's at-fork warning about
+    # deadlocks in forked multithreaded children does not apply to it.
+    quiet_fork = warnings.catch_warnings()
+    with quiet_fork, mujoco.Renderer(model, height, width) as renderer, atomic_path(out_path) as tmp:
+        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
         writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps / stride, codec="libx264", macro_block_size=8)
         root_adr = model.joint(g1.ROOT_JOINT).qposadr[0]
         shown = np.asarray(qpos)[::stride]

@@ -787,4 +787,16 @@ def test_missing_renderer_is_named(f, tmp_path):
     )
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [done.stderr.strip()] and "Traceback" not in done.stderr
-    assert "'osmesa'" in done.stderr and "libosmesa6" in done.stderr and not video.exists()
+    assert "MUJOCO_GL=osmesa: the offscreen renderer cannot start" in done.stderr and "libosmesa6" in done.stderr
+    assert not video.exists()
+
+
+def test_switched_off_renderer_says_video_needs_egl_or_osmesa(f, tmp_path, capsys, monkeypatch):
+    from egohtr_rl.cli import main
+
+    monkeypatch.setenv("MUJOCO_GL", "disable")
+    video = tmp_path / "v.mp4"
+    assert main(["view", str(f.g1), "--video", str(video)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("egohtr-rl view: error: MUJOCO_GL=disable: rendering is switched off; video needs")
+    assert "apt install libegl1" in err and "libosmesa6" in err and "AttributeError" not in err and not video.exists()

@@ -46,3 +46,27 @@ def test_render_video_writes_strided_frames_of_the_moving_robot(tmp_path):
     assert all(f.std() > 3.0 for f in frames)  # not a blank image
     # The camera follows the pelvis, the box stays put: the first and last frames differ.
     assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 0.5
+
+
+def test_encoding_beside_jax_threads_gives_no_fork_warning(tmp_path):
+    """`play --video` renders after JAX has started its threads; the ffmpeg subprocess (fork + exec)
+    must not bring JAX's at-fork deadlock warning with it."""
+    import warnings
+
+    import jax
+
+    from egohtr_rl.render import render_qpos
+
+    jax.devices()  # the backend, and with it JAX's at-fork hook
+    model = g1.kinematic_model()
+    qpos = np.tile(model.qpos0, (4, 1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            render_qpos(model, qpos, 30.0, tmp_path / "v.mp4", 64, 48, 30.0, progress=False)
+        except Exception as err:  # no offscreen GL on this machine: nothing to test here
+            if "gl" in type(err).__name__.lower() or "context" in str(err).lower():
+                pytest.skip(f"no offscreen OpenGL: {err}")
+            raise
+    assert not [w for w in caught if "fork" in str(w.message)], [str(w.message) for w in caught]
+    assert (tmp_path / "v.mp4").stat().st_size > 0

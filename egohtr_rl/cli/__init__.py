@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 
 from egohtr_rl.cache import enable_jax_compilation_cache
-from egohtr_rl.cli import motion, policy, tasks, training
+from egohtr_rl.cli import motion, policy, tasks, training, view
 from egohtr_rl.cli.args import Parser
 from egohtr_rl.errors import InputError
 from egohtr_rl.quiet import quiet_third_party
@@ -25,7 +25,7 @@ def build_parser() -> Parser:
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (
         motion.add_retarget,
-        motion.add_view,
+        view.add_view,
         motion.add_convert,
         motion.add_metrics,
         tasks.add_scene,

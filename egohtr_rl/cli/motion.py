@@ -1,11 +1,11 @@
-"""Motion files: retarget a human clip, convert a G1 clip, render one, compare two."""
+"""Motion files: retarget a human clip, convert a G1 clip, compare two."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from egohtr_rl.cli.args import HUMAN_HEIGHT_M, MAX_FPS, MAX_PIXELS, MIN_PIXELS, number
+from egohtr_rl.cli.args import HUMAN_HEIGHT_M, MAX_FPS, number
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_file
 
@@ -124,45 +124,6 @@ def print_retarget_summary(out: Path, report_path: Path, r: dict) -> None:
         f"  scale {r['scale']} (human {r['human_height_m']} m) | {r['input_frames_per_s_at_30fps']} input frames/s "
         "(30 fps)"
     )
-
-
-def add_view(sub) -> None:
-    p = sub.add_parser("view", help="render a G1 motion npz to MP4 offscreen")
-    p.add_argument("motion", type=Path, help="G1 motion npz (from retarget)")
-    p.add_argument("--video", type=Path, required=True, help="output .mp4")
-    p.add_argument(
-        "--terrain", type=Path, default=None, help="the mesh given to retarget (its transform is in the npz)"
-    )
-    p.add_argument(
-        "--width", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=480, help="video width"
-    )
-    p.add_argument(
-        "--height", type=number(MIN_PIXELS, MAX_PIXELS, integer=True, unit="pixels"), default=360, help="video height"
-    )
-    p.add_argument(
-        "--video-fps",
-        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
-        default=25.0,
-        help="video frame rate (at most the motion's)",
-    )
-    p.set_defaults(func=cmd_view)
-
-
-def cmd_view(args) -> int:
-    # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.motion.robot_io import read_npz
-    from egohtr_rl.render import check_renderer, render_video
-    from egohtr_rl.scene.mesh import load_mesh
-
-    if args.video.suffix.lower() != ".mp4":
-        raise InputError(args.video, "--video", "expected a .mp4 path")
-    check_output_file(args.video, "--video")
-    motion = read_npz(args.motion, "view")
-    check_renderer()
-    mesh = None if args.terrain is None else load_mesh(args.terrain, transform=motion.terrain_transform_w)
-    path = render_video(motion, args.video, mesh, width=args.width, height=args.height, video_fps=args.video_fps)
-    print(f"wrote {path}")
-    return 0
 
 
 def add_convert(sub) -> None:

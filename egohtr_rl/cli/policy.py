@@ -106,25 +106,45 @@ def cmd_export(args) -> int:
 def add_play(sub) -> None:
     p = sub.add_parser("play", help="drive plain MuJoCo from a policy.onnx file alone (sim-to-sim)")
     p.add_argument("policy", type=Path, help="policy .onnx written by export")
-    p.add_argument("--task", type=Path, required=True, help="task file whose terrain to play on")
+    p.add_argument(
+        "--task", type=Path, default=None, help="task file whose terrain to play on (default: the one the file names)"
+    )
     p.add_argument("--video", type=Path, default=None, help="also render the rollout to this .mp4")
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="then replay the rollout in MuJoCo's native viewer (needs a display; space pauses, backspace restarts)",
+    )
     p.set_defaults(func=cmd_play)
 
 
 def cmd_play(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.export.sim2sim import play
+    from egohtr_rl.export.sim2sim import play, task_of_policy
     from egohtr_rl.tasks import load_task
 
     if args.video is not None and args.video.suffix.lower() != ".mp4":
         raise InputError(args.video, "--video", "expected a .mp4 path")
     check_output_file(args.video, "--video")
+    if args.task is None:
+        args.task = task_of_policy(args.policy)
     load_task(args.task)  # a bad task file fails before the policy is loaded
+    if args.viewer:
+        # lazy: the native viewer only when asked for
+        from egohtr_rl.viewer.native import check_display
+
+        check_display()
     if args.video is not None:
         # lazy: the subcommand's own stack, imported once its arguments have been checked
         from egohtr_rl.render import check_renderer
 
         check_renderer()
-    result = play(args.policy, args.task, args.video)
+    result = play(args.policy, args.task, args.video, keep_rollout=args.viewer)
+    rollout = result.pop("rollout", None)
     print(json.dumps(result, indent=1))
+    if rollout is not None:
+        # lazy: the native viewer only when asked for
+        from egohtr_rl.viewer.native import replay
+
+        replay(rollout)
     return 0

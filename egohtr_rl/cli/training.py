@@ -91,8 +91,33 @@ def cmd_train(args) -> int:
     run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
     check_output_dir(run_dir, "--out")
     final = train(cfg, run_dir, time_budget_s=budget_s)
-    print(f"run {run_dir}: " + ", ".join(f"{k} {v:.3g}" for k, v in final.items() if isinstance(v, float)))
+    print(summary_line(run_dir, final))
     return 0
+
+
+# The training summary, in this order whether the run is fresh or resumed: (key, label, format)
+SUMMARY_KEYS = (
+    ("env_steps", "env steps", "{:,.0f}"),
+    ("success_rate", "SR (first frame, noisy starts)", "{:.1%}"),
+    ("success_rate_all_bins", "SR (every bin)", "{:.1%}"),
+    ("success_noise_free", "noise-free episode succeeded", "{:.0f}"),
+    ("body_pos_error_mm", "body error (mm)", "{:.0f}"),
+    ("contact_agreement_pct", "contact agreement (%)", "{:.0f}"),
+    ("mean_end_frame", "mean frame reached", "{:.0f}"),
+    ("wall_s", "training wall-clock (s)", "{:.0f}"),
+    ("steps_per_s", "env steps/s this session, compilation included", "{:,.0f}"),
+    ("interval_steps_per_s", "env steps/s over the last interval", "{:,.0f}"),
+)
+
+
+def summary_line(run_dir: Path, final: dict) -> str:
+    """``run DIR: label value, ...`` over ``SUMMARY_KEYS`` (keys the run has not reported are left out)."""
+    values = [
+        f"{label} {fmt.format(final[key])}"
+        for key, label, fmt in SUMMARY_KEYS
+        if isinstance(final.get(key), (int, float))
+    ]
+    return f"run {run_dir}: " + ", ".join(values)
 
 
 def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:

@@ -44,6 +44,7 @@ def metadata(cfg, env) -> dict[str, str]:
         "command_frames": str(cfg.env.command_frames),
         "control_dt": f"{env.dt_s:g}",
         "task": cfg.task.name,
+        "task_file": str(Path(cfg.task.path).resolve()),  # what `play` and `view` use without --task
         "motion": str(cfg.task.reference),
         "motion_frames": str(env.ref.num_frames),
         "package": f"egohtr-rl {__version__}",

@@ -19,6 +19,7 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.motion.rotations import matrix_from_quat
 from egohtr_rl.readers import head
 from egohtr_rl.render import render_qpos
+from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
 from egohtr_rl.scene.scan import ScanPattern
 from egohtr_rl.tasks import load_task
@@ -80,6 +81,26 @@ def load_onnx_policy(path: Path) -> OnnxPolicy:
         for n, v in zip(names, out):
             ref[n].append(v[0])
     return OnnxPolicy(session, meta, {n: np.stack(v) for n, v in ref.items()}, path)
+
+
+def task_of_policy(path: Path) -> Path:
+    """The task file a policy was exported from (its ``task_file`` metadata), if it exists here."""
+    if not head(path):
+        raise InputError(path, None, "empty file (expected a policy .onnx)")
+    try:
+        meta = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+    except Exception as err:  # protobuf raises DecodeError and others for text or truncated files
+        raise InputError(
+            path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}"
+        ) from None
+    task = meta.get("task_file")
+    if task is None:
+        raise InputError(
+            path, "metadata.task_file", "names no task file (exported before it was recorded); pass --task"
+        )
+    if not Path(task).is_file():
+        raise InputError(path, "metadata.task_file", f"{task} does not exist on this machine; pass --task")
+    return Path(task)
 
 
 class Observer:
@@ -169,6 +190,36 @@ class Observer:
         return np.concatenate(parts)
 
 
+@dataclass(frozen=True)
+class Rollout:
+    """A closed-loop episode in plain MuJoCo, frame by frame (frame t is the reference's frame t)."""
+
+    success: bool
+    qpos: np.ndarray  # (T, nq), T = frames reached, the first frame included
+    body_error_m: np.ndarray  # (T,) mean tracked-body position error (0 at the first frame)
+    foot_force_n: np.ndarray  # (T, 2) normal contact force on the left and right foot geoms
+    end_reason: str  # "clip end", or why the episode terminated
+
+    @property
+    def body_error_mm(self) -> float:
+        return float(np.mean(self.body_error_m[1:]) * 1e3) if len(self.body_error_m) > 1 else 0.0
+
+
+def foot_forces_n(
+    model: mujoco.MjModel, data: mujoco.MjData, feet: tuple[frozenset[int], frozenset[int]]
+) -> np.ndarray:
+    """(2,) total normal contact force on each foot's geoms."""
+    out = np.zeros(2)
+    wrench = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        for side, geoms in enumerate(feet):
+            if c.geom1 in geoms or c.geom2 in geoms:
+                mujoco.mj_contactForce(model, data, i, wrench)
+                out[side] += abs(wrench[0])
+    return out
+
+
 def rollout(
     model: mujoco.MjModel,
     policy: OnnxPolicy,
@@ -176,8 +227,9 @@ def rollout(
     scan: ScanPattern | None,
     substeps: int = 4,
     max_anchor_err_m: float = 0.25,
-):
-    """From the clip's first frame to its end; returns (success, body error mm, qpos trajectory)."""
+) -> Rollout:
+    """From the clip's first frame to its end, or to the first frame whose anchor height is off the
+    reference by more than ``max_anchor_err_m`` (the env's termination)."""
     data = mujoco.MjData(model)
     ref = policy.reference
     mujoco.mj_resetData(model, data)
@@ -190,9 +242,11 @@ def rollout(
     data.qvel[observer.vadr] = ref["joint_vel"][0]
     mujoco.mj_forward(model, data)
     body_ids = np.array([model.body(b).id for b in policy.names("body_names")])
+    feet = tuple(frozenset(model.geom(name).id for name in side) for side in g1.FOOT_GEOMS)
     scale, default = policy.floats("action_scale"), policy.floats("default_joint_pos")
     action = np.zeros(len(default))
-    errors, traj = [], [data.qpos.copy()]
+    errors, forces, traj = [0.0], [foot_forces_n(model, data, feet)], [data.qpos.copy()]
+    reason = "clip end"
     for t in range(policy.num_frames - 1):
         obs = observer(data, t, action)
         action = policy.act(obs, t)
@@ -200,17 +254,30 @@ def rollout(
         for _ in range(substeps):
             mujoco.mj_step(model, data)
         traj.append(data.qpos.copy())
-        err = np.linalg.norm(data.xpos[body_ids] - ref["body_pos_w"][t + 1], axis=-1)
-        errors.append(err.mean())
+        errors.append(float(np.linalg.norm(data.xpos[body_ids] - ref["body_pos_w"][t + 1], axis=-1).mean()))
+        forces.append(foot_forces_n(model, data, feet))
         anchor_err = abs(data.xpos[observer.anchor_id][2] - ref["body_pos_w"][t + 1, observer.anchor_ref][2])
-        if not np.all(np.isfinite(data.qpos)) or anchor_err > max_anchor_err_m:
-            return False, float(np.mean(errors) * 1e3), np.array(traj)
-    return True, float(np.mean(errors) * 1e3), np.array(traj)
+        if not np.all(np.isfinite(data.qpos)):
+            reason = "the simulation diverged (non-finite state)"
+            break
+        if anchor_err > max_anchor_err_m:
+            reason = f"anchor height off the reference by {anchor_err * 100:.0f} cm (> {max_anchor_err_m * 100:.0f} cm)"
+            break
+    return Rollout(reason == "clip end", np.array(traj), np.array(errors), np.array(forces), reason)
 
 
-def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
-    """Sim-to-sim rollout of ``policy_path`` on the task's terrain; optional MP4."""
+@dataclass(frozen=True)
+class PolicyRollout:
+    """``rollout`` of a policy file on a task, with what it ran on."""
 
+    run: Rollout
+    policy: OnnxPolicy
+    model: mujoco.MjModel  # the task's scene with every robot-terrain pair
+    control_dt_s: float
+
+
+def policy_rollout(policy_path: Path, task_path: Path) -> PolicyRollout:
+    """The sim-to-sim episode of ``policy_path`` on the task's terrain (``play`` and the viewer)."""
     policy = load_onnx_policy(policy_path)
     # Plain MuJoCo has a broadphase: keep every robot-terrain pair, as the robot's world would.
     parts = build_parts(replace(load_task(task_path), pair_margin_m=0.0))
@@ -226,9 +293,24 @@ def play(policy_path: Path, task_path: Path, video: Path | None = None) -> dict:
         )
     dt = float(policy.meta["control_dt"])
     substeps = int(round(dt / parts.model.opt.timestep))
-    ok, err_mm, traj = rollout(parts.model, policy, parts.heightmap, scan, substeps)
-    out = {"success": ok, "body_error_mm": err_mm, "frames": len(traj), "of": policy.num_frames}
+    return PolicyRollout(rollout(parts.model, policy, parts.heightmap, scan, substeps), policy, parts.model, dt)
+
+
+def play(policy_path: Path, task_path: Path, video: Path | None = None, keep_rollout: bool = False) -> dict:
+    """Sim-to-sim rollout of ``policy_path`` on the task's terrain; optional MP4; with
+    ``keep_rollout`` the ``PolicyRollout`` itself under ``"rollout"``."""
+    done = policy_rollout(policy_path, task_path)
+    run = done.run
+    out = {
+        "success": run.success,
+        "body_error_mm": run.body_error_mm,
+        "frames": len(run.qpos),
+        "of": done.policy.num_frames,
+    }
+    out["end"] = run.end_reason
     if video is not None:
-        render_qpos(parts.model, traj, 1.0 / dt, video)
+        render_qpos(done.model, run.qpos, 1.0 / done.control_dt_s, video)
         out["video"] = str(video)
+    if keep_rollout:
+        out["rollout"] = done
     return out

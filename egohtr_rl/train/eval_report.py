@@ -31,13 +31,21 @@ def write_eval_outputs(
     ):
         write_json(json_tmp, out)
         write_csv(csv_tmp, BIN_FIELDS, rows)
-        plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin")
+        num_bins = int(np.max(frame_bins)) + 1
+        plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin", num_bins)
     return out
 
 
-def plot_bins(rows: list[dict], path: Path, title: str) -> Path:
+def bins_note(scored: int, num_bins: int) -> str:
+    """What the plot says when some bins have no bar."""
+    if scored == num_bins:
+        return f"all {num_bins} bins scored"
+    return f"{scored} of {num_bins} bins scored: no episode started in the others (raise eval --envs / ppo.eval_envs)"
+
+
+def plot_bins(rows: list[dict], path: Path, title: str, num_bins: int | None = None) -> Path:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(max(4.0, 0.45 * len(rows) + 2), 3.2))
+    fig, ax = plt.subplots(figsize=(max(6.5, 0.45 * len(rows) + 2), 3.4))
     bars = ax.bar(
         [r["start_s"] for r in rows], [100 * r["success_rate"] for r in rows], width=0.8, align="edge", color="tab:blue"
     )
@@ -46,5 +54,6 @@ def plot_bins(rows: list[dict], path: Path, title: str) -> Path:
     ax.set_ylabel("success to the clip's end (%)")
     ax.set_ylim(0, 102)
     ax.grid(axis="y", alpha=0.3)
-    ax.set_title(title)
+    note = bins_note(len(rows), num_bins if num_bins is not None else len(rows))
+    ax.set_title(f"{title}\n{note}", fontsize=8, wrap=True)
     return save_figure(fig, path)

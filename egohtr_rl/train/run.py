@@ -37,6 +37,7 @@ from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 from egohtr_rl.train.metrics_file import append_metrics, write_curve
+from egohtr_rl.train.progress import progress_lines
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
 
@@ -86,11 +87,12 @@ def train(
     bar = tqdm(
         total=p.num_timesteps,
         initial=step,
-        unit="step",
+        unit=" env steps",
         unit_scale=True,
         desc=cfg.task.name,
         disable=None if progress else True,
     )
+    lines = progress_lines(cfg.task.name, p.num_timesteps, step, progress)
     t0, offset = time.perf_counter(), step
     final = (ckpt or {}).get("metrics", {})
     last_result = None
@@ -124,8 +126,12 @@ def train(
             if f"episode/{k}" in train_metrics
         }
         bar.n = step
-        bar.set_postfix(SR=f"{100 * row['success_rate']:.0f}%", sps=f"{interval_sps:,.0f}", **terms)
+        bar.set_postfix(
+            SR=f"{100 * row['success_rate']:.0f}%", interval_env_steps_per_s=f"{interval_sps:,.0f}", **terms
+        )
         bar.refresh()
+        if lines is not None:
+            lines.update(step, row["success_rate"], interval_sps or None)
         return row
 
     if step == 0 and p.num_evals > 1:
@@ -143,11 +149,15 @@ def train(
         since_eval += time.perf_counter() - t
         outs.append(out)
         step += p.env_steps_per_iteration
+        if lines is not None:
+            lines.update(step)
         if evaluation_due(step, next_eval_step, p.num_timesteps, wall_s(), last_eval_wall, eval_every_s, time_budget_s):
             final = _evaluate_iterations(evaluate_and_save, outs, since_eval, p.env_steps_per_iteration)
             since_eval, outs, last_eval_wall = 0.0, [], wall_s()
             next_eval_step = step + learner.env_steps_per_epoch
     bar.close()
+    if lines is not None:
+        lines.close()
     # which GPU (or CPU) the figures come from, and the length of the clip they are about
     device = {"device": jax.devices()[0].device_kind, "clip_s": round((env.ref.num_frames - 1) * env.dt_s, 3)}
     if last_result is not None:

@@ -1,0 +1,56 @@
+"""Progress lines for a training run whose output is not a terminal (a log file, nohup, CI), where
+tqdm's bar hides itself: one line every ``every_s`` seconds from a background thread, so that the
+minutes of the first compilation are not silent either."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+PROGRESS_EVERY_S = 30.0
+
+
+class ProgressLines:
+    def __init__(self, name: str, total_steps: int, start_step: int, every_s: float = PROGRESS_EVERY_S, stream=None):
+        self.name, self.total = name, total_steps
+        self.stream = stream or sys.stderr
+        self.status = {"step": start_step, "phase": "compiling the first iteration", "sr": None, "sps": None}
+        self.t0 = time.perf_counter()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, args=(every_s,), daemon=True)
+        self._thread.start()
+
+    def update(self, step: int, success_rate: float | None = None, interval_sps: float | None = None) -> None:
+        self.status.update(step=step, phase="training")
+        if success_rate is not None:
+            self.status["sr"] = success_rate
+        if interval_sps is not None:
+            self.status["sps"] = interval_sps
+
+    def line(self) -> str:
+        s = self.status
+        parts = [
+            f"{self.name}: {s['step']:,} of {self.total:,} env steps ({100 * s['step'] / self.total:.1f} %)",
+            f"{(time.perf_counter() - self.t0) / 60:.1f} min in this session",
+            s["phase"],
+        ]
+        if s["sr"] is not None:
+            parts.append(f"SR {100 * s['sr']:.0f} % at the last evaluation")
+        if s["sps"] is not None:
+            parts.append(f"{s['sps']:,.0f} env steps/s over the last interval")
+        return ", ".join(parts)
+
+    def _loop(self, every_s: float) -> None:
+        while not self._stop.wait(every_s):
+            print(self.line(), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self._stop.set()
+
+
+def progress_lines(name: str, total_steps: int, start_step: int, progress: bool) -> ProgressLines | None:
+    """A ``ProgressLines`` when progress is wanted and stderr is not a terminal (else tqdm's bar shows)."""
+    if not progress or sys.stderr.isatty():
+        return None
+    return ProgressLines(name, total_steps, start_step)

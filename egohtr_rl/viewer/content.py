@@ -1,0 +1,207 @@
+"""What one view shows, from each kind of input: a G1 motion file, a task, or a policy on its task.
+
+Every input becomes one ``ViewContent``: the G1 trajectory to pose, the terrain meshes, and the
+per-frame overlays that input has (contact labels, the crop box, valid start frames and bins, the
+height-scan points, a reference ghost, the body error and foot forces of a rollout).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import trimesh
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import qpos_from_motion
+from egohtr_rl.scene.build import CropOptions, footprint_from_motion
+from egohtr_rl.scene.heightmap import Heightmap, bilinear
+from egohtr_rl.scene.scan import ScanPattern
+from egohtr_rl.viewer.geometry import body_positions, retarget_qpos, visual_model, world_geoms
+
+
+@dataclass(frozen=True, eq=False)
+class ViewContent:
+    title: str
+    fps: float
+    model: mujoco.MjModel  # the visual G1 whose qpos layout ``qpos`` uses
+    qpos: np.ndarray  # (T, nq) the G1 shown
+    terrain: tuple[trimesh.Trimesh, ...] = ()  # world frame
+    ghost_qpos: np.ndarray | None = None  # (T', nq) the reference under a rollout
+    contact: np.ndarray | None = None  # (T, 2) left/right foot-contact labels
+    foot_force_n: np.ndarray | None = None  # (T, 2) normal force on each foot (rollouts)
+    valid_start: np.ndarray | None = None  # (T,) frames an episode may start from
+    bin_start_frames: tuple[int, ...] = ()  # first frame of each start bin
+    scan_points_w: np.ndarray | None = None  # (T, P, 3) the height-scan points on the terrain
+    crop_box_w: np.ndarray | None = None  # (2, 3) the footprint and height band the terrain is cropped to
+    series: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame curves shown under the timeline
+    end_frame: int | None = None  # where a rollout stopped
+    end_reason: str | None = None
+    notes: tuple[str, ...] = ()  # lines for the side panel
+    first_frame: int = 0  # the clip's frame number of qpos[0] (a window of a longer clip)
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.qpos)
+
+
+def frame_window(content: ViewContent, start: int, end: int | None) -> ViewContent:
+    """Frames ``start`` to ``end`` (exclusive; None: the last) of every per-frame array; frame numbers
+    shown stay those of the whole clip (``first_frame``)."""
+    n = content.num_frames
+    stop = n if end is None else min(end, n)
+    if not 0 <= start < stop:
+        raise InputError(None, "--frames", f"expected START:END within the clip's {n} frames, got {start}:{end}")
+    cut = lambda a: None if a is None else a[start:stop]  # noqa: E731
+    return dataclasses.replace(
+        content,
+        qpos=content.qpos[start:stop],
+        ghost_qpos=cut(content.ghost_qpos),
+        contact=cut(content.contact),
+        foot_force_n=cut(content.foot_force_n),
+        valid_start=cut(content.valid_start),
+        scan_points_w=cut(content.scan_points_w),
+        series={k: v[start:stop] for k, v in content.series.items()},
+        bin_start_frames=tuple(b - start for b in content.bin_start_frames),
+        end_frame=None if content.end_frame is None else content.end_frame - start,
+        first_frame=content.first_frame + start,
+    )
+
+
+def crop_box(motion: RobotMotion, options: CropOptions = CropOptions()) -> np.ndarray:
+    """(2, 3) the box the scene stage crops a terrain to for this clip (footprint + margin, height band)."""
+    fp = footprint_from_motion(motion)
+    lo = [fp.xy_min[0] - options.margin_m, fp.xy_min[1] - options.margin_m, fp.z_min - options.below_m]
+    hi = [fp.xy_max[0] + options.margin_m, fp.xy_max[1] + options.margin_m, fp.z_max + options.above_m]
+    return np.array([lo, hi])
+
+
+def scan_points(model: mujoco.MjModel, qpos: np.ndarray, heightmap: Heightmap, pattern: ScanPattern) -> np.ndarray:
+    """(T, P, 3) the yaw-aligned scan grid around the pelvis at each frame, on the terrain surface:
+    the points whose heights the policy observes (``egohtr_rl.scene.scan``)."""
+    pelvis = body_positions(model, qpos, g1.ROOT_BODY)
+    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
+    w, x, y, z = qpos[:, adr + 3 : adr + 7].T
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    off = pattern.offsets_b()
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    px = pelvis[:, None, 0] + c * off[:, 0] - s * off[:, 1]
+    py = pelvis[:, None, 1] + s * off[:, 0] + c * off[:, 1]
+    xy = np.stack([px, py], axis=-1)
+    h = bilinear(heightmap.heights_m, heightmap.origin_w, heightmap.resolution_m, xy, xp=np)
+    return np.concatenate([xy, h[..., None]], axis=-1)
+
+
+def from_motion_file(path: Path, terrain_path: Path | None = None) -> ViewContent:
+    """A G1 motion in any accepted format on the mesh it was retargeted onto (if given)."""
+    # lazy: the scene and motion stacks only for this input kind
+    from egohtr_rl.motion.reference import load_reference
+    from egohtr_rl.scene.mesh import load_mesh
+
+    motion = load_reference(path, terrain_path)
+    model = visual_model()
+    terrain = () if terrain_path is None else (load_mesh(terrain_path, transform=motion.terrain_transform_w),)
+    notes = [f"{motion.num_frames} frames at {motion.fps:g} fps ({(motion.num_frames - 1) / motion.fps:.1f} s)"]
+    report = path.with_suffix(".report.json")
+    if report.is_file():
+        notes.append(f"retarget report: {report.name}")
+    return ViewContent(
+        title=path.name,
+        fps=motion.fps,
+        model=model,
+        qpos=qpos_from_motion(motion, model),
+        terrain=terrain,
+        contact=np.asarray(motion.contact, bool),
+        crop_box_w=crop_box(motion) if terrain else None,
+        notes=tuple(notes),
+    )
+
+
+def from_task(task_path: Path) -> ViewContent:
+    """A task: its reference on the terrain pieces the robot trains on, with the valid start frames,
+    the start bins and the height-scan points the policy sees."""
+    # lazy: the env stack (JAX) only for this input kind
+    from egohtr_rl.envs.sampling import bin_bounds, bin_of_frames
+    from egohtr_rl.envs.setup import build_parts
+    from egohtr_rl.train.config import load_run_config
+
+    cfg = load_run_config(task_path)
+    parts = build_parts(cfg.task)
+    motion = parts.motion
+    model = visual_model()
+    qpos = qpos_from_motion(motion, model)
+    starts, _ = bin_bounds(bin_of_frames(motion.num_frames, motion.fps, cfg.env.sampling.bin_s))
+    pattern = ScanPattern(cfg.env.scan_size_m, cfg.env.scan_spacing_m)
+    valid = np.asarray(parts.valid_start, bool)
+    return ViewContent(
+        title=f"task {cfg.task.name}",
+        fps=motion.fps,
+        model=model,
+        qpos=qpos,
+        terrain=tuple(world_geoms(parts.model)),
+        contact=np.asarray(motion.contact, bool),
+        valid_start=valid,
+        bin_start_frames=tuple(int(s) for s in starts),
+        scan_points_w=scan_points(model, qpos, parts.heightmap, pattern),
+        crop_box_w=crop_box(motion) if cfg.task.terrain_mesh is not None else None,
+        notes=(
+            f"{motion.num_frames} frames at {motion.fps:g} fps; {int(valid.sum())} valid start frames",
+            f"{len(starts)} start bins of {cfg.env.sampling.bin_s:g} s; scan {pattern.num_points} points",
+        ),
+    )
+
+
+def from_policy(policy_path: Path, task_path: Path) -> ViewContent:
+    """A closed-loop rollout of an exported policy in plain MuJoCo (the loop of ``play``), beside a
+    ghost of the reference it tracks."""
+    # lazy: the export stack only for this input kind
+    from egohtr_rl.export.sim2sim import policy_rollout
+
+    done = policy_rollout(policy_path, task_path)
+    run = done.run
+    model = visual_model()
+    qpos = retarget_qpos(run.qpos, done.model, model)
+    ref = done.policy.reference
+    joints = done.policy.names("joint_names")
+    ghost = np.tile(model.qpos0, (done.policy.num_frames, 1))
+    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
+    ghost[:, adr : adr + 3] = ref["body_pos_w"][:, 0]
+    ghost[:, adr + 3 : adr + 7] = ref["body_quat_w"][:, 0]
+    for i, name in enumerate(joints):
+        ghost[:, model.joint(name).qposadr[0]] = ref["joint_pos"][:, i]
+    end = len(qpos) - 1
+    status = "reached the clip's end" if run.success else f"terminated at frame {end}: {run.end_reason}"
+    return ViewContent(
+        title=f"{policy_path.name} on {task_path.name}",
+        fps=1.0 / done.control_dt_s,
+        model=model,
+        qpos=qpos,
+        terrain=tuple(world_geoms(done.model)),
+        ghost_qpos=ghost,
+        foot_force_n=run.foot_force_n,
+        series={"body error (mm)": 1e3 * run.body_error_m},
+        end_frame=end,
+        end_reason=None if run.success else run.end_reason,
+        notes=(f"rollout: {status}; body error {run.body_error_mm:.0f} mm",),
+    )
+
+
+def policy_of_run(run_dir: Path) -> tuple[Path, Path]:
+    """The exported policy of a run directory and the task file it trained on."""
+    policy = run_dir / "policy.onnx"
+    if not policy.is_file():
+        raise InputError(
+            run_dir, None, f"no exported policy ({policy.name}); export it first: egohtr-rl export {run_dir}"
+        )
+    # lazy: the run record reader only for this input kind
+    from egohtr_rl.train.config import read_run_config
+
+    task = Path(read_run_config(run_dir).task.path)
+    if not task.is_file():
+        raise InputError(task, None, f"the task file {run_dir} trained on is gone; pass --task")
+    return policy, task

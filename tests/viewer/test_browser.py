@@ -1,0 +1,194 @@
+"""The viewer in a real browser (headless Chromium, software WebGL): the live server draws the G1
+where the camera puts its pelvis and a frame-slider move in the page changes the picture; the
+recorded folder plays from a plain static file server, its timeline running.
+
+Screenshots go to ``$EGOHTR_RL_SCREENSHOTS`` when it is set (the README's pictures come from here)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import DEMO, REPO
+
+pytestmark = pytest.mark.slow
+VIEWPORT = (960, 600)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    """Debian's chromium, installed here if missing (as .ci/run does)."""
+    path = shutil.which("chromium")
+    if path is None:
+        done = subprocess.run(
+            "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium",
+            shell=True,
+            capture_output=True,
+            text=True,
+        )
+        path = shutil.which("chromium")
+        assert path is not None, f"could not install Debian's chromium: {done.stderr[-1000:]}"
+    return path
+
+
+@pytest.fixture(scope="module")
+def browser(chromium):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(
+            executable_path=chromium, args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+        )
+        yield b
+        b.close()
+
+
+def keep(png: Path, name: str) -> None:
+    out = os.environ.get("EGOHTR_RL_SCREENSHOTS")
+    if out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        shutil.copy(png, Path(out) / name)
+
+
+def robot_mask(png: Path) -> np.ndarray:
+    """Pixels of the G1's steel-blue parts (the viewer's robot palette, ``viewer.geometry``, as the
+    browser shades it, e.g. (136, 162, 209)): a moderate blue excess over red and green, which the
+    page's saturated blues (buttons, slider, axes: blue - red ~ 200) and greys do not have."""
+    import imageio.v2 as imageio
+
+    rgb = imageio.imread(png)[..., :3].astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (b - r > 30) & (b - r < 120) & (g - r > 8) & (g - r < 50) & (b - g > 20)
+
+
+def project(point, position, look_at, fov_rad, size) -> np.ndarray:
+    """Pixel (x, y) of a world point for a pinhole camera with +z up and vertical field of view ``fov_rad``."""
+    fwd = np.asarray(look_at, float) - position
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    d = np.asarray(point, float) - position
+    f = (size[1] / 2) / np.tan(fov_rad / 2)
+    return np.array([size[0] / 2 + f * d @ right / (d @ fwd), size[1] / 2 - f * d @ up / (d @ fwd)])
+
+
+def wait_for_pixels(page, path: Path, min_pixels: int = 300, timeout_s: float = 240.0) -> np.ndarray:
+    """Screenshots until the G1 shows: software WebGL on two cores takes tens of seconds to draw the
+    first frames in full colour (the scene fades in while the recording loads)."""
+    deadline = time.time() + timeout_s
+    while True:
+        page.screenshot(path=path, timeout=120_000)
+        mask = robot_mask(path)
+        if mask.sum() >= min_pixels or time.time() > deadline:
+            return mask
+        page.wait_for_timeout(2000)
+
+
+def check_pelvis_pixel(mask: np.ndarray, pelvis_w, position, look_at, fov) -> np.ndarray:
+    """The pelvis projects inside the G1's silhouette (2nd-98th percentiles: a few anti-aliased edges
+    of the page's blues pass the colour test), near its horizontal middle; returns that pixel."""
+    assert mask.sum() > 300, "the G1 is not on the canvas"
+    ys, xs = np.nonzero(mask)
+    want = project(pelvis_w, position, look_at, fov, VIEWPORT)
+    (x_lo, x_hi), (y_lo, y_hi) = np.percentile(xs, [2, 98]), np.percentile(ys, [2, 98])
+    assert x_lo - 10 <= want[0] <= x_hi + 10 and y_lo - 10 <= want[1] <= y_hi + 10, (want, x_lo, x_hi, y_lo, y_hi)
+    assert abs(np.median(xs) - want[0]) < 45
+    return want
+
+
+def test_live_viewer_draws_the_g1_at_its_pelvis_and_follows_the_slider(browser, tmp_path):
+    from egohtr_rl.viewer.content import from_motion_file
+    from egohtr_rl.viewer.server import start_server, stop_quietly
+
+    content = from_motion_file(DEMO / "flat_cmu_01_01_g1.npz")
+    port = free_port()
+    server, timeline = start_server(content, "127.0.0.1", port)
+    try:
+        timeline.follow.value = False  # a fixed camera, so the pelvis has one expected pixel
+        pelvis = timeline.viewer.robot.pelvis_w[0]
+        position = pelvis + np.array([0.3, -3.2, 0.6])
+        look_at = pelvis + np.array([0.45, 0.0, 0.0])  # the pelvis sits left of the image centre
+        page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
+        query = (
+            f"initialCameraPosition={','.join(map(str, position))}&initialCameraLookAt={','.join(map(str, look_at))}"
+        )
+        page.goto(f"http://127.0.0.1:{port}/?{query}")
+        deadline = time.time() + 60
+        while not server.get_clients() and time.time() < deadline:
+            time.sleep(0.5)
+        client = next(iter(server.get_clients().values()))
+        first = wait_for_pixels(page, tmp_path / "first.png")
+        keep(tmp_path / "first.png", "viewer_motion.png")
+        camera = (np.asarray(client.camera.position), np.asarray(client.camera.look_at), float(client.camera.fov))
+        want = check_pelvis_pixel(first, pelvis, *camera)
+        assert want[0] < VIEWPORT[0] / 2 - 40  # the check is not the trivial image centre
+        # move the frame slider in the page: the server follows and the G1 stands where frame 500 puts it
+        slider = page.get_by_role("slider").first
+        slider.focus()
+        slider.press("End")
+        deadline = time.time() + 60
+        while timeline.frame.value != content.num_frames - 1 and time.time() < deadline:
+            time.sleep(0.5)
+        assert timeline.frame.value == content.num_frames - 1
+        page.wait_for_timeout(3000)
+        page.screenshot(path=tmp_path / "last.png", timeout=120_000)
+        last = robot_mask(tmp_path / "last.png")
+        moved = check_pelvis_pixel(last, timeline.viewer.robot.pelvis_w[-1], *camera)
+        assert np.linalg.norm(moved - want) > 15 and (first ^ last).sum() > 500  # another pose, another picture
+    finally:
+        timeline.stop()
+        stop_quietly(server)
+
+
+def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_policy):
+    """A task (2 s of the climb, scan points and start frames) and a policy rollout beside its reference."""
+    from egohtr_rl.cli import main
+
+    site = tmp_path / "site"
+    task = str(REPO / "tasks" / "climb_box_up.toml")
+    assert main(["view", task, "--html", str(site / "task"), "--frames", "200:300"]) == 0
+    flat_task = str(REPO / "tasks" / "flat_cmu_01_01.toml")
+    assert main(["view", str(zero_policy), "--task", flat_task, "--html", str(site / "rollout")]) == 0
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "http.server", str(port), "-b", "127.0.0.1", "-d", str(site)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(1.0)
+        pages = (
+            ("task/index.html", "viewer_task.png"),
+            ("task/client.html?playbackPath=recording.viser", None),
+            ("rollout/index.html", "viewer_rollout.png"),
+        )
+        for page_name, shot in pages:
+            page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
+            page.goto(f"http://127.0.0.1:{port}/{page_name}")
+            mask = wait_for_pixels(page, tmp_path / "a.png")
+            assert mask.sum() > 300, f"{page_name}: the G1 is not on the canvas"
+            if shot:
+                keep(tmp_path / "a.png", shot)
+            # the recording plays: two pictures a few seconds apart show the G1 in another pose
+            page.wait_for_timeout(3000)
+            page.screenshot(path=tmp_path / "b.png", timeout=120_000)
+            later = robot_mask(tmp_path / "b.png")
+            assert (mask ^ later).sum() > 200, f"{page_name}: the timeline does not play"
+            page.close()
+    finally:
+        server.terminate()

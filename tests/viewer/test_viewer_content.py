@@ -1,0 +1,169 @@
+"""What the viewer draws, checked without a browser: posed G1 parts against MuJoCo's own kinematics,
+the height-scan points against the heightmap, a policy rollout beside its reference, and bad input."""
+
+from __future__ import annotations
+
+import socket
+
+import mujoco
+import numpy as np
+import pytest
+
+from egohtr_rl.cli import main
+from egohtr_rl.viewer.content import from_motion_file, scan_points
+from egohtr_rl.viewer.geometry import part_poses, retarget_qpos, robot_parts, visual_model
+from tests.conftest import DEMO, REPO
+
+FLAT_CLIP = DEMO / "flat_cmu_01_01_g1.npz"
+
+
+@pytest.fixture(scope="module")
+def flat():
+    return from_motion_file(FLAT_CLIP)
+
+
+def test_parts_are_the_robots_meshes_posed_as_mujoco_poses_them(flat):
+    model = flat.model
+    parts = robot_parts(model)
+    assert len(parts) == sum(
+        1 for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and model.geom_bodyid[g] > 0
+    )
+    assert sum(len(p.faces) for p in parts) < sum(model.mesh_facenum) / 4  # decimated for a software-WebGL browser
+    t = 37
+    pos, wxyz = part_poses(model, flat.qpos[t : t + 1], [p.geom_id for p in parts])
+    data = mujoco.MjData(model)
+    data.qpos[:] = flat.qpos[t]
+    mujoco.mj_forward(model, data)
+    for k, p in enumerate(parts):
+        np.testing.assert_allclose(pos[0, k], data.geom_xpos[p.geom_id], atol=1e-9)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, wxyz[0, k])
+        np.testing.assert_allclose(mat, data.geom_xmat[p.geom_id], atol=1e-9)
+    assert flat.contact.shape == (flat.num_frames, 2) and flat.terrain == ()
+
+
+def test_qpos_moves_between_models_by_joint_name(flat):
+    model = flat.model
+    names = [model.joint(j).name for j in range(model.njnt)]
+    shuffled = mujoco.MjSpec()  # the same joints in another order
+    body = shuffled.worldbody.add_body(name="root")
+    body.add_freejoint(name=names[0])
+    body.add_geom(size=[0.1, 0, 0])
+    for name in reversed(names[1:]):  # a chain, one hinge per body
+        body = body.add_body(name=f"b_{name}")
+        body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE)
+        body.add_geom(size=[0.05, 0, 0])
+    other = shuffled.compile()
+    there = retarget_qpos(flat.qpos[:3], model, other)
+    back = retarget_qpos(there, other, model)
+    np.testing.assert_allclose(back, flat.qpos[:3])
+    assert there[0, other.joint(names[5]).qposadr[0]] == flat.qpos[0, model.joint(names[5]).qposadr[0]]
+
+
+def test_scan_points_lie_on_the_heightmap_around_the_pelvis_along_its_heading():
+    from egohtr_rl.scene.heightmap import Heightmap
+    from egohtr_rl.scene.scan import ScanPattern
+
+    model = visual_model()
+    qpos = np.tile(model.qpos0, (2, 1))
+    qpos[:, :3] = [[1.0, 2.0, 0.8], [1.5, 2.0, 0.8]]
+    yaw = np.pi / 2  # facing +y in the second frame
+    qpos[1, 3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+    x, y = np.meshgrid(np.arange(0, 4, 0.05), np.arange(0, 4, 0.05))
+    heightmap = Heightmap(0.1 * x + 0.2 * y, np.array([0.0, 0.0]), 0.05)  # a plane: bilinear is exact
+    pattern = ScanPattern((0.4, 0.2), 0.1)
+    pts = scan_points(model, qpos, heightmap, pattern)
+    assert pts.shape == (2, pattern.num_points, 3)
+    np.testing.assert_allclose(pts[..., 2], 0.1 * pts[..., 0] + 0.2 * pts[..., 1], atol=1e-9)
+    np.testing.assert_allclose(pts[0, :, :2].mean(0), [1.0, 2.0], atol=1e-9)  # centred on the pelvis
+    # the grid's long side (0.4 m, the heading) runs along x at yaw 0 and along y at yaw 90 degrees
+    extent0, extent1 = np.ptp(pts[0, :, :2], axis=0), np.ptp(pts[1, :, :2], axis=0)
+    np.testing.assert_allclose(extent0, [0.4, 0.2], atol=1e-9)
+    np.testing.assert_allclose(extent1, [0.2, 0.4], atol=1e-9)
+
+
+def test_a_rollout_is_shown_beside_its_reference(zero_policy):
+    from egohtr_rl.viewer.content import from_policy
+
+    view = from_policy(zero_policy, REPO / "tasks" / "flat_cmu_01_01.toml")
+    flat = from_motion_file(FLAT_CLIP)
+    assert len(view.ghost_qpos) == flat.num_frames  # the whole reference, from the policy file
+    np.testing.assert_allclose(view.ghost_qpos[:, :3], flat.qpos[:, :3], atol=1e-5)
+    frames = view.num_frames
+    assert view.series["body error (mm)"].shape == (frames,) and view.foot_force_n.shape == (frames, 2)
+    assert view.series["body error (mm)"][0] == 0.0
+    # zero actions hold the default pose: the walker falls behind its reference and the episode ends
+    assert frames < flat.num_frames and view.end_frame == frames - 1 and "anchor height" in view.end_reason
+    assert view.foot_force_n[1:5].sum() > 100.0  # standing on its feet at the start (G1 ~ 35 kg)
+    assert len(view.terrain) == 0 or all(len(m.faces) for m in view.terrain)
+
+
+def test_a_frame_window_cuts_every_per_frame_array(flat):
+    from egohtr_rl.errors import InputError
+    from egohtr_rl.viewer.content import frame_window
+
+    part = frame_window(flat, 100, 150)
+    assert part.num_frames == 50 and part.first_frame == 100
+    np.testing.assert_array_equal(part.qpos, flat.qpos[100:150])
+    np.testing.assert_array_equal(part.contact, flat.contact[100:150])
+    assert frame_window(flat, 490, None).num_frames == flat.num_frames - 490
+    with pytest.raises(InputError, match="within the clip's 501 frames"):
+        frame_window(flat, 600, None)
+
+
+def test_recording_and_html_folder(tmp_path, capsys):
+    out = tmp_path / "rec.viser"
+    argv = ["view", str(FLAT_CLIP), "--record", str(out), "--html", str(tmp_path / "site"), "--frames", ":60"]
+    assert main(argv) == 0
+    data = out.read_bytes()
+    assert len(data) > 10_000 and (tmp_path / "site" / "recording.viser").read_bytes() == data
+    index = (tmp_path / "site" / "index.html").read_text()
+    assert "window.__VISER_EMBED_DATA__" in index and (tmp_path / "site" / "client.html").is_file()
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_bad_view_input_is_one_line_and_exit_2(tmp_path, capsys, zero_policy):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["view", str(FLAT_CLIP), "--port", str(port)]) == 2
+    assert f"field '--port': port {port} on 127.0.0.1 is in use" in capsys.readouterr().err
+    import onnx
+
+    model = onnx.load(str(zero_policy))
+    kept = [m for m in model.metadata_props if m.key != "task_file"]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    older = tmp_path / "older.onnx"  # exported before the task file was recorded
+    onnx.save(model, str(older))
+    for cmd in ("view", "play"):
+        assert main([cmd, str(older)]) == 2
+        assert "field 'metadata.task_file': names no task file" in capsys.readouterr().err
+    (tmp_path / "run").mkdir()
+    assert main(["view", str(tmp_path / "run")]) == 2
+    assert "export it first: egohtr-rl export" in capsys.readouterr().err
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not an onnx file")
+    for argv in (["view", str(bad), "--task", str(REPO / "tasks" / "flat_cmu_01_01.toml")],):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "bad.onnx" in err and "Traceback" not in err
+    assert main(["view", str(FLAT_CLIP), "--record", str(tmp_path / "x.mp4")]) == 2
+    assert "expected a .viser path" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.viser"))
+
+
+def test_a_policy_file_names_its_task(zero_policy, tmp_path, capsys):
+    from egohtr_rl.export.sim2sim import task_of_policy
+
+    assert task_of_policy(zero_policy) == (REPO / "tasks" / "flat_cmu_01_01.toml").resolve()
+    assert main(["view", str(zero_policy), "--record", str(tmp_path / "r.viser"), "--frames", ":20"]) == 0
+
+
+def test_native_viewer_without_a_display_says_so(zero_policy, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["play", str(zero_policy), "--task", str(REPO / "tasks" / "flat_cmu_01_01.toml"), "--viewer"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "field '--viewer': no display" in err and "egohtr-rl view" in err
