@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -20,20 +22,16 @@ def walk_csv(tmp_path):
     return path
 
 
-def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
+def new_climb_task(tmp_path) -> Path:
+    """`task new` from the shipped human climb and its boxes; the task file's path."""
     out = tmp_path / "tasks" / "climb.toml"
-    args = [
-        "task",
-        "new",
-        "climb",
-        "--motion",
-        str(DEMO / "climb_box_up_human.npy"),
-        "--terrain",
-        str(DEMO / "climb_boxes.obj"),
-        "--out",
-        str(out),
-    ]
-    assert main(args) == 0
+    motion, terrain = str(DEMO / "climb_box_up_human.npy"), str(DEMO / "climb_boxes.obj")
+    assert main(["task", "new", "climb", "--motion", motion, "--terrain", terrain, "--out", str(out)]) == 0
+    return out
+
+
+def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
+    out = new_climb_task(tmp_path)
     printed = capsys.readouterr().out
     assert "valid start frames 600/601" in printed and f"python train.py --task {out}" in printed
     task = load_task(out)
@@ -47,19 +45,7 @@ def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_task_made_from_human_input_passes_the_smoke_training(tmp_path, capsys):
-    out = tmp_path / "tasks" / "climb.toml"
-    args = [
-        "task",
-        "new",
-        "climb",
-        "--motion",
-        str(DEMO / "climb_box_up_human.npy"),
-        "--terrain",
-        str(DEMO / "climb_boxes.obj"),
-        "--out",
-        str(out),
-    ]
-    assert main(args) == 0
+    out = new_climb_task(tmp_path)
     run = tmp_path / "run"
     assert main(["train", str(out), "--smoke", "--out", str(run)]) == 0
     assert int(read_metrics(run)[-1]["env_steps"]) == 2048 and (run / "eval_bins.csv").is_file()

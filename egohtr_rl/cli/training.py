@@ -32,30 +32,7 @@ def add_train(sub) -> None:
     p.add_argument(
         "--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)"
     )
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
-    p.add_argument(
-        "--time-budget-min",
-        type=number(0, unit="minutes"),
-        default=None,
-        metavar="MIN",
-        help="per task: start no new iteration after MIN minutes of training wall-clock, summed over resumes",
-    )
-    p.add_argument(
-        "--runs-per-device",
-        type=number(1, integer=True),
-        default=None,
-        help="queue: runs trained at once on each visible GPU (default 1)",
-    )
-    p.add_argument("--ray-address", default=None, help="queue: one Ray task (1 GPU) per run on this existing cluster")
-    p.add_argument(
-        "--store",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help=(
-            "queue: keep each finished task's row and curve here (e.g. docs/results/suite) and skip tasks already in it"
-        ),
-    )
+    add_queue_options(p, "task", "queue: ", default_runs_per_device=None, store_example="docs/results/suite")
     p.set_defaults(func=cmd_train)
 
 
@@ -162,6 +139,36 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     return 0
 
 
+def add_queue_options(p, unit: str, prefix: str, default_runs_per_device: int | None, store_example: str) -> None:
+    """The options ``train TASK...`` and ``ablate`` share: task overrides, the per-run budget, where
+    runs go and the result store (``unit``: what one run is called; ``prefix``: a help-text lead)."""
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+    p.add_argument(
+        "--time-budget-min",
+        type=number(0, unit="minutes"),
+        default=None,
+        metavar="MIN",
+        help=f"per {unit}: start no new iteration after MIN minutes of training wall-clock (compilation "
+        "included), summed over resumes",
+    )
+    p.add_argument(
+        "--runs-per-device",
+        type=number(1, integer=True),
+        default=default_runs_per_device,
+        help=f"{prefix}runs trained at once on each visible GPU (packs small runs)"
+        + ("" if default_runs_per_device else "; default 1"),
+    )
+    p.add_argument("--ray-address", default=None, help=f"{prefix}one Ray task per run on this existing cluster")
+    p.add_argument(
+        "--store",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help=f"{prefix}keep each finished {unit}'s row and curve here (e.g. {store_example}) and skip those "
+        "already in it",
+    )
+
+
 def add_ablate(sub) -> None:
     p = sub.add_parser("ablate", help="sweeps: root-position noise, contact reward")
     kinds = p.add_subparsers(dest="ablation", required=True)
@@ -179,26 +186,8 @@ def add_ablate(sub) -> None:
             default=None,
             help="env steps per run (default: the task's ppo.num_timesteps)",
         )
-        q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
-        q.add_argument(
-            "--runs-per-device", type=number(1, integer=True), default=1, help="pack several small runs onto one GPU"
-        )
-        q.add_argument("--ray-address", default=None, help="run on an existing Ray cluster instead")
-        q.add_argument(
-            "--time-budget-min",
-            type=number(0, unit="minutes"),
-            default=None,
-            metavar="MIN",
-            help="per run: training wall-clock (compilation included), summed over resumes",
-        )
-        q.add_argument(
-            "--store",
-            type=Path,
-            default=None,
-            metavar="DIR",
-            help="keep each finished run's results here (e.g. docs/results/ablations/NAME) and skip runs already in it",
-        )
+        add_queue_options(q, "run", "", default_runs_per_device=1, store_example="docs/results/ablations/NAME")
         if name == "root-noise":
             q.add_argument(
                 "--sigmas",
