@@ -42,7 +42,7 @@ def main() -> int:
             smoke = True
     if not smoke and args.task.resolve() == DEMO_TASK and not any(a.startswith("--time-budget-min") for a in rest):
         rest += ["--time-budget-min", str(DEMO_BUDGET_MIN)]
-    return cli_main(["train", str(args.task), *(["--smoke"] if smoke else []), *rest])
+    return cli_main(["train", str(args.task), *(["--smoke"] if smoke else []), *rest], program=True)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 from egohtr_rl.quiet import QuietImport
 
@@ -56,3 +57,20 @@ def test_progress_bar_updates_are_not_held_back():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert done.stderr == b"\rtrain 50%"
+
+
+def test_train_py_runs_the_command_as_a_program_with_the_filter():
+    """`python train.py` calls the CLI with an argv list; it still filters the warm-cache XLA lines."""
+    pjrt = (
+        b"W1217 09:15:20.627063   26401 pjrt_executable.cc:642] Assume version compatibility. "
+        b"PjRt-IFRT does not track XLA executable versions.\n"
+    )
+    code = (
+        "import os, sys; from egohtr_rl.cli import main\n"
+        "status = main(['convert', 'nothere.csv', '--out', 'x.npz'], program=True)\n"
+        f"os.write(2, {pjrt!r}); print('after', status, file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    lines = done.stderr.decode().splitlines()
+    assert lines[-1] == "after 2" and "nothere.csv" in lines[-2] and "pjrt_executable" not in done.stderr.decode()
+    assert "program=True" in (Path(__file__).parents[1] / "train.py").read_text()

@@ -41,15 +41,16 @@ def build_parser() -> Parser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run one subcommand; a user mistake prints one line and returns 2. As a program (``argv`` None)
-    known third-party noise is filtered out of stderr."""
+def main(argv: list[str] | None = None, program: bool | None = None) -> int:
+    """Run one subcommand; a user mistake prints one line and returns 2. As a program (``program``,
+    by default when ``argv`` is None; ``train.py`` passes it) known third-party noise is filtered out
+    of stderr, the XLA log lines of a warm compilation cache included."""
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exit_:  # usage errors (status 2) and --help (0)
         return exit_.code if isinstance(exit_.code, int) else EXIT_USER_ERROR
     enable_jax_compilation_cache()
-    quiet_third_party(filter_native_stderr=argv is None)
+    quiet_third_party(filter_native_stderr=argv is None if program is None else program)
     try:
         return args.func(args)
     except InputError as err:
