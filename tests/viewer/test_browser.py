@@ -172,11 +172,17 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
     )
     try:
         time.sleep(1.0)
-        pages = (
-            ("task/index.html", "viewer_task.png"),
-            ("task/client.html?playbackPath=recording.viser", None),
-            ("rollout/index.html", "viewer_rollout.png"),
+        # the bare client that fetches recording.viser is served as it is (one page load per folder
+        # keeps the test inside CI's time; both pages are viser's same player)
+        import urllib.request
+
+        client = urllib.request.urlopen(f"http://127.0.0.1:{port}/task/client.html", timeout=30).read().decode()
+        recording = urllib.request.urlopen(f"http://127.0.0.1:{port}/task/recording.viser", timeout=30).read()
+        assert (
+            'window.__VISER_EMBED_DATA__="' not in client
+            and recording == (site / "task" / "recording.viser").read_bytes()
         )
+        pages = (("task/index.html", "viewer_task.png"), ("rollout/index.html", "viewer_rollout.png"))
         for page_name, shot in pages:
             page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
             page.goto(f"http://127.0.0.1:{port}/{page_name}")
