@@ -18,7 +18,7 @@ import trimesh
 from egohtr_rl.errors import InputError
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
-from egohtr_rl.robot.fk import qpos_from_motion
+from egohtr_rl.robot.fk import qpos_from_motion, qpos_from_root_joints
 from egohtr_rl.scene.build import CropOptions, footprint_from_motion
 from egohtr_rl.scene.heightmap import Heightmap, bilinear
 from egohtr_rl.scene.scan import ScanPattern
@@ -168,12 +168,7 @@ def from_policy(policy_path: Path, task_path: Path) -> ViewContent:
     qpos = retarget_qpos(run.qpos, done.model, model)
     ref = done.policy.reference
     joints = done.policy.names("joint_names")
-    ghost = np.tile(model.qpos0, (done.policy.num_frames, 1))
-    adr = model.joint(g1.ROOT_JOINT).qposadr[0]
-    ghost[:, adr : adr + 3] = ref["body_pos_w"][:, 0]
-    ghost[:, adr + 3 : adr + 7] = ref["body_quat_w"][:, 0]
-    for i, name in enumerate(joints):
-        ghost[:, model.joint(name).qposadr[0]] = ref["joint_pos"][:, i]
+    ghost = qpos_from_root_joints(ref["body_pos_w"][:, 0], ref["body_quat_w"][:, 0], ref["joint_pos"], joints, model)
     end = len(qpos) - 1
     status = "reached the clip's end" if run.success else f"terminated at frame {end}: {run.end_reason}"
     return ViewContent(

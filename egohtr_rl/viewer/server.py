@@ -109,7 +109,7 @@ class Viewer:
         server.initial_camera.look_at = tuple(pelvis)
 
     def _ground_centre(self) -> tuple[float, float, float]:
-        xy = self.robot.pelvis_w[:, :2].mean(0) if hasattr(self, "robot") else np.zeros(2)
+        xy = self.robot.pelvis_w[:, :2].mean(0)
         return (float(xy[0]), float(xy[1]), 0.0)
 
     def show(self, frame: int) -> None:
