@@ -120,6 +120,13 @@ def main() -> None:
         help="variants for full PPO (default: --variants)",
     )
     parser.add_argument(
+        "--physics",
+        nargs="+",
+        choices=["jax", "warp"],
+        default=["jax"],
+        help="MJX implementations, each measured with every variant (warp: pip install -e .[warp])",
+    )
+    parser.add_argument(
         "--json",
         type=Path,
         default=None,
@@ -154,25 +161,28 @@ def main() -> None:
             write_results(args.json, device, rows)
 
     ppo_variants = args.variants if args.ppo_variants is None else args.ppo_variants
+
+    def overrides(variant: str, physics: str) -> dict:
+        return merge(VARIANTS[variant], {"env": {"physics": physics}})
+
+    def label(variant: str, physics: str) -> str:
+        return f"{variant} ({physics})"
+
     for name in args.tasks:
         task = TASKS[name]
-        for variant in args.variants:
-            if not args.envs:
-                break
-            cfg = load_run_config(task, VARIANTS[variant])
-            env = make_env(cfg.task, cfg.env)
-            for n in args.envs:
-                record("env-only", name, variant, n, env_only(env, n))
-        if args.skip_ppo:
-            continue
-        for variant in ppo_variants:
-            record(
-                "full PPO",
-                name,
-                variant,
-                args.ppo_envs,
-                full_ppo(task, VARIANTS[variant], args.ppo_envs, args.ppo_steps),
-            )
+        for physics in args.physics:
+            for variant in args.variants:
+                if not args.envs:
+                    break
+                cfg = load_run_config(task, overrides(variant, physics))
+                env = make_env(cfg.task, cfg.env, num_worlds=max(args.envs))
+                for n in args.envs:
+                    record("env-only", name, label(variant, physics), n, env_only(env, n))
+            if args.skip_ppo:
+                continue
+            for variant in ppo_variants:
+                sps = full_ppo(task, overrides(variant, physics), args.ppo_envs, args.ppo_steps)
+                record("full PPO", name, label(variant, physics), args.ppo_envs, sps)
 
 
 if __name__ == "__main__":

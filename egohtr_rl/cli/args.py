@@ -64,3 +64,61 @@ def number_list(lo: float = 0.0, unit: str = ""):
         return values
 
     return parse
+
+
+def add_human_options(p: argparse.ArgumentParser) -> None:
+    """How to read a human motion and retarget it (``retarget`` and ``view HUMAN --skeleton``)."""
+    p.add_argument(
+        "--fps",
+        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
+        default=None,
+        help="input frame rate, if the file does not carry one",
+    )
+    p.add_argument(
+        "--out-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=50.0, help="output frame rate"
+    )
+    p.add_argument(
+        "--unit", default="auto", choices=["auto", "m", "cm", "mm", "inch", "cmu"], help="length unit of the input"
+    )
+    p.add_argument("--up", default="auto", choices=["auto", "z", "y"], help="up axis of the input")
+    p.add_argument(
+        "--terrain-scale",
+        default="scaled",
+        choices=["scaled", "real"],
+        help="scale the terrain with the human (as in the paper) or keep it at real size",
+    )
+    p.add_argument(
+        "--heading-deg",
+        type=number(-360, 360, unit="degrees"),
+        default=None,
+        help="initial facing direction; default keeps the input's",
+    )
+    p.add_argument(
+        "--human-height",
+        type=number(*HUMAN_HEIGHT_M, unit="m"),
+        default=None,
+        help="subject height; default from bone lengths",
+    )
+    p.add_argument("--fill-nan", action="store_true", help="interpolate non-finite frames instead of rejecting them")
+    p.add_argument("--smplx-model", default=None, help="directory of the licensed SMPL-X model files")
+
+
+def human_load_options(args):
+    """The ``LoadOptions`` of ``add_human_options``' arguments."""
+    # lazy: the motion readers only once the arguments are parsed
+    from egohtr_rl.motion.load import LoadOptions
+
+    return LoadOptions(fps=args.fps, unit=args.unit, up=args.up, fill_nan=args.fill_nan, smplx_model=args.smplx_model)
+
+
+def retarget_options(args):
+    """The ``RetargetOptions`` of ``add_human_options``' arguments."""
+    # lazy: the retarget stack only once the arguments are parsed
+    from egohtr_rl.retarget.pipeline import RetargetOptions
+
+    return RetargetOptions(
+        fps_out=args.out_fps,
+        human_height_m=args.human_height,
+        terrain_scale=args.terrain_scale,
+        heading_deg=args.heading_deg,
+    )

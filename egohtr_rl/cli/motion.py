@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from egohtr_rl.cli.args import HUMAN_HEIGHT_M, MAX_FPS, number
+from egohtr_rl.cli.args import MAX_FPS, add_human_options, human_load_options, number, retarget_options
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_file
 
@@ -22,40 +22,8 @@ def add_retarget(sub) -> None:
     p.add_argument(
         "--skeleton", default="auto", help="shipped map name (e.g. holosoma_mocap), a map .toml, or auto to detect"
     )
-    p.add_argument(
-        "--fps",
-        type=number(0, MAX_FPS, lo_open=True, unit="Hz"),
-        default=None,
-        help="input frame rate, if the file does not carry one",
-    )
-    p.add_argument(
-        "--out-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=50.0, help="output frame rate"
-    )
-    p.add_argument(
-        "--unit", default="auto", choices=["auto", "m", "cm", "mm", "inch", "cmu"], help="length unit of the input"
-    )
-    p.add_argument("--up", default="auto", choices=["auto", "z", "y"], help="up axis of the input")
     p.add_argument("--terrain", type=Path, default=None, help="scene mesh in the motion's world frame")
-    p.add_argument(
-        "--terrain-scale",
-        default="scaled",
-        choices=["scaled", "real"],
-        help="scale the terrain with the human (as in the paper) or keep it at real size",
-    )
-    p.add_argument(
-        "--heading-deg",
-        type=number(-360, 360, unit="degrees"),
-        default=None,
-        help="initial facing direction; default keeps the input's",
-    )
-    p.add_argument(
-        "--human-height",
-        type=number(*HUMAN_HEIGHT_M, unit="m"),
-        default=None,
-        help="subject height; default from bone lengths",
-    )
-    p.add_argument("--fill-nan", action="store_true", help="interpolate non-finite frames instead of rejecting them")
-    p.add_argument("--smplx-model", default=None, help="directory of the licensed SMPL-X model files")
+    add_human_options(p)
     p.add_argument("--csv", type=Path, default=None, help="also write a LAFAN1-G1 CSV (Unitree SDK joint order)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_retarget)
@@ -64,9 +32,9 @@ def add_retarget(sub) -> None:
 def cmd_retarget(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.atomic import atomic_paths, write_json
-    from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
+    from egohtr_rl.motion.load import load_human, pick_skeleton_map
     from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
-    from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
+    from egohtr_rl.retarget.pipeline import retarget
     from egohtr_rl.scene.mesh import load_mesh
 
     t0 = time.perf_counter()
@@ -78,19 +46,9 @@ def cmd_retarget(args) -> int:
     for path, option in ((args.out, "--out"), (report_path, "--out"), (args.csv, "--csv")):
         check_output_file(path, option)
     smap = pick_skeleton_map(args.skeleton, args.input)
-    human = load_human(
-        args.input,
-        smap,
-        LoadOptions(fps=args.fps, unit=args.unit, up=args.up, fill_nan=args.fill_nan, smplx_model=args.smplx_model),
-    )
+    human = load_human(args.input, smap, human_load_options(args))
     mesh = None if args.terrain is None else load_mesh(args.terrain)
-    options = RetargetOptions(
-        fps_out=args.out_fps,
-        human_height_m=args.human_height,
-        terrain_scale=args.terrain_scale,
-        heading_deg=args.heading_deg,
-    )
-    result = retarget(human, smap, mesh, options, progress=not args.quiet)
+    result = retarget(human, smap, mesh, retarget_options(args), progress=not args.quiet)
     report = dict(result.report)
     wall = time.perf_counter() - t0
     input_frames_30fps = human.duration_s * 30.0 + 1

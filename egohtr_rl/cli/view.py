@@ -9,7 +9,15 @@ import socket
 import time
 from pathlib import Path
 
-from egohtr_rl.cli.args import MAX_FPS, MAX_PIXELS, MIN_PIXELS, number
+from egohtr_rl.cli.args import (
+    MAX_FPS,
+    MAX_PIXELS,
+    MIN_PIXELS,
+    add_human_options,
+    human_load_options,
+    number,
+    retarget_options,
+)
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_dir, check_output_file
 
@@ -34,6 +42,18 @@ def add_view(sub) -> None:
         "--task", type=Path, default=None, help="the task a policy.onnx plays on (a run directory knows its own)"
     )
     p.add_argument("--terrain", type=Path, default=None, help="a motion's mesh (the one given to retarget)")
+    p.add_argument(
+        "--skeleton",
+        nargs="?",
+        const="auto",
+        default=None,
+        metavar="MAP",
+        help=(
+            "the input is a human motion: retarget it (nothing written) and show the scaled human beside the G1; "
+            "MAP as for retarget (default: detected)"
+        ),
+    )
+    add_human_options(p)
     p.add_argument("--host", default="127.0.0.1", help="address the viewer listens on (0.0.0.0: every interface)")
     p.add_argument("--port", type=number(1, 65535, integer=True), default=8080, help="the viewer's port")
     p.add_argument(
@@ -62,6 +82,9 @@ def add_view(sub) -> None:
         "--video-fps", type=number(0, MAX_FPS, lo_open=True, unit="Hz"), default=25.0, help="at most the motion's"
     )
     p.set_defaults(func=cmd_view)
+
+
+HUMAN_SUFFIXES = (".bvh", ".npy")  # human-only formats (an .npz may be either)
 
 
 def frame_range(text: str) -> tuple[int, int | None]:
@@ -140,15 +163,19 @@ def _content(args):
     if not path.exists():
         raise InputError(path, None, "not found")
     if path.is_dir():
-        policy, task = content.policy_of_run(path)
-        return content.from_policy(policy, args.task or task)
+        policy, task, rewards = content.policy_of_run(path)
+        return content.from_policy(policy, args.task or task, rewards)
     if path.suffix.lower() == ".onnx":
         # lazy: the export stack only for this input kind
         from egohtr_rl.export.sim2sim import task_of_policy
 
         return content.from_policy(path, args.task or task_of_policy(path))
+    if args.skeleton is not None:
+        return content.from_human(path, args.skeleton, human_load_options(args), retarget_options(args), args.terrain)
     if path.suffix.lower() == ".toml":
         return content.from_task(path)
+    if path.suffix.lower() in HUMAN_SUFFIXES:
+        raise InputError(path, None, "a human motion: add --skeleton to retarget it and see it beside the G1")
     return content.from_motion_file(path, args.terrain)
 
 

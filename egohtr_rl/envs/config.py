@@ -127,3 +127,8 @@ class EnvConfig:
     # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
     solver_iterations: int = 10
     solver_ls_iterations: int = 20
+    # MJX's implementation: "jax" (default) or "warp" (MuJoCo Warp; pip install -e .[warp]);
+    # egohtr_rl/envs/physics.py
+    physics: str = "jax"
+    warp_contacts_per_env: int = 0  # 0: the task's contact pairs' most contacts x 1.5
+    warp_constraint_rows_per_env: int = 0  # 0: 4 per contact + 2 per joint

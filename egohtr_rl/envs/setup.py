@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from egohtr_rl.envs.config import EnvConfig
+from egohtr_rl.envs.physics import add_contact_sensors
 from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.motion.reference import load_reference
 from egohtr_rl.motion.types import RobotMotion
@@ -83,6 +84,9 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
         terrain, key_dir = None, None
         names = add_terrain(spec, [], 0.0, contact)
         heightmap = flat_heightmap(world)
+    for sensor in list(spec.sensors):  # Menagerie's IMU sensors: nothing reads them, Warp would compute them
+        spec.delete(sensor)
+    add_contact_sensors(spec, tuple(g for g in g1.TRAIN_CONTACT_GEOMS if g not in g1.SUPPORT_GEOMS))
     model = spec.compile()
     if task.pair_margin_m > 0:
         model = prune_far_pairs(spec, model, qpos_from_motion(world, model), task.pair_margin_m)
@@ -90,6 +94,9 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
     return EnvParts(model, motion, heightmap, valid, terrain, None if key_dir is None else key_dir.name)
 
 
-def make_env(task: TaskSpec, config: EnvConfig = EnvConfig(), parts: EnvParts | None = None) -> TrackingEnv:
+def make_env(
+    task: TaskSpec, config: EnvConfig = EnvConfig(), parts: EnvParts | None = None, num_worlds: int = 1
+) -> TrackingEnv:
+    """``num_worlds``: the most envs stepped at once (the Warp implementation sizes its buffers for them)."""
     parts = parts or build_parts(task)
-    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, config)
+    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, config, num_worlds)

@@ -126,6 +126,16 @@ def reward(name: str):
     return register
 
 
+def relative_targets(pos_w, quat_w, ref_pos_w, ref_quat_w, anchor: int):
+    """Reference bodies re-anchored at the robot's anchor (its xy, the reference's height) and yaw:
+    the targets of the body terms. All (K, 3) / (K, 4), world frame."""
+    delta = jmath.yaw_quat(jmath.quat_mul(quat_w[anchor], jmath.quat_conj(ref_quat_w[anchor])))
+    base = jnp.array([pos_w[anchor, 0], pos_w[anchor, 1], ref_pos_w[anchor, 2]])
+    t_pos = base + jmath.quat_rotate(jnp.broadcast_to(delta, ref_quat_w.shape), ref_pos_w - ref_pos_w[anchor])
+    t_quat = jmath.quat_mul(jnp.broadcast_to(delta, ref_quat_w.shape), ref_quat_w)
+    return t_pos, t_quat
+
+
 def tracked_body_states(xpos, xquat, cvel, root_com_w, body_ids):
     """(pos_w, quat_w, lin_vel_w, ang_vel_w) of ``body_ids`` from MuJoCo's (MJX's) data fields: ``cvel``
     holds (angular, linear) velocities at the root subtree's centre of mass ``root_com_w``."""

@@ -22,6 +22,7 @@ from egohtr_rl.envs import rewards as R
 from egohtr_rl.envs import terms as T
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.contacts import penalised_contacts
+from egohtr_rl.envs.physics import Physics, check_physics
 from egohtr_rl.envs.sampling import bin_of_frames
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
@@ -69,11 +70,19 @@ class TrackingEnv(Env):
         heightmap: Heightmap,
         valid_start: np.ndarray,
         config: EnvConfig = EnvConfig(),
+        num_worlds: int = 1,
     ):
+        """``num_worlds``: the most envs stepped at once (Warp sizes its contact buffers for them)."""
         T.check_terms(config)
+        check_physics(config)
         self.cfg = config
+        self.physics = Physics(
+            config.physics, config.warp_contacts_per_env, config.warp_constraint_rows_per_env, num_worlds
+        )
         self.mj_model = with_solver_options(mj_model, config)
-        self.mx = mjx.put_model(self.mj_model)
+        if config.physics == "jax":  # the JAX implementation reads contacts from its internals, not sensors
+            self.mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        self.mx = self.physics.put_model(self.mj_model)
         self.dt_s = g1.CONTROL_DT_S
         self.substeps = g1.DECIMATION
         if abs(motion.fps * self.dt_s - 1.0) > 1e-6:
@@ -96,17 +105,15 @@ class TrackingEnv(Env):
         self.action_scale = jnp.asarray(gains.action_scale, jnp.float32)
         self.kd = jnp.asarray(gains.damping, jnp.float32)
         self.foot_body_ids = [mj_model.body(b).id for b in g1.FOOT_BODIES]
-        jr = np.array([mj_model.jnt_range[mj_model.joint(n).id] for n in self.joint_names])
-        mid, half = jr.mean(1), (jr[:, 1] - jr[:, 0]) / 2
-        self.soft_lower = jnp.asarray(mid - 0.9 * half, jnp.float32)  # soft limits at 90 % of the range
-        self.soft_upper = jnp.asarray(mid + 0.9 * half, jnp.float32)
+        lower, upper = g1.soft_joint_limits(mj_model, self.joint_names)
+        self.soft_lower, self.soft_upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
         self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
         self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in g1.FOOT_GEOMS]
         self.penalised = penalised_contacts(
             mj_model, motion, g1.SUPPORT_GEOMS, config.rewards.undesired_contacts_ref_margin_m
         )
-        self.geom_penalised_body = jnp.asarray(self.penalised.geom_body)
         self.reference_touch = jnp.asarray(self.penalised.reference_touch)
+        self.contacts = self.physics.reader(self.mj_model, self.penalised.geom_body, len(self.penalised.body_names))
         self.heights = jnp.asarray(heightmap.heights_m, jnp.float32)
         self.hm_origin = jnp.asarray(heightmap.origin_w, jnp.float32)
         self.hm_res = float(heightmap.resolution_m)
@@ -195,7 +202,7 @@ class TrackingEnv(Env):
             .at[self.vadr]
             .set(self.ref.joint_vel[frame])
         )
-        data = mjx.make_data(self.mx).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
+        data = self.physics.make_data(self.mx, self.mj_model).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
         data = mjx.forward(self.mx, data)
         info = {
             "dr": self._draw_randomisation(keys[7], hardware_scale, push_scale),
@@ -238,7 +245,7 @@ class TrackingEnv(Env):
         steps = info["steps"] + 1
         truncated = ((frame >= self.ref.num_frames - 1) | (steps >= self.max_episode_steps)) & ~terminated
         # a non-finite state never leaves the env: keep the last finite one (the wrapper resets it)
-        data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.pipeline_state)
+        data = self.physics.select(finite, data, state.pipeline_state)
         info.update(
             rng=rng,
             frame=frame,
@@ -258,12 +265,15 @@ class TrackingEnv(Env):
             terminated=terminated.astype(jnp.float32),
             nonfinite=(~finite).astype(jnp.float32),
         )
+        if self.physics.impl == "warp":  # contacts or constraint rows dropped: the buffers are too small
+            metrics["physics_overflow"] = self.physics.overflowed(data).astype(jnp.float32)
         done = (terminated | truncated).astype(jnp.float32)
         return State(data, obs, reward, done, metrics, info)
 
     def metric_names(self) -> list[str]:
         names = [f"reward/{k}" for k in self._term_names()]
-        return names + ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
+        names += ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
+        return names + (["physics_overflow"] if self.physics.impl == "warp" else [])
 
     def _term_names(self) -> list[str]:
         """The active reward terms (non-zero weight), in the config's order."""
@@ -335,41 +345,20 @@ class TrackingEnv(Env):
     def _body_states(self, data):
         return T.tracked_body_states(data.xpos, data.xquat, data.cvel, data.subtree_com[self.root_body], self.body_ids)
 
-    def _relative_targets(self, pos, quat, frame):
-        """Reference bodies re-anchored at the robot's anchor (its xy, the reference's height) and yaw."""
-        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
-        a = self.anchor
-        delta = jmath.yaw_quat(jmath.quat_mul(quat[a], jmath.quat_conj(ref_quat[a])))
-        base = jnp.array([pos[a, 0], pos[a, 1], ref_pos[a, 2]])
-        t_pos = base + jmath.quat_rotate(jnp.broadcast_to(delta, ref_quat.shape), ref_pos - ref_pos[a])
-        t_quat = jmath.quat_mul(jnp.broadcast_to(delta, ref_quat.shape), ref_quat)
-        return t_pos, t_quat
-
     def _foot_loads(self, data) -> jnp.ndarray:
         """Vertical load (N) on each foot: summed normal forces of its active contacts."""
-        c = data._impl.contact
-        force = data._impl.efc_force
-        adr = c.efc_address
-        # pyramidal cone with condim 3: the normal force is the sum of the 4 edge forces
-        normal = sum(jnp.where(adr >= 0, force[jnp.clip(adr + i, 0, force.shape[0] - 1)], 0.0) for i in range(4))
-        normal = jnp.where(c.dist < 0.0, normal, 0.0)
-        out = []
-        for geoms in self.foot_geom_sets:
-            mine = jnp.isin(c.geom[:, 0], geoms) | jnp.isin(c.geom[:, 1], geoms)
-            out.append(jnp.sum(jnp.where(mine, normal, 0.0)))
-        return jnp.stack(out)
+        return self.contacts.foot_loads_n(data)
 
     def _undesired_contacts(self, data, frame) -> jnp.ndarray:
         """Penalised bodies touching the terrain that the reference does not touch it with at ``frame``."""
-        c = data._impl.contact
-        return R.undesired_body_count(c.geom, c.dist, self.geom_penalised_body, self.reference_touch[frame])
+        return jnp.sum(self.contacts.touching(data) & ~self.reference_touch[frame])
 
     def _reward_inputs(self, data, frame, action, last_action, history):
         """What the reward terms read after a step at reference ``frame``, and the quantities that
         terminations and metrics use."""
         pos, quat, lin, ang = self._body_states(data)
         ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
-        t_pos, t_quat = self._relative_targets(pos, quat, frame)
+        t_pos, t_quat = T.relative_targets(pos, quat, ref_pos, ref_quat, self.anchor)
         load_fraction = history.mean(axis=0)
         inputs = T.RewardInputs(
             body_pos_w=pos,

@@ -109,7 +109,7 @@ class AdaptiveStartWrapper(Wrapper):
         rng, k_fresh = jax.random.split(kept["wrapper_rng"])
         pool_next = kept["pool_next"]
         if kept["pool"]:
-            fresh, pool_next = self._take_from_pool(kept["pool"], pool_next, done)
+            fresh, pool_next = self._take_from_pool(kept["pool"], pool_next, done, nstate.pipeline_state)
         else:
             fresh = self._fresh(k_fresh, kept["bin_failures"], n)
 
@@ -117,7 +117,7 @@ class AdaptiveStartWrapper(Wrapper):
             mask = jnp.reshape(done, (n,) + (1,) * (new.ndim - 1))
             return jnp.where(mask, new, old)
 
-        pipeline_state = jax.tree_util.tree_map(pick, fresh["pipeline_state"], nstate.pipeline_state)
+        pipeline_state = self.tenv.physics.select(done, fresh["pipeline_state"], nstate.pipeline_state)
         obs = jax.tree_util.tree_map(pick, fresh["obs"], nstate.obs)
         info = dict(nstate.info)
         for key in FRESH_KEYS:
@@ -140,13 +140,14 @@ class AdaptiveStartWrapper(Wrapper):
         )
         return nstate.replace(pipeline_state=pipeline_state, obs=obs, info=info)
 
-    @staticmethod
-    def _take_from_pool(pool: dict, pool_next: jax.Array, done: jax.Array) -> tuple[dict, jax.Array]:
+    def _take_from_pool(self, pool: dict, pool_next: jax.Array, done: jax.Array, like) -> tuple[dict, jax.Array]:
         """The pool's next states for the envs that are done, in env order (cycling if the iteration
         needs more than the pool holds: a reused state gets its own RNG, so its noise differs)."""
         size = pool["obs"]["state"].shape[0]
         taken = pool_next + jnp.cumsum(done.astype(jnp.int32)) - 1  # running index of each env's draw
-        fresh = jax.tree_util.tree_map(lambda x: x[taken % size], pool)
+        rest = {k: v for k, v in pool.items() if k != "pipeline_state"}
+        fresh = jax.tree_util.tree_map(lambda x: x[taken % size], rest)
+        fresh["pipeline_state"] = self.tenv.physics.gather(pool["pipeline_state"], taken % size, like)
         rng = jax.vmap(jax.random.fold_in)(fresh["info"]["rng"], jnp.maximum(taken, 0) // size)
         fresh["info"] = {**fresh["info"], "rng": rng}
         return fresh, pool_next + jnp.sum(done.astype(jnp.int32))

@@ -4,7 +4,7 @@ the file's metadata, the reference comes out of the graph. Used at export (sim-t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import jax
@@ -14,15 +14,17 @@ import onnx
 import onnxruntime as ort
 
 from egohtr_rl.envs import terms as T
+from egohtr_rl.envs.config import RewardConfig
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.errors import InputError
+from egohtr_rl.export.step_rewards import StepRewards, StepScorer, step_scorer
 from egohtr_rl.motion.rotations import matrix_from_quat
 from egohtr_rl.readers import head
 from egohtr_rl.render import render_qpos
 from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
 from egohtr_rl.scene.scan import ScanPattern
-from egohtr_rl.tasks import load_task
+from egohtr_rl.train.config import load_run_config
 
 
 def _rotate_inv(q, v):
@@ -199,6 +201,7 @@ class Rollout:
     body_error_m: np.ndarray  # (T,) mean tracked-body position error (0 at the first frame)
     foot_force_n: np.ndarray  # (T, 2) normal contact force on the left and right foot geoms
     end_reason: str  # "clip end", or why the episode terminated
+    reward_terms: dict[str, np.ndarray] = field(default_factory=dict)  # (T,) weight x term (0 at the first frame)
 
     @property
     def body_error_mm(self) -> float:
@@ -227,9 +230,11 @@ def rollout(
     scan: ScanPattern | None,
     substeps: int = 4,
     max_anchor_err_m: float = 0.25,
+    scorer: StepScorer | None = None,
 ) -> Rollout:
     """From the clip's first frame to its end, or to the first frame whose anchor height is off the
-    reference by more than ``max_anchor_err_m`` (the env's termination)."""
+    reference by more than ``max_anchor_err_m`` (the env's termination). With ``scorer``, every step's
+    reward terms as the env computes them."""
     data = mujoco.MjData(model)
     ref = policy.reference
     mujoco.mj_resetData(model, data)
@@ -246,16 +251,21 @@ def rollout(
     scale, default = policy.floats("action_scale"), policy.floats("default_joint_pos")
     action = np.zeros(len(default))
     errors, forces, traj = [0.0], [foot_forces_n(model, data, feet)], [data.qpos.copy()]
+    rewards = None if scorer is None else StepRewards(scorer)
+    scored = {name: [0.0] for name in (() if scorer is None else scorer.term_names)}
     reason = "clip end"
     for t in range(policy.num_frames - 1):
         obs = observer(data, t, action)
-        action = policy.act(obs, t)
+        last_action, action = action, policy.act(obs, t)
         data.ctrl[observer.act_ids] = default + scale * action
         for _ in range(substeps):
             mujoco.mj_step(model, data)
         traj.append(data.qpos.copy())
         errors.append(float(np.linalg.norm(data.xpos[body_ids] - ref["body_pos_w"][t + 1], axis=-1).mean()))
         forces.append(foot_forces_n(model, data, feet))
+        if rewards is not None:
+            for name, value in rewards(data, t + 1, action, last_action, forces[-1]).items():
+                scored[name].append(value)
         anchor_err = abs(data.xpos[observer.anchor_id][2] - ref["body_pos_w"][t + 1, observer.anchor_ref][2])
         if not np.all(np.isfinite(data.qpos)):
             reason = "the simulation diverged (non-finite state)"
@@ -263,7 +273,8 @@ def rollout(
         if anchor_err > max_anchor_err_m:
             reason = f"anchor height off the reference by {anchor_err * 100:.0f} cm (> {max_anchor_err_m * 100:.0f} cm)"
             break
-    return Rollout(reason == "clip end", np.array(traj), np.array(errors), np.array(forces), reason)
+    terms = {name: np.array(values) for name, values in scored.items()}
+    return Rollout(reason == "clip end", np.array(traj), np.array(errors), np.array(forces), reason, terms)
 
 
 @dataclass(frozen=True)
@@ -276,11 +287,15 @@ class PolicyRollout:
     control_dt_s: float
 
 
-def policy_rollout(policy_path: Path, task_path: Path) -> PolicyRollout:
-    """The sim-to-sim episode of ``policy_path`` on the task's terrain (``play`` and the viewer)."""
+def policy_rollout(
+    policy_path: Path, task_path: Path, rewards: RewardConfig | None = None, score: bool = False
+) -> PolicyRollout:
+    """The sim-to-sim episode of ``policy_path`` on the task's terrain (``play`` and the viewer); with
+    ``score``, each step's reward terms under ``rewards`` (default: the task's reward config)."""
     policy = load_onnx_policy(policy_path)
+    config = load_run_config(task_path)
     # Plain MuJoCo has a broadphase: keep every robot-terrain pair, as the robot's world would.
-    parts = build_parts(replace(load_task(task_path), pair_margin_m=0.0))
+    parts = build_parts(replace(config.task, pair_margin_m=0.0))
     scan = None
     if "height_scan_size_m" in policy.meta:
         sx, sy = policy.floats("height_scan_size_m")
@@ -293,7 +308,24 @@ def policy_rollout(policy_path: Path, task_path: Path) -> PolicyRollout:
         )
     dt = float(policy.meta["control_dt"])
     substeps = int(round(dt / parts.model.opt.timestep))
-    return PolicyRollout(rollout(parts.model, policy, parts.heightmap, scan, substeps), policy, parts.model, dt)
+    scorer = None
+    if score:
+        if parts.motion.num_frames != policy.num_frames:
+            raise InputError(
+                policy_path,
+                "metadata.motion_frames",
+                f"{policy.num_frames} frames, but the task {task_path} has {parts.motion.num_frames}: another clip",
+            )
+        scorer = step_scorer(
+            parts.model,
+            policy.reference,
+            policy.names("body_names"),
+            policy.names("joint_names"),
+            parts.motion,
+            rewards or config.env.rewards,
+        )
+    run = rollout(parts.model, policy, parts.heightmap, scan, substeps, scorer=scorer)
+    return PolicyRollout(run, policy, parts.model, dt)
 
 
 def play(policy_path: Path, task_path: Path, video: Path | None = None, keep_rollout: bool = False) -> dict:

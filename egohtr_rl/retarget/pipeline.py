@@ -41,10 +41,23 @@ class RetargetOptions:
     convex: ConvexOptions = field(default_factory=ConvexOptions)
 
 
+@dataclass(frozen=True, eq=False)
+class ScaledHuman:
+    """The human as the IK saw it, in the output world (robot scale, z-up): for judging a retarget
+    joint by joint (``egohtr-rl view HUMAN --skeleton``)."""
+
+    joint_names: tuple[str, ...]
+    pos_w: np.ndarray  # (T, J, 3) every joint, scaled and turned like the terrain
+    target_bodies: tuple[str, ...]  # (N,) the G1 bodies the IK drives
+    target_pos_w: np.ndarray  # (T, N, 3) their targets (feet locked on the terrain)
+    target_joints: tuple[tuple[str, ...], ...]  # (N,) the human joints each target is the mean of
+
+
 @dataclass(frozen=True)
 class RetargetResult:
     motion: RobotMotion
     report: dict
+    human: ScaledHuman | None = None
 
 
 def _robot_ankle_height_m(model: mujoco.MjModel) -> float:
@@ -81,6 +94,7 @@ class Problem:
     human: HumanMotion  # resampled to the output rate, not yet scaled
     targets: BodyTargets  # with feet locked on the terrain
     human_target_pos_w: np.ndarray  # the same targets before foot locking (for the report)
+    human_pos_w: np.ndarray  # (T, J, 3) every human joint, scaled, in the output world
     model: mujoco.MjModel  # G1 + terrain geoms
     terrain_geoms: list[str]
     contact: np.ndarray  # (T, 2) bool
@@ -165,7 +179,7 @@ def prepare(
         pos_weight=np.array([b.pos_weight for b in smap.bodies]),
         rot_weight=np.array([b.rot_weight for b in smap.bodies]),
     )
-    return Problem(h, targets, human_tpos, model, terrain_geoms, contact, transform, height, scale, len(hulls))
+    return Problem(h, targets, human_tpos, pos_w, model, terrain_geoms, contact, transform, height, scale, len(hulls))
 
 
 def retarget(
@@ -215,7 +229,10 @@ def retarget(
             "stage_seconds": round(total_s, 3),
         }
     )
-    return RetargetResult(motion, report)
+    human_w = ScaledHuman(
+        h.joint_names, pb.human_pos_w, pb.targets.bodies, pb.targets.pos_w, tuple(b.human for b in smap.bodies)
+    )
+    return RetargetResult(motion, report, human_w)
 
 
 def _lock_foot(pos: np.ndarray, rot: np.ndarray, contact: np.ndarray, ground: Ground, robot_ankle_m: float) -> None:

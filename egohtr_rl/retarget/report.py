@@ -13,13 +13,12 @@ JOINT_LIMIT_TOLERANCE_RAD = 1e-4
 PENETRATION_QUERY_DISTANCE_M = 0.05
 
 
-def max_penetration_m(
+def penetration_m(
     model: mujoco.MjModel, qpos: np.ndarray, robot_geoms: tuple[str, ...], terrain_geoms: list[str]
-) -> tuple[float, int]:
-    """Deepest robot-terrain penetration over the clip (m, >= 0) and the frame where it happens."""
+) -> np.ndarray:
+    """(T,) deepest robot-terrain penetration at each frame (m, >= 0; 0 where nothing interpenetrates)."""
     dist = min_terrain_distance_m(model, qpos, robot_geoms, terrain_geoms, PENETRATION_QUERY_DISTANCE_M)
-    worst_t = int(np.argmin(dist))
-    return (max(0.0, -float(dist[worst_t])), worst_t if dist[worst_t] < 0 else 0)
+    return np.maximum(-dist, 0.0)
 
 
 def joint_limit_violations(motion: RobotMotion, model: mujoco.MjModel) -> int:
@@ -66,7 +65,7 @@ def quality_report(
         both = c[1:] & c[:-1]
         step = np.linalg.norm(np.diff(robot_foot[:, :2], axis=0), axis=1)
         skate.append(step[both])
-    pen_m, pen_t = max_penetration_m(model, qpos, robot_geoms, terrain_geoms) if terrain_geoms else (0.0, 0)
+    pen_m = penetration_m(model, qpos, robot_geoms, terrain_geoms) if terrain_geoms else np.zeros(len(qpos))
     skate_all = np.concatenate(skate) if skate else np.zeros(0)
     return {
         "body_error_mm": {**_stats_mm(body_err.ravel()), "per_body_mean": per_body},
@@ -75,8 +74,10 @@ def quality_report(
             **_stats_mm(skate_all),
             "p95": None if skate_all.size == 0 else round(float(np.percentile(skate_all, 95)) * 1e3, 2),
         },
-        "max_penetration_mm": round(pen_m * 1e3, 2),
-        "max_penetration_frame": int(pen_t),
+        "max_penetration_mm": round(float(pen_m.max()) * 1e3, 2),
+        "max_penetration_frame": int(np.argmax(pen_m)),
+        # per frame, for the viewer's plot (0.1 mm steps keep a 1250-frame clip's list short)
+        "penetration_mm_per_frame": [round(float(x) * 1e3, 1) for x in pen_m],
         "joint_limit_violations": joint_limit_violations(motion, g1.kinematic_model()),
         "contact_fraction": [round(float(x), 3) for x in contact.mean(axis=0)],
     }

@@ -204,6 +204,16 @@ def joint_dof_indices(model: mujoco.MjModel, joint_names: tuple[str, ...]) -> np
     return np.array([model.joint(n).dofadr[0] for n in joint_names])
 
 
+SOFT_LIMIT_FRACTION = 0.9  # the env's soft joint limits: this share of each range, about its middle
+
+
+def soft_joint_limits(model: mujoco.MjModel, joint_names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) rad: ``SOFT_LIMIT_FRACTION`` of each joint's range about its middle."""
+    jr = np.array([model.jnt_range[model.joint(n).id] for n in joint_names])
+    mid, half = jr.mean(1), (jr[:, 1] - jr[:, 0]) / 2
+    return mid - SOFT_LIMIT_FRACTION * half, mid + SOFT_LIMIT_FRACTION * half
+
+
 def reorder(values: np.ndarray, from_names: tuple[str, ...], to_names: tuple[str, ...]) -> np.ndarray:
     """Reorder the last axis of ``values`` from one joint-name order to another, by name."""
     index = {n: i for i, n in enumerate(from_names)}

@@ -43,7 +43,7 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
     )
     if spec.reference is not None:  # does the policy still do the task's own motion on its terrain?
         task_cfg = dataclasses.replace(cfg, task=task)
-        env = make_env(task, cfg.env)
+        env = make_env(task, cfg.env, num_worlds=cfg.ppo.eval_envs)
         params = load_checkpoint(latest_checkpoint(run_dir))["params"]
         eval_fn = make_eval_fn(env, make_inference(task_cfg, env), cfg.ppo.eval_envs)
         result = jax.device_get(eval_fn(params, jax.random.PRNGKey(TASK_REFERENCE_EVAL_SEED)))

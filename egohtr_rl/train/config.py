@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
+from egohtr_rl.envs.physics import PhysicsError, check_physics
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
 from egohtr_rl.schema import Table, load_json_object, load_toml, override_dataclass
@@ -75,11 +76,13 @@ def _check_ppo(ppo: PPOConfig, source: str) -> PPOConfig:
 
 
 def _check_env(env: EnvConfig, source: str) -> EnvConfig:
-    """Every observation and reward term named is registered (``egohtr_rl/envs/terms.py``)."""
+    """Every observation and reward term named is registered (``egohtr_rl/envs/terms.py``) and the
+    physics setting can run (``egohtr_rl/envs/physics.py``)."""
 
     try:
         check_terms(env)
-    except TermError as err:
+        check_physics(env)
+    except (TermError, PhysicsError) as err:
         raise InputError(source, err.field, err.message) from None
     return env
 

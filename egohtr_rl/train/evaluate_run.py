@@ -49,7 +49,9 @@ def evaluate_run(
     eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
 
     cfg, ckpt = load_run(run_dir, allow_changed_reference)
-    env = make_env(cfg.task, cfg.env)  # the run's own reference (a noisy copy for a noise ablation run)
+    env = make_env(
+        cfg.task, cfg.env, num_worlds=num_envs
+    )  # the run's own reference (a noisy copy for a noise ablation)
     eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy)
     result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}

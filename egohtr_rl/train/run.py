@@ -11,6 +11,7 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from egohtr_rl.atomic import write_json
+from egohtr_rl.envs.physics import PhysicsError
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
@@ -40,6 +42,12 @@ from egohtr_rl.train.metrics_file import append_metrics, write_curve
 from egohtr_rl.train.progress import progress_lines
 
 MAIN_TERMS = ("reward/body_pos", "reward/anchor_pos", "reward/contact")
+
+
+def num_worlds(cfg) -> int:
+    """The most envs a run steps at once: its batch, its pool of fresh starts, its evaluation."""
+    pool = math.ceil(max(cfg.env.sampling.reset_pool_fraction, 0.0) * cfg.ppo.num_envs)
+    return max(cfg.ppo.num_envs, pool, cfg.ppo.eval_envs)
 
 
 def train(
@@ -69,7 +77,7 @@ def train(
     terrain_key = None
     if env is None:
         parts = build_parts(cfg.task)
-        env, terrain_key = make_env(cfg.task, cfg.env, parts), parts.terrain_key
+        env, terrain_key = make_env(cfg.task, cfg.env, parts, num_worlds(cfg)), parts.terrain_key
     write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_origin))
     p = cfg.ppo
     batched = AdaptiveStartWrapper(env)
@@ -215,6 +223,12 @@ def _evaluate_iterations(evaluate_and_save, outs: list[dict], seconds: float, st
     first iterations of a session include compilation)."""
     metrics = jax.device_get(combine_iterations(outs))
     train_metrics = {f"train/{k}": float(v) for k, v in metrics["loss"].items()} | episode_means(metrics["episodes"])
+    if train_metrics.get("episode/physics_overflow", 0.0) > 0.0:  # Warp dropped contacts: the physics is wrong
+        raise PhysicsError(
+            "env.warp_contacts_per_env",
+            "Warp's contact or constraint buffers overflowed in training (contacts were dropped): raise "
+            "env.warp_contacts_per_env and env.warp_constraint_rows_per_env (0 sizes them from the task's pairs)",
+        )
     return evaluate_and_save(len(outs) * steps_per_iteration / max(seconds, 1e-9), train_metrics)
 
 

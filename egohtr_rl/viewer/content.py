@@ -22,6 +22,7 @@ from egohtr_rl.robot.fk import qpos_from_motion, qpos_from_root_joints
 from egohtr_rl.scene.build import CropOptions, footprint_from_motion
 from egohtr_rl.scene.heightmap import Heightmap, bilinear
 from egohtr_rl.scene.scan import ScanPattern
+from egohtr_rl.schema import load_json_object
 from egohtr_rl.viewer.geometry import body_positions, retarget_qpos, visual_model, world_geoms
 
 
@@ -39,7 +40,12 @@ class ViewContent:
     bin_start_frames: tuple[int, ...] = ()  # first frame of each start bin
     scan_points_w: np.ndarray | None = None  # (T, P, 3) the height-scan points on the terrain
     crop_box_w: np.ndarray | None = None  # (2, 3) the footprint and height band the terrain is cropped to
+    skeleton_w: np.ndarray | None = None  # (T, J, 3) every joint of the scaled human the G1 was retargeted from
+    targets_w: np.ndarray | None = None  # (T, N, 3) the IK's targets (human joints, feet locked)
+    target_bodies_w: np.ndarray | None = None  # (T, N, 3) the G1 bodies they drive, as retargeted
+    target_bones: tuple[tuple[int, int], ...] = ()  # targets joined along the G1's kinematic tree
     series: dict[str, np.ndarray] = field(default_factory=dict)  # per-frame curves shown under the timeline
+    reward_terms: dict[str, np.ndarray] = field(default_factory=dict)  # (T,) weight x term per step, one plot
     end_frame: int | None = None  # where a rollout stopped
     end_reason: str | None = None
     notes: tuple[str, ...] = ()  # lines for the side panel
@@ -66,7 +72,11 @@ def frame_window(content: ViewContent, start: int, end: int | None) -> ViewConte
         foot_force_n=cut(content.foot_force_n),
         valid_start=cut(content.valid_start),
         scan_points_w=cut(content.scan_points_w),
+        skeleton_w=cut(content.skeleton_w),
+        targets_w=cut(content.targets_w),
+        target_bodies_w=cut(content.target_bodies_w),
         series={k: v[start:stop] for k, v in content.series.items()},
+        reward_terms={k: v[start:stop] for k, v in content.reward_terms.items()},
         bin_start_frames=tuple(b - start for b in content.bin_start_frames),
         end_frame=None if content.end_frame is None else content.end_frame - start,
         first_frame=content.first_frame + start,
@@ -107,9 +117,7 @@ def from_motion_file(path: Path, terrain_path: Path | None = None) -> ViewConten
     model = visual_model()
     terrain = () if terrain_path is None else (load_mesh(terrain_path, transform=motion.terrain_transform_w),)
     notes = [f"{motion.num_frames} frames at {motion.fps:g} fps ({(motion.num_frames - 1) / motion.fps:.1f} s)"]
-    report = path.with_suffix(".report.json")
-    if report.is_file():
-        notes.append(f"retarget report: {report.name}")
+    series, report_notes = report_series(path.with_suffix(".report.json"), motion.num_frames)
     return ViewContent(
         title=path.name,
         fps=motion.fps,
@@ -118,8 +126,97 @@ def from_motion_file(path: Path, terrain_path: Path | None = None) -> ViewConten
         terrain=terrain,
         contact=np.asarray(motion.contact, bool),
         crop_box_w=crop_box(motion) if terrain else None,
-        notes=tuple(notes),
+        series=series,
+        notes=(*notes, *report_notes),
     )
+
+
+def tree_bones(model: mujoco.MjModel, bodies: tuple[str, ...]) -> tuple[tuple[int, int], ...]:
+    """Each of ``bodies`` joined to its nearest ancestor among them in ``model``'s kinematic tree:
+    a stick figure of the retarget's targets that follows the G1's limbs."""
+    index = {model.body(b).id: i for i, b in enumerate(bodies)}
+    bones = []
+    for i, name in enumerate(bodies):
+        parent = model.body_parentid[model.body(name).id]
+        while parent > 0 and parent not in index:
+            parent = model.body_parentid[parent]
+        if parent in index:
+            bones.append((index[parent], i))
+    return tuple(bones)
+
+
+def from_human(path: Path, skeleton: str, load_options, retarget_options, terrain_path: Path | None) -> ViewContent:
+    """A human motion retargeted onto the G1 (as ``retarget`` does, nothing written), shown with the
+    scaled human: every joint, the IK's targets joined along the G1's limbs, and per target a line
+    to the robot body it drives, so that the retarget can be judged joint by joint."""
+    # lazy: the retarget stack (mink, coacd) only for this input kind
+    from egohtr_rl.motion.load import load_human, pick_skeleton_map
+    from egohtr_rl.retarget.pipeline import retarget
+    from egohtr_rl.scene.mesh import load_mesh
+
+    smap = pick_skeleton_map(skeleton, path)
+    human = load_human(path, smap, load_options)
+    mesh = None if terrain_path is None else load_mesh(terrain_path)
+    result = retarget(human, smap, mesh, retarget_options, progress=True)
+    motion, scaled, report = result.motion, result.human, result.report
+    model = visual_model()
+    robot_w = motion.body_pos_w[:, [motion.body_index(b) for b in scaled.target_bodies]]
+    error_mm = 1e3 * np.linalg.norm(robot_w - scaled.target_pos_w, axis=-1)
+    terrain = () if mesh is None else (mesh.copy().apply_transform(motion.terrain_transform_w),)
+    return ViewContent(
+        title=f"{path.name} retargeted ({smap.name})",
+        fps=motion.fps,
+        model=model,
+        qpos=qpos_from_motion(motion, model),
+        terrain=terrain,
+        contact=np.asarray(motion.contact, bool),
+        skeleton_w=scaled.pos_w,
+        targets_w=scaled.target_pos_w,
+        target_bodies_w=robot_w,
+        target_bones=tree_bones(model, scaled.target_bodies),
+        series={
+            "target error, mean (mm)": error_mm.mean(axis=1),
+            "penetration (mm)": np.asarray(report["penetration_mm_per_frame"], float),
+        },
+        notes=(
+            f"{motion.num_frames} frames at {motion.fps:g} fps; human {report['human_height_m']} m, scale "
+            f"{report['scale']}",
+            f"body error mean {report['body_error_mm']['mean']} mm; max penetration {report['max_penetration_mm']} "
+            f"mm at frame {report['max_penetration_frame']}",
+            "grey dots: the scaled human's joints; yellow: the IK targets; red lines: target to G1 body",
+        ),
+    )
+
+
+def report_series(report_path: Path, num_frames: int) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The per-frame penetration of a motion's retarget report (``OUT.report.json`` beside it), as a
+    plot under the timeline, and the report's headline figures for the side panel."""
+    if not report_path.is_file():
+        return {}, []
+    report = load_json_object(report_path, "retarget report").raw
+    notes = [
+        f"retarget report ({report_path.name}): body error mean {report.get('body_error_mm', {}).get('mean')} mm, "
+        f"max penetration {report.get('max_penetration_mm')} mm at frame {report.get('max_penetration_frame')}"
+    ]
+    per_frame = report.get("penetration_mm_per_frame")
+    if per_frame is None:
+        notes.append("the report has no per-frame penetration (written before it was recorded): retarget again")
+        return {}, notes
+    try:
+        values = np.asarray(per_frame, float)
+    except (TypeError, ValueError):
+        values = np.zeros(0)
+    if values.shape != (num_frames,) or not np.all(np.isfinite(values)):
+        raise InputError(
+            report_path,
+            "penetration_mm_per_frame",
+            f"expected {num_frames} finite numbers (one per frame of the motion), got {_what(per_frame)}",
+        )
+    return {"penetration (mm)": values}, notes
+
+
+def _what(value) -> str:
+    return f"{len(value)} values" if isinstance(value, list) else f"a {type(value).__name__}"
 
 
 def from_task(task_path: Path) -> ViewContent:
@@ -156,13 +253,14 @@ def from_task(task_path: Path) -> ViewContent:
     )
 
 
-def from_policy(policy_path: Path, task_path: Path) -> ViewContent:
+def from_policy(policy_path: Path, task_path: Path, rewards=None) -> ViewContent:
     """A closed-loop rollout of an exported policy in plain MuJoCo (the loop of ``play``), beside a
-    ghost of the reference it tracks."""
+    ghost of the reference it tracks, with each step's reward terms under ``rewards`` (a
+    ``RewardConfig``; default: the task's)."""
     # lazy: the export stack only for this input kind
     from egohtr_rl.export.sim2sim import policy_rollout
 
-    done = policy_rollout(policy_path, task_path)
+    done = policy_rollout(policy_path, task_path, rewards, score=True)
     run = done.run
     model = visual_model()
     qpos = retarget_qpos(run.qpos, done.model, model)
@@ -180,14 +278,16 @@ def from_policy(policy_path: Path, task_path: Path) -> ViewContent:
         ghost_qpos=ghost,
         foot_force_n=run.foot_force_n,
         series={"body error (mm)": 1e3 * run.body_error_m},
+        reward_terms=run.reward_terms,
         end_frame=end,
         end_reason=None if run.success else run.end_reason,
         notes=(f"rollout: {status}; body error {run.body_error_mm:.0f} mm",),
     )
 
 
-def policy_of_run(run_dir: Path) -> tuple[Path, Path]:
-    """The exported policy of a run directory and the task file it trained on."""
+def policy_of_run(run_dir: Path):
+    """The exported policy of a run directory, the task file it trained on and the reward config it
+    trained with (an ablation's may differ from the task's)."""
     policy = run_dir / "policy.onnx"
     if not policy.is_file():
         raise InputError(
@@ -196,7 +296,8 @@ def policy_of_run(run_dir: Path) -> tuple[Path, Path]:
     # lazy: the run record reader only for this input kind
     from egohtr_rl.train.config import read_run_config
 
-    task = Path(read_run_config(run_dir).task.path)
+    config = read_run_config(run_dir)
+    task = Path(config.task.path)
     if not task.is_file():
         raise InputError(task, None, f"the task file {run_dir} trained on is gone; pass --task")
-    return policy, task
+    return policy, task, config.env.rewards

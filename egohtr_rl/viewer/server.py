@@ -26,6 +26,20 @@ VALID_RGB, INVALID_RGB = (40, 170, 80), (210, 60, 50)
 CAMERA_OFFSET_M = np.array([1.5, -1.9, 0.8])  # from the pelvis: front-right, above
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
 SOLE_RADIUS_M = 0.07
+SKELETON_RGB, TARGET_RGB, ERROR_RGB, BONE_RGB = (120, 120, 120), (250, 200, 40), (220, 40, 40), (230, 170, 30)
+# one colour per reward term in the rollout's plot (matplotlib's tab10)
+TERM_COLOURS = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +63,35 @@ def _height_colours(z: np.ndarray) -> np.ndarray:
     """Blue (low) to yellow (high) over the points' own range."""
     t = (z - z.min()) / max(float(np.ptp(z)), 1e-6)
     return np.stack([60 + 190 * t, 90 + 130 * t, 220 - 170 * t], axis=-1).astype(np.uint8)
+
+
+class HumanOverlay:
+    """The scaled human a retarget started from: its joints (grey), the IK's targets (yellow) joined
+    along the G1's limbs, and a red line from each target to the G1 body it drives."""
+
+    def __init__(self, scene, content: ViewContent):
+        self.content = content
+        self.bones = np.array(content.target_bones, int).reshape(-1, 2)
+        self.joints = scene.add_point_cloud(
+            "/human/joints", content.skeleton_w[0], SKELETON_RGB, point_size=0.025, point_shape="circle"
+        )
+        self.targets = scene.add_point_cloud(
+            "/human/targets", content.targets_w[0], TARGET_RGB, point_size=0.045, point_shape="circle"
+        )
+        self.limbs = scene.add_line_segments("/human/bones", self._limbs(0), BONE_RGB, thickness=0.012)
+        self.errors = scene.add_line_segments("/human/errors", self._errors(0), ERROR_RGB, thickness=0.006)
+
+    def _limbs(self, t: int) -> np.ndarray:
+        return self.content.targets_w[t][self.bones]  # (B, 2, 3)
+
+    def _errors(self, t: int) -> np.ndarray:
+        return np.stack([self.content.targets_w[t], self.content.target_bodies_w[t]], axis=1)  # (N, 2, 3)
+
+    def show(self, t: int) -> None:
+        self.joints.points = self.content.skeleton_w[t]
+        self.targets.points = self.content.targets_w[t]
+        self.limbs.points = self._limbs(t)
+        self.errors.points = self._errors(t)
 
 
 class Viewer:
@@ -101,6 +144,7 @@ class Viewer:
         if content.scan_points_w is not None:
             pts = content.scan_points_w[0]
             self.scan = scene.add_point_cloud("/height_scan", pts, _height_colours(pts[:, 2]), point_size=0.03)
+        self.human = HumanOverlay(scene, content) if content.targets_w is not None else None
         self.start_marker = None
         if content.valid_start is not None:
             self.start_marker = scene.add_icosphere("/start_frame", radius=0.05, color=VALID_RGB, cast_shadow=False)
@@ -127,6 +171,8 @@ class Viewer:
         if self.scan is not None:
             pts = c.scan_points_w[t]
             self.scan.points, self.scan.colors = pts, _height_colours(pts[:, 2])
+        if self.human is not None:
+            self.human.show(t)
         if self.start_marker is not None:
             self.start_marker.position = self.robot.pelvis_w[t] + np.array([0.0, 0.0, 0.55])
             self.start_marker.color = VALID_RGB if c.valid_start[t] else INVALID_RGB
@@ -145,6 +191,9 @@ class Viewer:
             parts.append(f"foot force L {c.foot_force_n[t, 0]:.0f} N, R {c.foot_force_n[t, 1]:.0f} N")
         for name, values in c.series.items():
             parts.append(f"{name} {values[min(t, len(values) - 1)]:.0f}")
+        if c.reward_terms:
+            step = {name: float(v[min(t, len(v) - 1)]) for name, v in c.reward_terms.items()}
+            parts.append(f"reward {sum(step.values()):.2f}/s: " + ", ".join(f"{k} {v:.2f}" for k, v in step.items()))
         if c.end_frame is not None and c.end_reason is not None:
             parts.append(f"ends at frame {c.first_frame + c.end_frame}: {c.end_reason}")
         return "  \n".join(parts)
@@ -167,6 +216,16 @@ class Timeline:
             x = np.arange(len(values), dtype=float)
             gui.add_uplot(
                 (x, np.asarray(values, float)), ({"label": "frame"}, {"label": name, "stroke": "red"}), aspect=2.0
+            )
+        terms = viewer.content.reward_terms
+        if terms:
+            x = np.arange(len(next(iter(terms.values()))), dtype=float)
+            lines = [{"label": name, "stroke": TERM_COLOURS[i % len(TERM_COLOURS)]} for i, name in enumerate(terms)]
+            gui.add_uplot(
+                (x, *(np.asarray(v, float) for v in terms.values())),
+                ({"label": "frame"}, *lines),
+                title="reward terms (weight x term, per step)",
+                aspect=1.2,
             )
         back.on_click(lambda _: self._step(-1))
         forward.on_click(lambda _: self._step(1))

@@ -72,3 +72,34 @@ def test_heading_option_rotates_motion_and_terrain(clip, smap, demo_boxes_path):
     yaw = np.arctan2(2 * (pelvis[0] * pelvis[3] + pelvis[1] * pelvis[2]), 1 - 2 * (pelvis[2] ** 2 + pelvis[3] ** 2))
     assert abs(np.rad2deg(yaw) - 90.0) < 10.0
     assert abs(r.motion.terrain_transform_w[0, 1]) > 0.5  # rotation in the shared transform
+
+
+def test_the_report_gives_the_penetration_of_every_frame(result):
+    r = result.report
+    per_frame = np.array(r["penetration_mm_per_frame"])
+    assert per_frame.shape == (result.motion.num_frames,) and per_frame.min() >= 0.0
+    assert per_frame.max() == pytest.approx(r["max_penetration_mm"], abs=0.05)
+    assert per_frame[r["max_penetration_frame"]] == per_frame.max()
+
+
+def test_penetration_grows_with_the_depth_a_pose_is_sunk_into_the_floor():
+    """Known solution: a standing pose lowered by d into a floor plane penetrates d deeper."""
+    import mujoco
+
+    from egohtr_rl.retarget.report import penetration_m
+    from egohtr_rl.scene.mjcf import add_terrain
+
+    spec = g1.base_spec(visual=False)
+    floor = add_terrain(spec, [], floor_z_m=0.0)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    data.qpos[:] = g1.default_qpos(model)
+    mujoco.mj_kinematics(model, data)
+    lowest = min(data.geom_xpos[model.geom(n).id][2] - model.geom_size[model.geom(n).id][0] for n in g1.FOOT_GEOMS[0])
+    qpos = np.tile(data.qpos, (3, 1))
+    qpos[:, 2] += np.array([0.05, -0.01, -0.03]) - lowest  # soles 5 cm above, 1 cm and 3 cm below the floor
+    pen = penetration_m(model, qpos, g1.TERRAIN_CONTACT_GEOMS, floor)
+    # the capsules lie almost flat (their ends dip ~0.5 mm below the centre line's lowest point):
+    # exact in the step between the sunk poses, within a millimetre in each
+    assert pen[0] == 0.0 and pen[2] - pen[1] == pytest.approx(0.02, abs=1e-6)
+    np.testing.assert_allclose(pen[1:], [0.01, 0.03], atol=1e-3)

@@ -156,7 +156,8 @@ def test_live_viewer_draws_the_g1_at_its_pelvis_and_follows_the_slider(browser, 
 
 
 def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_policy):
-    """A task (2 s of the climb, scan points and start frames) and a policy rollout beside its reference."""
+    """A task (2 s of the climb, scan points and start frames), a policy rollout beside its reference
+    and a human clip retargeted beside its scaled skeleton."""
     from egohtr_rl.cli import main
 
     site = tmp_path / "site"
@@ -164,6 +165,10 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
     assert main(["view", task, "--html", str(site / "task"), "--frames", "200:300"]) == 0
     flat_task = str(REPO / "tasks" / "flat_cmu_01_01.toml")
     assert main(["view", str(zero_policy), "--task", flat_task, "--html", str(site / "rollout")]) == 0
+    clip = tmp_path / "human.npy"  # 1 s of the human climb, retargeted in the viewer with its skeleton
+    np.save(clip, np.load(DEMO / "climb_box_up_human.npy")[300:420])
+    boxes = str(DEMO / "climb_boxes.obj")
+    assert main(["view", str(clip), "--skeleton", "--terrain", boxes, "--html", str(site / "human")]) == 0
     port = free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "http.server", str(port), "-b", "127.0.0.1", "-d", str(site)],
@@ -182,7 +187,13 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
             'window.__VISER_EMBED_DATA__="' not in client
             and recording == (site / "task" / "recording.viser").read_bytes()
         )
-        pages = (("task/index.html", "viewer_task.png"), ("rollout/index.html", "viewer_rollout.png"))
+        pages = (
+            ("task/index.html", "viewer_task.png"),
+            ("rollout/index.html", "viewer_rollout.png"),
+            # playing, software WebGL draws the G1's meshes a few frames behind the skeleton's points:
+            # the README's picture of this mode is of one frame (README, "Look at it in the browser")
+            ("human/index.html", None),
+        )
         for page_name, shot in pages:
             page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
             page.goto(f"http://127.0.0.1:{port}/{page_name}")

@@ -96,6 +96,44 @@ def test_a_rollout_is_shown_beside_its_reference(zero_policy):
     assert frames < flat.num_frames and view.end_frame == frames - 1 and "anchor height" in view.end_reason
     assert view.foot_force_n[1:5].sum() > 100.0  # standing on its feet at the start (G1 ~ 35 kg)
     assert len(view.terrain) == 0 or all(len(m.faces) for m in view.terrain)
+    # each step's reward terms as the env weighs them (values at known states: tests/test_step_rewards.py)
+    from egohtr_rl.envs.config import RewardConfig
+    from egohtr_rl.robot import g1
+
+    c = RewardConfig()
+    terms = view.reward_terms
+    assert list(terms) == [t for t in c.terms if getattr(c, t) != 0.0]
+    assert all(v.shape == (frames,) and v[0] == 0.0 for v in terms.values())
+    assert 0.9 * c.body_pos < terms["body_pos"][1] <= c.body_pos and terms["body_pos"][-1] < terms["body_pos"][1]
+    np.testing.assert_array_equal(terms["action_rate"], 0.0)  # zero actions never change
+    joints = g1.actuated_joint_names(view.model)
+    q = view.qpos[:, [view.model.joint(n).qposadr[0] for n in joints]]
+    lo, hi = np.array([view.model.jnt_range[view.model.joint(n).id] for n in joints]).T
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    over = np.maximum(mid - 0.9 * half - q, 0) + np.maximum(q - mid - 0.9 * half, 0)
+    np.testing.assert_allclose(terms["joint_limit"][1:], c.joint_limit * over.sum(-1)[1:], rtol=1e-4, atol=1e-6)
+    assert terms["joint_limit"].min() < 0.0  # falling, it bends past the soft limits
+
+
+def test_a_motion_with_a_retarget_report_plots_its_penetration(tmp_path):
+    import json
+    import shutil
+
+    from egohtr_rl.errors import InputError
+
+    clip = tmp_path / "clip.npz"
+    shutil.copy(FLAT_CLIP, clip)
+    n = from_motion_file(clip).num_frames
+    per_frame = [0.0] * n
+    per_frame[40] = 3.5
+    report = {"max_penetration_mm": 3.5, "max_penetration_frame": 40, "penetration_mm_per_frame": per_frame}
+    clip.with_suffix(".report.json").write_text(json.dumps(report))
+    view = from_motion_file(clip)
+    assert view.series["penetration (mm)"][40] == 3.5 and view.series["penetration (mm)"].sum() == 3.5
+    assert any("max penetration 3.5 mm at frame 40" in line for line in view.notes)
+    clip.with_suffix(".report.json").write_text(json.dumps(report | {"penetration_mm_per_frame": per_frame[:-1]}))
+    with pytest.raises(InputError, match=f"field 'penetration_mm_per_frame': expected {n} finite numbers"):
+        from_motion_file(clip)
 
 
 def test_a_frame_window_cuts_every_per_frame_array(flat):
@@ -167,3 +205,37 @@ def test_native_viewer_without_a_display_says_so(zero_policy, monkeypatch, capsy
     assert main(["play", str(zero_policy), "--task", str(REPO / "tasks" / "flat_cmu_01_01.toml"), "--viewer"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "field '--viewer': no display" in err and "egohtr-rl view" in err
+
+
+def test_a_human_clip_is_shown_with_its_scaled_skeleton(tmp_path, capsys):
+    from egohtr_rl.motion.load import LoadOptions
+    from egohtr_rl.retarget.pipeline import RetargetOptions
+    from egohtr_rl.viewer.content import from_human
+
+    raw = np.load(DEMO / "climb_box_up_human.npy")[300:420]  # 1 s at 120 fps: a step towards the box
+    clip = tmp_path / "clip.npy"
+    np.save(clip, raw)
+    boxes = DEMO / "climb_boxes.obj"
+    view = from_human(clip, "holosoma_mocap", LoadOptions(), RetargetOptions(), boxes)
+    n = view.num_frames
+    assert n == 50 and view.skeleton_w.shape == (n, raw.shape[1], 3) and len(view.terrain) == 1
+    targets = view.targets_w.shape[1]
+    assert view.target_bodies_w.shape == (n, targets, 3)
+    assert len(view.target_bones) == targets - 1  # every target hangs from the pelvis along the G1's tree
+    # the skeleton is the input scaled to the G1: a bone keeps its length times the report's scale
+    from egohtr_rl.motion.skeleton_map import load_skeleton_map
+
+    names = load_skeleton_map("holosoma_mocap").source.joint_names
+    hip_l, hip_r = names.index("LeftUpLeg"), names.index("RightUpLeg")
+    raw_width = np.linalg.norm(raw[0, hip_l] - raw[0, hip_r])
+    scale = float(next(line for line in view.notes if "scale" in line).split("scale ")[1].split()[0])
+    assert np.linalg.norm(view.skeleton_w[0, hip_l] - view.skeleton_w[0, hip_r]) == pytest.approx(
+        scale * raw_width, rel=1e-3
+    )
+    assert view.series["target error, mean (mm)"].mean() < 80.0
+    assert view.series["penetration (mm)"].shape == (n,)
+    assert main(["view", str(clip)]) == 2
+    assert "a human motion: add --skeleton" in capsys.readouterr().err
+    out = tmp_path / "human.viser"
+    argv = ["view", str(clip), "--skeleton", "--terrain", str(boxes), "--record", str(out), "--frames", ":10"]
+    assert main(argv) == 0 and out.stat().st_size > 10_000

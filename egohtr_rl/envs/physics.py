@@ -1,0 +1,240 @@
+"""Where the env's physics runs: MJX's JAX implementation or its Warp implementation (MuJoCo Warp
+behind the same ``mjx`` API), and the one place that reads contacts and constraint forces.
+
+The two implementations lay out their internals differently (JAX: ``data._impl.contact`` and
+``efc_force`` with one slot per candidate contact; Warp: ``contact__*`` arrays shared by every world
+of a batch), so the env never reads them itself. It asks a ``ContactReader`` for the two things its
+rewards and observations need:
+
+- ``foot_loads_n``: the summed normal force on each foot (the contact reward, the critic's loads);
+- ``touching``: per penalised robot body, whether it is in contact with the terrain (the
+  undesired-contact penalty).
+
+``InternalsReader`` reads MJX's JAX internals (the code the project has trained with). ``SensorReader``
+reads MuJoCo sensors that ``add_contact_sensors`` puts in the model: a touch sensor per foot (every
+contact of the foot body whose force ray crosses a box around its sole) and a contact sensor per
+penalised geom (its number of active contacts). Both implementations compute those sensors, so the
+Warp implementation reads them; ``tests/envs/test_physics.py`` checks that the two readers agree on
+recorded states.
+
+Warp sizes its contact and constraint buffers up front (MJX passes them to ``make_data``):
+``naconmax`` counts contacts over every world of a batch, ``njmax`` constraint rows per world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.robot import g1
+
+IMPLEMENTATIONS = ("jax", "warp")
+TOUCH_SITE = "{side}_sole_box"  # one per foot, on its ankle-roll body
+TOUCH_SENSOR = "{side}_sole_touch"
+CONTACT_SENSOR = "contact_{geom}"
+SOLE_BOX_MARGIN_M = 0.03  # the touch box reaches this far beyond the foot's collision geoms
+
+
+class PhysicsError(InputError):
+    """A physics setting that cannot run here: ``field`` is the env config's field (a task file's
+    loader names the file; elsewhere the CLI prints it as any input error, exit 2)."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(None, field, message)
+        self.message = message
+
+
+def check_physics(config) -> None:
+    """A ``PhysicsError`` for an ``EnvConfig`` setting the chosen implementation cannot run."""
+    Physics(config.physics)  # a known implementation
+    if config.physics == "warp" and config.hardware.enabled:
+        raise PhysicsError(
+            "env.physics",
+            "'warp' does not run the hardware variant (per-env friction and gains); use physics = 'jax' there",
+        )
+    for name in ("warp_contacts_per_env", "warp_constraint_rows_per_env"):
+        if getattr(config, name) < 0:
+            raise PhysicsError(
+                f"env.{name}", f"expected 0 (sized from the task) or a positive count, got {getattr(config, name)}"
+            )
+
+
+def add_contact_sensors(spec: mujoco.MjSpec, penalised_geoms: tuple[str, ...]) -> None:
+    """A touch sensor per foot and a contact sensor per penalised geom (``SensorReader`` reads them).
+    The touch box of a foot is the bounding box of its collision geoms plus ``SOLE_BOX_MARGIN_M``."""
+    model = spec.compile()
+    for side, foot, geom_names in zip(("left", "right"), g1.FOOT_BODIES, g1.FOOT_GEOMS):
+        geoms = [model.geom(n).id for n in geom_names]
+        lo = np.min([model.geom_pos[g] - model.geom_rbound[g] for g in geoms], axis=0) - SOLE_BOX_MARGIN_M
+        hi = np.max([model.geom_pos[g] + model.geom_rbound[g] for g in geoms], axis=0) + SOLE_BOX_MARGIN_M
+        site = spec.body(foot).add_site(
+            name=TOUCH_SITE.format(side=side), type=mujoco.mjtGeom.mjGEOM_BOX, pos=(lo + hi) / 2, size=(hi - lo) / 2
+        )
+        site.group = 5  # hidden in viewers
+        touch = spec.add_sensor(name=TOUCH_SENSOR.format(side=side), type=mujoco.mjtSensor.mjSENS_TOUCH)
+        touch.objtype, touch.objname = mujoco.mjtObj.mjOBJ_SITE, site.name
+    for geom in penalised_geoms:
+        found = spec.add_sensor(name=CONTACT_SENSOR.format(geom=geom), type=mujoco.mjtSensor.mjSENS_CONTACT)
+        found.objtype, found.objname = mujoco.mjtObj.mjOBJ_GEOM, geom
+        found.intprm = [1, 1, 1]  # data "found" (bit 0), reduce "mindist", one slot
+
+
+class InternalsReader:
+    """Contacts from MJX's JAX implementation: one slot per candidate contact (``dist < 0`` is
+    active), normal forces from the constraint forces of its pyramidal cone."""
+
+    def __init__(self, model: mujoco.MjModel, geom_penalised_body: np.ndarray, num_penalised: int):
+        self.foot_geoms = [jnp.array([model.geom(n).id for n in side]) for side in g1.FOOT_GEOMS]
+        self.geom_penalised_body = jnp.asarray(geom_penalised_body)
+        self.num_penalised = num_penalised
+
+    def foot_loads_n(self, data) -> jax.Array:
+        c = data._impl.contact
+        force = data._impl.efc_force
+        adr = c.efc_address
+        # pyramidal cone with condim 3: the normal force is the sum of the 4 edge forces
+        normal = sum(jnp.where(adr >= 0, force[jnp.clip(adr + i, 0, force.shape[0] - 1)], 0.0) for i in range(4))
+        normal = jnp.where(c.dist < 0.0, normal, 0.0)
+        out = []
+        for geoms in self.foot_geoms:
+            mine = jnp.isin(c.geom[:, 0], geoms) | jnp.isin(c.geom[:, 1], geoms)
+            out.append(jnp.sum(jnp.where(mine, normal, 0.0)))
+        return jnp.stack(out)
+
+    def touching(self, data) -> jax.Array:
+        c = data._impl.contact
+        body = jnp.maximum(self.geom_penalised_body[c.geom[:, 0]], self.geom_penalised_body[c.geom[:, 1]])
+        active = (c.dist < 0.0) & (body >= 0)
+        return jnp.zeros(self.num_penalised, bool).at[jnp.where(active, body, 0)].max(active)
+
+
+class SensorReader:
+    """Contacts from the sensors ``add_contact_sensors`` put in the model (any implementation)."""
+
+    def __init__(self, model: mujoco.MjModel, geom_penalised_body: np.ndarray, num_penalised: int):
+        def adr(name: str) -> int:
+            try:
+                return int(model.sensor_adr[model.sensor(name).id])
+            except KeyError:
+                raise PhysicsError("env.physics", f"the model has no sensor {name!r} (add_contact_sensors)") from None
+
+        self.touch_adr = jnp.array([adr(TOUCH_SENSOR.format(side=side)) for side in ("left", "right")])
+        geoms = [g for g in range(model.ngeom) if geom_penalised_body[g] >= 0]
+        self.found_adr = jnp.array([adr(CONTACT_SENSOR.format(geom=model.geom(g).name)) for g in geoms], jnp.int32)
+        self.found_body = jnp.array([geom_penalised_body[g] for g in geoms], jnp.int32)
+        self.num_penalised = num_penalised
+
+    def foot_loads_n(self, data) -> jax.Array:
+        return data.sensordata[self.touch_adr]
+
+    def touching(self, data) -> jax.Array:
+        found = data.sensordata[self.found_adr] > 0.5
+        return jnp.zeros(self.num_penalised, bool).at[self.found_body].max(found)
+
+
+@dataclass(frozen=True)
+class Physics:
+    """One implementation's way to build, reset and read the env's MJX model and data.
+
+    ``contacts_per_env`` and ``constraint_rows_per_env`` size Warp's buffers (the JAX implementation
+    sizes its own from the model); ``num_worlds`` is the largest batch that steps at once.
+    """
+
+    impl: str = "jax"
+    contacts_per_env: int = 0  # 0: from the model's contact pairs (``contact_capacity``)
+    constraint_rows_per_env: int = 0  # 0: 4 rows per contact (pyramidal cone, condim 3) + 2 per joint
+    num_worlds: int = 1
+
+    def __post_init__(self):
+        if self.impl not in IMPLEMENTATIONS:
+            raise PhysicsError("env.physics", f"expected one of {', '.join(IMPLEMENTATIONS)}, got {self.impl!r}")
+
+    def put_model(self, model: mujoco.MjModel):
+        if self.impl == "warp":
+            check_warp()
+        return mjx.put_model(model, impl=self.impl)
+
+    def make_data(self, mx, model: mujoco.MjModel):
+        if self.impl == "jax":
+            return mjx.make_data(mx)
+        contacts = self.contacts_per_env or contact_capacity(model)
+        rows = self.constraint_rows_per_env or 4 * contacts + 2 * model.njnt
+        return mjx.make_data(model, impl="warp", naconmax=contacts * self.num_worlds, njmax=rows)
+
+    def overflowed(self, data) -> jax.Array:
+        """Whether a step dropped contacts or constraint rows (Warp's buffers were too small)."""
+        if self.impl == "jax":
+            return jnp.zeros((), bool)
+        return data._impl.overflow != 0
+
+    def reader(self, model: mujoco.MjModel, geom_penalised_body: np.ndarray, num_penalised: int):
+        kind = InternalsReader if self.impl == "jax" else SensorReader
+        return kind(model, geom_penalised_body, num_penalised)
+
+    def select(self, keep_new: jax.Array, new, old):
+        """``new`` where ``keep_new`` (a scalar of one env, or a leading batch axis), else ``old``.
+        Warp's data has buffers that every world of a batch shares (``shared_fields``): those stay ``old``'s."""
+
+        def pick(a, b):
+            mask = jnp.reshape(keep_new, keep_new.shape + (1,) * (a.ndim - keep_new.ndim))
+            return jnp.where(mask, a, b)
+
+        if self.impl == "jax":
+            return jax.tree_util.tree_map(pick, new, old)
+        shared = shared_fields()
+        return jax.tree_util.tree_map_with_path(
+            lambda path, a, b: b if _leaf_name(path) in shared else pick(a, b), new, old
+        )
+
+    def gather(self, pool, index: jax.Array, like):
+        """Entries ``index`` of a batched ``pool`` of data, with ``like``'s shared buffers (Warp)."""
+        if self.impl == "jax":
+            return jax.tree_util.tree_map(lambda x: x[index], pool)
+        shared = shared_fields()
+        return jax.tree_util.tree_map_with_path(
+            lambda path, x, y: y if _leaf_name(path) in shared else x[index], pool, like
+        )
+
+
+def shared_fields() -> frozenset[str]:
+    """Fields of Warp's data that the worlds of a batch share (contact buffers, counts)."""
+    from mujoco.mjx.warp import types  # lazy: only with the Warp implementation installed and chosen
+
+    return frozenset(types.DATA_NON_VMAP)
+
+
+def _leaf_name(path) -> str:
+    key = path[-1]
+    return str(getattr(key, "name", getattr(key, "key", key)))
+
+
+# MuJoCo's most contacts between a robot collider of this type and a terrain plane, box or convex hull
+MAX_CONTACTS_PER_PAIR = {int(mujoco.mjtGeom.mjGEOM_SPHERE): 1, int(mujoco.mjtGeom.mjGEOM_CAPSULE): 2}
+MAX_CONTACTS_OTHER = 8  # boxes and meshes (mjMAXCONPAIR)
+CONTACT_MARGIN = 1.5  # Warp's buffers hold this many times the pairs' contacts
+
+
+def contact_capacity(model: mujoco.MjModel) -> int:
+    """Contacts one env's buffer holds: the explicit pairs' most contacts times ``CONTACT_MARGIN``."""
+    total = 0
+    for a, b in zip(model.pair_geom1, model.pair_geom2):
+        robot = a if model.geom_bodyid[a] != 0 else b
+        total += MAX_CONTACTS_PER_PAIR.get(int(model.geom_type[robot]), MAX_CONTACTS_OTHER)
+    return max(1, int(np.ceil(CONTACT_MARGIN * total)))
+
+
+def check_warp() -> None:
+    """A ``PhysicsError`` saying how to install Warp when ``warp-lang`` is missing; Warp kept quiet."""
+    try:
+        import warp  # lazy: the optional Warp implementation only when asked for
+    except ImportError:
+        raise PhysicsError(
+            "env.physics", "'warp' needs the warp-lang package: pip install -e .[warp] (or set physics = 'jax')"
+        ) from None
+    warp.config.quiet = True  # no start-up banner or per-kernel load lines between the progress lines

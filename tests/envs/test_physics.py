@@ -1,0 +1,167 @@
+"""The env's one reader of contacts (``egohtr_rl/envs/physics.py``): the sensor reader, which the
+Warp implementation uses, against MJX's JAX internals that the project has trained with, and both
+against MuJoCo's own contact forces, on recorded states of the climb."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from egohtr_rl.envs.contacts import penalised_contacts
+from egohtr_rl.envs.physics import InternalsReader, Physics, PhysicsError, SensorReader, contact_capacity
+from egohtr_rl.envs.setup import build_parts
+from egohtr_rl.export.sim2sim import foot_forces_n
+from egohtr_rl.robot import g1
+from egohtr_rl.robot.fk import qpos_from_motion
+from egohtr_rl.train.config import load_run_config
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """States of the climb in plain MuJoCo: reference poses let fall for a few steps under PD (feet
+    loaded, some on the box) and poses sunk 30-45 cm (shins, pelvis and torso in the terrain)."""
+    cfg = load_run_config(REPO / "tasks" / "climb_box_up.toml")
+    parts = build_parts(cfg.task)
+    model = parts.model
+    qpos_ref = qpos_from_motion(parts.motion, model)
+    data = mujoco.MjData(model)
+    states = []
+    for frame in range(0, parts.motion.num_frames - 1, 60):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = qpos_ref[frame]
+        data.ctrl[:] = g1.default_joint_pos()
+        for _ in range(20):
+            mujoco.mj_step(model, data)
+        states.append((data.qpos.copy(), data.qvel.copy(), data.ctrl.copy()))
+    for frame, sink in ((100, 0.3), (300, 0.45), (500, 0.35)):
+        q = qpos_ref[frame].copy()
+        q[2] -= sink
+        states.append((q, np.zeros(model.nv), g1.default_joint_pos()))
+    pen = penalised_contacts(model, parts.motion, g1.SUPPORT_GEOMS, cfg.env.rewards.undesired_contacts_ref_margin_m)
+    return model, states, pen
+
+
+@pytest.fixture(scope="module")
+def both(recorded):
+    """Both readers on MJX's JAX implementation (sensors on), one compiled forward pass for all states."""
+    model, states, pen = recorded
+    mx = mjx.put_model(model)
+    internals = InternalsReader(model, pen.geom_body, len(pen.body_names))
+    sensors = SensorReader(model, pen.geom_body, len(pen.body_names))
+
+    def read(qpos, qvel, ctrl):
+        d = mjx.forward(mx, mjx.make_data(mx).replace(qpos=qpos, qvel=qvel, ctrl=ctrl))
+        return internals.foot_loads_n(d), sensors.foot_loads_n(d), internals.touching(d), sensors.touching(d)
+
+    stacked = [jnp.asarray(np.stack(x), jnp.float32) for x in zip(*states)]
+    return [np.asarray(x) for x in jax.jit(jax.vmap(read))(*stacked)]
+
+
+def test_foot_loads_agree_between_readers_and_with_mujoco(recorded, both):
+    model, states, _ = recorded
+    loads_internal, loads_sensor, _, _ = both
+    data = mujoco.MjData(model)
+    feet = tuple(frozenset(model.geom(n).id for n in side) for side in g1.FOOT_GEOMS)
+    reference = []
+    for qpos, qvel, ctrl in states:
+        data.qpos[:], data.qvel[:], data.ctrl[:] = qpos, qvel, ctrl
+        mujoco.mj_forward(model, data)
+        reference.append(foot_forces_n(model, data, feet))
+    reference = np.array(reference)
+    assert (reference > 50.0).sum() >= 10  # standing feet carry load in most states
+    np.testing.assert_allclose(loads_sensor, loads_internal, rtol=2e-3, atol=0.5)
+    # MJX (float32, its own solver) against MuJoCo on the standing states; the sunk ones are deep
+    # interpenetrations where neither solver converges to one answer
+    standing = slice(0, len(states) - 3)
+    np.testing.assert_allclose(loads_internal[standing], reference[standing], rtol=0.15, atol=5.0)
+
+
+def test_touching_bodies_agree_between_readers(recorded, both):
+    _, _, pen = recorded
+    _, _, touch_internal, touch_sensor = both
+    np.testing.assert_array_equal(touch_sensor, touch_internal)
+    sunk = touch_internal[-3:]
+    assert sunk.any(axis=1).all() and sunk.sum() >= 4  # the sunk poses touch with several bodies
+    assert {"pelvis", "left_knee_link"} & {pen.body_names[i] for i in np.flatnonzero(sunk.any(axis=0))}
+
+
+def test_warp_buffers_are_sized_from_the_pairs_and_bad_settings_name_their_field(recorded):
+    from dataclasses import replace
+
+    from egohtr_rl.envs.config import EnvConfig, HardwareConfig
+    from egohtr_rl.envs.physics import check_physics
+
+    model, _, _ = recorded
+    types = [model.geom_type[a if model.geom_bodyid[a] else b] for a, b in zip(model.pair_geom1, model.pair_geom2)]
+    most = sum(
+        1 if t == mujoco.mjtGeom.mjGEOM_SPHERE else 2 if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 8 for t in types
+    )
+    assert contact_capacity(model) == int(np.ceil(1.5 * most))
+    with pytest.raises(PhysicsError, match="expected one of jax, warp, got 'mujoco'") as err:
+        Physics("mujoco")
+    assert err.value.field == "env.physics"
+    with pytest.raises(PhysicsError, match="'warp' does not run the hardware variant"):
+        check_physics(replace(EnvConfig(), physics="warp", hardware=HardwareConfig(enabled=True)))
+    with pytest.raises(PhysicsError, match="expected 0 .* got -3") as err:
+        check_physics(replace(EnvConfig(), warp_contacts_per_env=-3))
+    assert err.value.field == "env.warp_contacts_per_env"
+
+
+@pytest.fixture(scope="module")
+def warp_env():
+    """The flat clip's env on MJX's Warp implementation (on the CPU: warp-lang runs its kernels there)."""
+    pytest.importorskip("warp", reason="the Warp implementation needs warp-lang (pip install -e .[dev] has it)")
+    from dataclasses import replace
+
+    from egohtr_rl.envs.setup import make_env
+
+    cfg = load_run_config(REPO / "tasks" / "flat_cmu_01_01.toml")
+    return make_env(cfg.task, replace(cfg.env, physics="warp"), num_worlds=2)
+
+
+def test_the_warp_implementation_steps_as_mujoco_does(warp_env):
+    """Two envs reset at reference frames, three control steps on Warp; the same steps in plain
+    MuJoCo (float64, same solver caps) land on the same state and the same foot loads."""
+    env = warp_env
+    frames, steps = np.array([10, 200]), 3
+    action = 0.1 * np.ones(env.action_size, np.float32)
+    reset = jax.vmap(lambda k, f: env.reset_at(k, f, noise_scale=0.0, hardware_scale=0.0, push_scale=0.0))
+    state = jax.jit(reset)(jax.random.split(jax.random.PRNGKey(0), 2), jnp.asarray(frames))
+    start = jax.device_get(state.pipeline_state)
+    step = jax.jit(jax.vmap(env.step))
+    for _ in range(steps):
+        state = step(state, jnp.tile(action, (2, 1)))
+    loads = np.asarray(jax.vmap(env.contacts.foot_loads_n)(state.pipeline_state))
+    assert np.asarray(state.metrics["physics_overflow"]).sum() == 0.0
+    model = env.mj_model
+    data = mujoco.MjData(model)
+    for i in range(2):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:], data.qvel[:] = start.qpos[i], start.qvel[i]
+        data.ctrl[:] = np.asarray(env.default_joint_pos + env.action_scale * action)
+        for _ in range(steps * env.substeps):
+            mujoco.mj_step(model, data)
+        np.testing.assert_allclose(np.asarray(state.pipeline_state.qpos[i]), data.qpos, atol=5e-3)
+        touch = [data.sensordata[model.sensor_adr[model.sensor(f"{s}_sole_touch").id]] for s in ("left", "right")]
+        np.testing.assert_allclose(loads[i], touch, rtol=0.05, atol=5.0)
+        assert min(touch) > 50.0  # both feet carry the robot at these frames
+
+
+def test_a_warp_contact_buffer_too_small_is_reported(warp_env):
+    from dataclasses import replace
+
+    from egohtr_rl.envs.setup import make_env
+
+    cfg = load_run_config(REPO / "tasks" / "flat_cmu_01_01.toml")
+    env = make_env(cfg.task, replace(cfg.env, physics="warp", warp_contacts_per_env=1), num_worlds=2)
+    reset = jax.vmap(lambda k, f: env.reset_at(k, f, noise_scale=0.0, hardware_scale=0.0, push_scale=0.0))
+    state = jax.jit(reset)(jax.random.split(jax.random.PRNGKey(0), 2), jnp.array([10, 200]))
+    state = jax.jit(jax.vmap(env.step))(state, jnp.zeros((2, env.action_size)))
+    assert np.asarray(state.metrics["physics_overflow"]).min() == 1.0  # 2 worlds, 1 contact, 6 sole points
