@@ -165,3 +165,21 @@ def test_a_warp_contact_buffer_too_small_is_reported(warp_env):
     state = jax.jit(reset)(jax.random.split(jax.random.PRNGKey(0), 2), jnp.array([10, 200]))
     state = jax.jit(jax.vmap(env.step))(state, jnp.zeros((2, env.action_size)))
     assert np.asarray(state.metrics["physics_overflow"]).min() == 1.0  # 2 worlds, 1 contact, 6 sole points
+
+
+def test_episodes_restart_from_the_pool_on_warp(warp_env):
+    """The training wrapper on Warp: ended episodes take fresh states from the pool (Warp's shared
+    contact buffers are kept, the per-env state replaced) and the next steps stay sound."""
+    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+
+    wrapped = AdaptiveStartWrapper(warp_env)
+    state = jax.jit(wrapped.begin_iteration)(jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2)))
+    step = jax.jit(wrapped.step)
+    ended = 0
+    for i in range(30):
+        state = step(state, jax.random.uniform(jax.random.PRNGKey(i), (2, warp_env.action_size), minval=-1, maxval=1))
+        ended += int(np.asarray(state.done).sum())
+    assert ended >= 1 and int(state.info["pool_next"]) == ended  # random actions topple the robot
+    assert np.isfinite(np.asarray(state.reward)).all() and np.asarray(state.metrics["physics_overflow"]).sum() == 0
+    fresh = np.asarray(state.pipeline_state.qpos[:, 2])
+    assert (fresh > 0.5).all()  # every env stands again (pelvis height), restarted or still upright
