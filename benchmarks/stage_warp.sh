@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Gets warp-lang (MJX's Warp implementation, pyproject's `warp` extra) onto the device machine,
+# which reaches no package registry and takes at most 64 MiB per call. The manylinux wheel is
+# ~149 MB (warp.so ~298 MB unpacked); packed with xz -9e it is cut into parts that travel one per
+# call to a warm machine and wait there in .warp-stage/ (ignored by git, kept between calls), until
+# `install` joins them into the device's site directory.
+#
+#   bash benchmarks/stage_warp.sh pack               # here: .device/warp/part-00, part-01, ... + SHA256SUMS
+#   # device call k (warm machine, a call soon after the last: idle machines go back after ~30 s):
+#   #   carry [".device/warp/part-0k", ".device/warp/SHA256SUMS"], command
+#   bash benchmarks/stage_warp.sh receive            # device: moves the carried part into .warp-stage/
+#   bash benchmarks/stage_warp.sh install [SITE]     # device: all parts there? check, join, unpack into SITE
+#                                                    # (default /tmp/site, where gpu_session.sh puts the rest)
+# Each call prints how many parts are staged, so a lost machine (a fresh one has none) shows at once.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `warp` extra
+PART_MB=${PART_MB:-60}
+stage=.warp-stage
+case ${1:-} in
+  pack)
+    work=$(mktemp -d)
+    trap 'rm -rf "$work"' EXIT
+    pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 --python-version 3.12 \
+      -d "$work" "warp-lang==$VERSION" 2>&1 | grep -v "^WARNING: Location" || true
+    mkdir -p "$work/site"
+    python3 -m zipfile -e "$work"/warp_lang-*.whl "$work/site"
+    mkdir -p .device/warp
+    rm -f .device/warp/part-*
+    tar -C "$work/site" -cf - . | xz -9e -T1 | split -b "${PART_MB}m" -d - .device/warp/part-
+    (cd .device/warp && sha256sum part-* > SHA256SUMS)
+    ls -l .device/warp
+    ;;
+  receive)
+    mkdir -p "$stage"
+    for part in .device/warp/part-*; do
+      [[ -f $part ]] && mv "$part" "$stage/"
+    done
+    [[ -f .device/warp/SHA256SUMS ]] && cp .device/warp/SHA256SUMS "$stage/"
+    echo "staged: $(ls "$stage" | grep -c '^part-') part(s) of $(wc -l < "$stage/SHA256SUMS" 2>/dev/null || echo '?')"
+    ;;
+  install)
+    site=${2:-/tmp/site}
+    (cd "$stage" && sha256sum -c --quiet SHA256SUMS) || { echo "missing or damaged parts in $stage"; exit 1; }
+    mkdir -p "$site"
+    start=$(date +%s)
+    cat "$stage"/part-* | xz -d | tar -C "$site" -xf -
+    PYTHONPATH=$site python3 -c "import warp; print('warp', warp.__version__, 'installed in $site')"
+    echo "unpacked in $(( $(date +%s) - start )) s"
+    ;;
+  *)
+    sed -n '2,16p' "$0"
+    exit 2
+    ;;
+esac
