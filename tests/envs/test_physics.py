@@ -117,7 +117,7 @@ def test_warp_buffers_are_sized_from_the_pairs_and_bad_settings_name_their_field
 @pytest.fixture(scope="module")
 def warp_env():
     """The flat clip's env on MJX's Warp implementation (on the CPU: warp-lang runs its kernels there)."""
-    pytest.importorskip("warp", reason="the Warp implementation needs warp-lang (pip install -e .[dev] has it)")
+    pytest.importorskip("warp", reason="the Warp implementation needs warp-lang: pip install -e .[dev,warp]")
     from dataclasses import replace
 
     from egohtr_rl.envs.setup import make_env
