@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from egohtr_rl.envs import rewards as R
 from egohtr_rl.errors import InputError
 from egohtr_rl.robot import g1
 
@@ -109,9 +110,7 @@ class InternalsReader:
 
     def touching(self, data) -> jax.Array:
         c = data._impl.contact
-        body = jnp.maximum(self.geom_penalised_body[c.geom[:, 0]], self.geom_penalised_body[c.geom[:, 1]])
-        active = (c.dist < 0.0) & (body >= 0)
-        return jnp.zeros(self.num_penalised, bool).at[jnp.where(active, body, 0)].max(active)
+        return R.touching_bodies(c.geom, c.dist, self.geom_penalised_body, self.num_penalised)
 
 
 class SensorReader:

@@ -47,17 +47,21 @@ def penalty_joint_limit(qpos_joints, lower, upper):
     return jnp.sum(jnp.maximum(lower - qpos_joints, 0.0) + jnp.maximum(qpos_joints - upper, 0.0))
 
 
-def undesired_body_count(contact_geom, contact_dist, geom_body, reference_touch):
-    """Number of penalised bodies in terrain contact that the reference does not touch with.
+def touching_bodies(contact_geom, contact_dist, geom_body, num_bodies: int):
+    """(num_bodies,) bool: which penalised bodies are in terrain contact.
 
     contact_geom (C, 2) geom ids and contact_dist (C,) of the step's contacts (negative: active);
-    geom_body (ngeom,) the penalised-body index of each geom, -1 for others; reference_touch (K,) bool.
-    A body counts once however many of its points touch.
+    geom_body (ngeom,) the penalised-body index of each geom, -1 for others.
     """
     body = jnp.maximum(geom_body[contact_geom[:, 0]], geom_body[contact_geom[:, 1]])
     active = (contact_dist < 0.0) & (body >= 0)
-    touching = jnp.zeros(reference_touch.shape[0], bool).at[jnp.where(active, body, 0)].max(active)
-    return jnp.sum(touching & ~reference_touch)
+    return jnp.zeros(num_bodies, bool).at[jnp.where(active, body, 0)].max(active)
+
+
+def undesired_body_count(contact_geom, contact_dist, geom_body, reference_touch):
+    """Number of penalised bodies in terrain contact that the reference does not touch with
+    (``reference_touch`` (K,) bool); a body counts once however many of its points touch."""
+    return jnp.sum(touching_bodies(contact_geom, contact_dist, geom_body, reference_touch.shape[0]) & ~reference_touch)
 
 
 def penalty_undesired_contacts(undesired_count):

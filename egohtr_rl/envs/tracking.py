@@ -108,7 +108,6 @@ class TrackingEnv(Env):
         lower, upper = g1.soft_joint_limits(mj_model, self.joint_names)
         self.soft_lower, self.soft_upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
         self.body_weight_n = float(mj_model.body_subtreemass[self.root_body] * 9.81)
-        self.foot_geom_sets = [jnp.array([mj_model.geom(n).id for n in side]) for side in g1.FOOT_GEOMS]
         self.penalised = penalised_contacts(
             mj_model, motion, g1.SUPPORT_GEOMS, config.rewards.undesired_contacts_ref_margin_m
         )
