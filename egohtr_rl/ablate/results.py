@@ -25,6 +25,7 @@ CSV_FIELDS = (
     "env_steps",
     "wall_s",
     "device",
+    "node",
 )
 # per arm, mean ± std over its seeds
 SUMMARIZED = ("best_success_rate", "env_steps_to_sr50", "success_rate_task_reference")

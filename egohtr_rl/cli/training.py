@@ -51,6 +51,7 @@ def cmd_train(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.config import load_run_config
 
+    check_cluster_flags(args)
     overrides = task_overrides(args)
     ppo = overrides.setdefault("ppo", {})
     if args.steps is not None:
@@ -119,6 +120,7 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     check_output_dir(out, "--out")
     if args.store is not None:
         check_output_dir(args.store, "--store")
+    cluster = connect_cluster(args)
     runs = [
         RunSpec(
             cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name
@@ -133,10 +135,44 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
             write_summary(store.root, runs, rows)
         write_summary(out, runs, rows)
 
-    run_with_results(runs, out, store, summarize, args.runs_per_device or 1, args.ray_address, noun="tasks")
+    run_with_results(runs, out, store, summarize, args.runs_per_device or 1, cluster, noun="tasks")
     print(f"wrote {', '.join(str(out / n) for n in SUMMARY_FILES)}")
     print((out / "results.md").read_text())
     return 0
+
+
+def check_cluster_flags(args) -> None:
+    """The cluster-only options need ``--ray-address``; ``--runs-per-device`` is local only."""
+    cluster_only = {"--gpus-per-run": args.gpus_per_run, "--cpus-per-run": args.cpus_per_run}
+    cluster_only["--max-retries"] = args.max_retries
+    if args.ray_address is None:
+        for flag, value in cluster_only.items():
+            if value is not None:
+                raise InputError(None, flag, "only with --ray-address (locally, --runs-per-device packs runs)")
+        return
+    if args.runs_per_device not in (None, 1):
+        raise InputError(None, "--runs-per-device", "is local; on a cluster --gpus-per-run 0.25 packs 4 runs per GPU")
+    gpus = args.gpus_per_run
+    if gpus is not None and gpus > 1 and gpus != int(gpus):
+        raise InputError(None, "--gpus-per-run", f"expected a fraction up to 1 or a whole number, got {gpus:g}")
+
+
+def connect_cluster(args):
+    """The Ray cluster of ``--ray-address`` (None without it), checked to hold a run before anything is
+    written."""
+    check_cluster_flags(args)
+    if args.ray_address is None:
+        return None
+    # lazy: Ray only for a cluster
+    from egohtr_rl.runner.cluster import RayOptions, connect
+
+    options = RayOptions(
+        args.ray_address,
+        args.gpus_per_run,
+        1.0 if args.cpus_per_run is None else args.cpus_per_run,
+        3 if args.max_retries is None else args.max_retries,
+    )
+    return connect(options)
 
 
 def add_queue_options(p, unit: str, prefix: str, default_runs_per_device: int | None, store_example: str) -> None:
@@ -158,7 +194,32 @@ def add_queue_options(p, unit: str, prefix: str, default_runs_per_device: int | 
         help=f"{prefix}runs trained at once on each visible GPU (packs small runs)"
         + ("" if default_runs_per_device else "; default 1"),
     )
-    p.add_argument("--ray-address", default=None, help=f"{prefix}one Ray task per run on this existing cluster")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help=f"{prefix}one Ray task per {unit} on this existing cluster (e.g. HEAD_IP:6379, or auto); --out must be "
+        "on a path every node mounts",
+    )
+    p.add_argument(
+        "--gpus-per-run",
+        type=number(0, unit="GPUs"),
+        default=None,
+        metavar="G",
+        help="with --ray-address: GPUs per run, a fraction packs runs (0.25: four per GPU); default 1 when the "
+        "cluster has GPUs, else 0",
+    )
+    p.add_argument(
+        "--cpus-per-run", type=number(0, unit="CPUs"), default=None, metavar="C", help="with --ray-address: default 1"
+    )
+    p.add_argument(
+        "--max-retries",
+        type=number(0, integer=True),
+        default=None,
+        metavar="N",
+        help="with --ray-address: retries of a run whose worker or node died, each resuming from its latest "
+        "checkpoint; default 3",
+    )
     p.add_argument(
         "--store",
         type=Path,
@@ -213,6 +274,7 @@ def cmd_ablate(args) -> int:
     from egohtr_rl.runner.store import ResultStore
     from egohtr_rl.train.config import load_run_config
 
+    check_cluster_flags(args)
     overrides = task_overrides(args)
     cfg = load_run_config(args.task, overrides, "--set")
     steps = args.steps or cfg.ppo.num_timesteps
@@ -222,6 +284,7 @@ def cmd_ablate(args) -> int:
     budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
     if args.store is not None:
         check_output_dir(args.store, "--store")
+    cluster = connect_cluster(args)
     if args.ablation == "root-noise":
         noise = RootNoise(0.0, args.noise, args.corr_time)
         runs = root_noise_runs(task, out, args.sigmas, args.seeds, noise, overrides, steps, budget_s)
@@ -239,7 +302,7 @@ def cmd_ablate(args) -> int:
             write_results(store.root, results, title)
         written[:] = write_results(out, results, title)
 
-    run_with_results(runs, out, store, tables, args.runs_per_device, args.ray_address, prepare=write_noisy_references)
+    run_with_results(runs, out, store, tables, args.runs_per_device, cluster, prepare=write_noisy_references)
     for path in written:
         print(f"wrote {path}")
     print((out / "results.md").read_text())

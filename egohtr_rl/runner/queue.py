@@ -1,4 +1,4 @@
-"""A resumable queue of training runs: local subprocesses pinned to devices, or Ray tasks.
+"""A resumable queue of training runs: local subprocesses pinned to devices, or Ray tasks (``runner.cluster``).
 
 A finished run (``spec.is_finished``) is never retrained; a killed run resumes from its checkpoint.
 Each local run is a subprocess of ``python -m egohtr_rl.runner.run_one RUN_DIR`` pinned to one device
@@ -13,18 +13,16 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 
 from tqdm import tqdm
 
-from egohtr_rl.errors import InputError
+from egohtr_rl.runner.cluster import Cluster, run_cluster
+from egohtr_rl.runner.process import child_env, exit_reason, start_run
 from egohtr_rl.runner.results import RunResult, run_result
-from egohtr_rl.runner.run_one import run_spec
-from egohtr_rl.runner.spec import RunSpec, is_finished, write_spec
+from egohtr_rl.runner.spec import RunSpec, is_finished
 from egohtr_rl.runner.store import ResultStore
 
 OnFinish = Callable[[RunSpec, Path], None]
@@ -60,16 +58,6 @@ def assign(runs: list[RunSpec], devices: list[str], runs_per_device: int = 1) ->
     return queues
 
 
-def child_env(env: dict, device: str, runs_per_device: int = 1) -> dict:
-    """The environment of a run pinned to ``device``; packed runs split its memory instead of each taking 75 %."""
-    env = dict(env)
-    if device != "cpu":
-        env["CUDA_VISIBLE_DEVICES"] = device
-        if runs_per_device > 1:
-            env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / runs_per_device:.3f}")
-    return env
-
-
 def unfinished(runs: list[RunSpec], out_dir: Path) -> list[RunSpec]:
     return [r for r in runs if not is_finished(out_dir / r.name, r)]
 
@@ -102,7 +90,7 @@ def run_local(
             del procs[slot]
             bar.update(1)
             if proc.returncode != 0:
-                failures.append(f"{spec.name} (exit {proc.returncode}, see {out_dir / spec.name / 'log.txt'})")
+                failures.append(f"{spec.name} ({exit_reason(out_dir / spec.name, proc.returncode)})")
             elif on_finish is not None:
                 on_finish(spec, out_dir / spec.name)
     bar.close()
@@ -111,42 +99,9 @@ def run_local(
 
 
 def _spawn(spec: RunSpec, out_dir: Path, device: str, runs_per_device: int = 1) -> subprocess.Popen:
-    run_dir = out_dir / spec.name
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_spec(run_dir, spec)
-    env = child_env(dict(os.environ), device, runs_per_device)
-    log = open(run_dir / "log.txt", "a")
-    log.write(
-        f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} start on device {device} "
-        f"(CUDA_VISIBLE_DEVICES={env.get('CUDA_VISIBLE_DEVICES', '')})\n"
-    )
-    log.flush()
-    cmd = [sys.executable, "-m", "egohtr_rl.runner.run_one", str(run_dir)]
-    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
-
-
-def run_ray(runs: list[RunSpec], out_dir: Path, address: str, on_finish: OnFinish | None = None) -> None:
-    """One Ray task (1 GPU) per unfinished run; the run directories live on a shared file system."""
-    try:  # lazy: Ray is the optional [ray] extra
-        import ray
-    except ImportError:
-        raise InputError(None, "--ray-address", "Ray is not installed: pip install 'egohtr-rl[ray]'") from None
-    ray.init(address=address)
-    remote = ray.remote(num_gpus=1)(lambda d, s: str(run_spec(Path(d), RunSpec(**s))))
-    pending = {remote.remote(str(out_dir / r.name), asdict(r)): r for r in unfinished(runs, out_dir)}
-    failures = []
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        spec = pending.pop(done[0])
-        try:
-            ray.get(done[0])
-        except Exception as err:  # a run's failure is reported with the others, the queue goes on
-            failures.append(f"{spec.name} ({type(err).__name__}: {err})")
-            continue
-        if on_finish is not None:
-            on_finish(spec, out_dir / spec.name)
-    if failures:
-        raise RunsFailed("runs failed: " + "; ".join(failures))
+    env = child_env(dict(os.environ), device, 1.0 / runs_per_device)
+    where = f"device {device} (CUDA_VISIBLE_DEVICES={env.get('CUDA_VISIBLE_DEVICES', '')})"
+    return start_run(out_dir / spec.name, spec, env, where)
 
 
 def run_with_results(
@@ -155,7 +110,7 @@ def run_with_results(
     store: ResultStore | None = None,
     on_change: Callable[[dict[str, RunResult]], None] | None = None,
     runs_per_device: int = 1,
-    ray_address: str | None = None,
+    cluster: Cluster | None = None,
     noun: str = "runs",
     prepare: Callable[[list[RunSpec]], None] | None = None,
 ) -> dict[str, RunResult]:
@@ -197,8 +152,10 @@ def run_with_results(
     if prepare is not None:
         prepare(todo)
     try:
-        if ray_address:
-            run_ray(todo, out_dir, ray_address, on_finish=on_finish)
+        if cluster is not None:
+            failures = run_cluster(unfinished(todo, out_dir), out_dir, cluster, on_finish=on_finish)
+            if failures:
+                raise RunsFailed("runs failed: " + "; ".join(failures))
         else:
             run_local(todo, out_dir, runs_per_device, on_finish=on_finish)
     finally:

@@ -49,6 +49,7 @@ class RunResult:
     curve_env_steps: list[float]
     curve_wall_s: list[float]
     curve_success_rate: list[float]
+    node: str | None = None  # the machine that trained it (a Ray node: host/node id), None before it was recorded
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -97,4 +98,5 @@ def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
         curve_env_steps=steps.tolist(),
         curve_wall_s=wall_s.tolist(),
         curve_success_rate=sr.tolist(),
+        node=final.get("node"),
     )

@@ -11,7 +11,9 @@ from pathlib import Path
 
 from egohtr_rl.atomic import write_json
 from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.errors import InputError
 from egohtr_rl.quiet import quiet_third_party
+from egohtr_rl.runner.process import EXIT_INPUT_ERROR, die_with_parent, node_name
 from egohtr_rl.runner.spec import RunSpec, read_spec
 
 # Key of the evaluation of a substituted run's final policy on the task's own clip.
@@ -50,16 +52,22 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
         final["success_rate_task_reference"] = float(result["success_rate"])
     else:
         final["success_rate_task_reference"] = final.get("success_rate")
+    final["node"] = node_name()  # which machine trained it (a Ray node's name, else this host's)
     written = json.loads((run_dir / "eval.json").read_text()) if (run_dir / "eval.json").is_file() else {}
     write_json(run_dir / "eval.json", {**written, **final})  # keeps the per-bin table train wrote
     return run_dir
 
 
 def main() -> int:
+    die_with_parent()  # a killed queue or Ray worker takes its run with it
     enable_jax_compilation_cache()
-    quiet_third_party()
+    quiet_third_party(filter_native_stderr=True)  # log.txt without the XLA false alarms
     run_dir = Path(sys.argv[1])
-    run_spec(run_dir, read_spec(run_dir))
+    try:
+        run_spec(run_dir, read_spec(run_dir))
+    except InputError as err:  # the queue reports this line and does not retry the run
+        print(f"egohtr-rl train: error: {err}", file=sys.stderr, flush=True)
+        return EXIT_INPUT_ERROR
     return 0
 
 

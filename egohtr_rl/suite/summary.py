@@ -29,6 +29,7 @@ FIELDS = (
     "env_steps",
     "wall_s",
     "device",
+    "node",
 )
 
 
@@ -48,8 +49,8 @@ def markdown_table(rows: list[RunResult]) -> str:
     lines = [
         "| task | terrain | clip (s) | SR (%) | SR per bin (%) | to SR 50 % (env steps / min) | best SR (%) at (env "
         "steps / min) "
-        "| body error (mm) | contact agreement (%) | device |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| body error (mm) | contact agreement (%) | device | node |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         bins = " ".join(_pct(b) for b in r.bin_success_rate)
@@ -57,7 +58,7 @@ def markdown_table(rows: list[RunResult]) -> str:
             f"| {r.task} | {r.terrain} | {r.clip_s} | {_pct(r.success_rate)} | {bins} "
             f"| {_steps(r.env_steps_to_sr50)} / {_minutes(r.wall_s_to_sr50)} "
             f"| {_pct(r.best_success_rate)} at {_steps(r.env_steps_to_best)} / {_minutes(r.wall_s_to_best)} "
-            f"| {r.body_pos_error_mm:.0f} | {r.contact_agreement_pct:.0f} | {r.device} |"
+            f"| {r.body_pos_error_mm:.0f} | {r.contact_agreement_pct:.0f} | {r.device} | {r.node or '–'} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -69,4 +69,7 @@ def read_metrics(run_dir: Path) -> list[dict]:
 
 
 def append_metrics(run_dir: Path, row: dict) -> None:
-    write_csv(run_dir / "metrics.csv", CSV_FIELDS, read_metrics(run_dir) + [row], extrasaction="ignore")
+    """Add ``row`` to ``metrics.csv``, dropping rows at or past its ``env_steps``: a run killed between
+    writing a row and its checkpoint redoes those steps when it resumes, and the curve keeps one row each."""
+    earlier = [r for r in read_metrics(run_dir) if float(r["env_steps"]) < float(row["env_steps"])]
+    write_csv(run_dir / "metrics.csv", CSV_FIELDS, earlier + [row], extrasaction="ignore")

@@ -90,6 +90,7 @@ def train(
     env_state = learner.reset(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs))
     if ckpt:
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
+        print(f"{run_dir}: resuming from checkpoint {ckpt_path.name} at {step:,} env steps", flush=True)
     eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
     writer = _tensorboard(run_dir)
     bar = tqdm(

@@ -19,7 +19,8 @@ from egohtr_rl.ablate.sweeps import (
 )
 from egohtr_rl.motion.noise import drift_offsets, iid_offsets, noisy_reference
 from egohtr_rl.runner.curves import first_reaching, summarize
-from egohtr_rl.runner.queue import assign, child_env, run_local
+from egohtr_rl.runner.process import child_env
+from egohtr_rl.runner.queue import assign, run_local
 from egohtr_rl.runner.results import RunResult, run_result
 from egohtr_rl.runner.spec import RunSpec, is_finished
 from tests.conftest import DEMO, REPO
@@ -155,14 +156,17 @@ def test_assignment_one_run_per_device_with_eight_fake_devices():
 def test_child_env_pins_the_device_and_splits_memory_only_when_packed():
     alone = child_env({"PATH": "/bin"}, "3")
     assert alone == {"PATH": "/bin", "CUDA_VISIBLE_DEVICES": "3"}
-    packed = child_env({}, "1", runs_per_device=4)
+    packed = child_env({}, "1", gpu_share=1 / 4)  # --runs-per-device 4, or --gpus-per-run 0.25 on a cluster
     assert packed["CUDA_VISIBLE_DEVICES"] == "1" and float(packed["XLA_PYTHON_CLIENT_MEM_FRACTION"]) == pytest.approx(
         0.225
     )
     assert (
-        child_env({"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.1"}, "0", 4)["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.1"
+        child_env({"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.1"}, "0", 0.25)["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.1"
     )  # the user's wins
-    assert "CUDA_VISIBLE_DEVICES" not in child_env({}, "cpu", 4)
+    assert "CUDA_VISIBLE_DEVICES" not in child_env({}, "cpu", 0.25)  # a local CPU slot: JAX picks its platform
+    # a cluster run given no GPU never takes one of its node's, and records the node that trained it
+    none = child_env({"CUDA_VISIBLE_DEVICES": "0,1"}, "none", node="host/0123abcd")
+    assert none == {"CUDA_VISIBLE_DEVICES": "", "JAX_PLATFORMS": "cpu", "EGOHTR_RL_NODE": "host/0123abcd"}
 
 
 def test_finished_runs_are_skipped(tmp_path, monkeypatch):
