@@ -34,6 +34,7 @@ from tqdm import tqdm
 from egohtr_rl.errors import InputError
 from egohtr_rl.runner.process import child_env, exit_reason, start_run
 from egohtr_rl.runner.spec import RunSpec
+from egohtr_rl.tasks import load_task
 
 # How long the nodes may take to answer the storage check (a worker process starts on each).
 PROBE_TIMEOUT_S = 180.0
@@ -169,7 +170,7 @@ def connect(options: RayOptions) -> Cluster:
 
 def _probe(sentinel: str, token: str, inputs: list[str]) -> tuple[str, bool, list[str]]:
     """On one node: does it see the driver's sentinel (it answers beside it) and the runs' inputs?"""
-    import ray
+    import ray  # lazy: runs on a node, inside a Ray worker
 
     node_id = ray.get_runtime_context().get_node_id()
     path = Path(sentinel)
@@ -189,6 +190,7 @@ def check_shared(cluster: Cluster, out_dir: Path, inputs: list[Path]) -> None:
     """Every node that can hold a run sees ``out_dir`` (reads the driver's file, writes one the driver
     reads) and can read each of ``inputs``; else ``InputError`` naming the node and the path."""
     ray = _import_ray()
+    # lazy: Ray is an optional extra
     from ray.exceptions import GetTimeoutError
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
@@ -242,7 +244,7 @@ class RunError(RuntimeError):
 
 def _train_task(run_dir: str, spec: dict, gpus_per_run: float) -> str:
     """A Ray task: one run as a child process on this node; returns the node's name."""
-    import ray
+    import ray  # lazy: runs on a node, inside a Ray worker
 
     node = f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()[:8]}"
     device = ",".join(str(i) for i in ray.get_gpu_ids()) if gpus_per_run > 0 else "none"
@@ -259,8 +261,6 @@ def _train_task(run_dir: str, spec: dict, gpus_per_run: float) -> str:
 
 def _inputs(runs: list[RunSpec]) -> list[Path]:
     """The files the runs read: task files, their clips and meshes, substitute clips."""
-    from egohtr_rl.tasks import load_task
-
     paths: set[Path] = set()
     for r in runs:
         task = load_task(r.task)
