@@ -199,6 +199,14 @@ class Viewer:
         return "  \n".join(parts)
 
 
+def playback_frame(anchor: tuple[float, int, float], now_s: float, fps: float, num_frames: int) -> tuple[int, float]:
+    """The frame to show at ``now_s`` of a playback that showed frame ``anchor[1]`` at ``anchor[0]``
+    at speed ``anchor[2]`` (wrapping at ``num_frames``), and when the next one is due (s)."""
+    start_s, start_frame, speed = anchor
+    elapsed = int((now_s - start_s) * fps * speed)
+    return (start_frame + elapsed) % num_frames, start_s + (elapsed + 1) / (fps * speed)
+
+
 class Timeline:
     """Play, pause, step, speed, a frame slider and a pelvis-following camera, for a live server."""
 
@@ -252,15 +260,23 @@ class Timeline:
                     client.camera.position = tuple(pelvis + offset)
 
     def _play_loop(self) -> None:
-        """Advance the slider at the clip's rate times the speed while "play" is ticked; wrap at the end."""
+        """While "play" is ticked, show the frame that the wall-clock says (the clip's rate times the
+        speed, from where play started or the slider was last moved; frames are skipped rather than
+        slowing down when an update falls behind); wrap at the end."""
         n, fps = self.viewer.content.num_frames, self.viewer.content.fps
+        anchor, shown = None, -1  # (wall-clock s, frame, speed) that playback counts from; the frame last set
         while not self._stop.is_set():
             if not self.playing.value:
-                time.sleep(0.05)
+                anchor = None
+                time.sleep(0.02)
                 continue
-            start = time.perf_counter()
-            self.frame.value = (int(self.frame.value) + 1) % n
-            time.sleep(max(0.0, 1.0 / (fps * float(self.speed.value)) - (time.perf_counter() - start)))
+            now, frame, speed = time.perf_counter(), int(self.frame.value), float(self.speed.value)
+            if anchor is None or anchor[2] != speed or frame != shown:
+                anchor = (now, frame, speed)  # started, sped up or slowed, or the slider was moved
+            shown, next_s = playback_frame(anchor, now, fps, n)
+            if shown != frame:
+                self.frame.value = shown
+            time.sleep(max(0.0, min(0.05, next_s - time.perf_counter())))
 
     def stop(self) -> None:
         self._stop.set()

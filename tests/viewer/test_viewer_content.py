@@ -239,3 +239,17 @@ def test_a_human_clip_is_shown_with_its_scaled_skeleton(tmp_path, capsys):
     out = tmp_path / "human.viser"
     argv = ["view", str(clip), "--skeleton", "--terrain", str(boxes), "--record", str(out), "--frames", ":10"]
     assert main(argv) == 0 and out.stat().st_size > 10_000
+
+
+def test_playback_follows_the_wall_clock_and_wraps():
+    """Play shows the frame the clock says: 50 fps from frame 10 at t = 100 s shows frame 10 + 50 t'
+    (t' seconds later), skips frames rather than slowing down, and wraps at the clip's end."""
+    from egohtr_rl.viewer.server import playback_frame
+
+    anchor = (100.0, 10, 1.0)
+    assert playback_frame(anchor, 100.0, 50.0, 1250) == (10, pytest.approx(100.02))
+    assert playback_frame(anchor, 100.5, 50.0, 1250) == (35, pytest.approx(100.52))
+    assert playback_frame(anchor, 101.0, 50.0, 1250)[0] == 60  # an update 0.5 s late: 25 frames skipped
+    assert playback_frame((100.0, 10, 2.0), 101.0, 50.0, 1250)[0] == 110  # speed 2
+    assert playback_frame((100.0, 10, 0.25), 102.0, 50.0, 1250)[0] == 35  # speed 0.25
+    assert playback_frame((0.0, 1240, 1.0), 1.0, 50.0, 1250)[0] == 40  # wraps
