@@ -68,4 +68,4 @@ def test_flipped_advantages_do_not_learn(monkeypatch):
     monkeypatch.setattr(ppo_losses, "compute_gae", flipped)  # compute_ppo_loss looks it up at trace time
     before, after, _ = train()
     assert after[-1] <= before, (before, after)
-    assert max(after) < 0.5 * MAX_STEPS, (before, after)
+    assert max(after) < SOLVED_FRACTION * MAX_STEPS, (before, after)
