@@ -158,9 +158,8 @@ def check_cluster_flags(args) -> None:
 
 
 def connect_cluster(args):
-    """The Ray cluster of ``--ray-address`` (None without it), checked to hold a run before anything is
-    written."""
-    check_cluster_flags(args)
+    """The Ray cluster of ``--ray-address`` (None without it; its options checked by
+    ``check_cluster_flags`` first), checked to hold a run before anything is written."""
     if args.ray_address is None:
         return None
     # lazy: Ray only for a cluster

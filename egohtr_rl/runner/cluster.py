@@ -54,6 +54,12 @@ class RayOptions:
     max_retries: int = 3  # retries of a run whose worker or node died
 
 
+def node_label(host: str, node_id: str) -> str:
+    """``host/first 8 hex digits of the node id`` (several nodes may share a host): the name a
+    results row records and the queue prints."""
+    return f"{host}/{node_id[:8]}"
+
+
 @dataclass(frozen=True)
 class Node:
     node_id: str
@@ -65,8 +71,7 @@ class Node:
 
     @property
     def name(self) -> str:
-        """``host/first 8 hex digits of the node id`` (several nodes may share a host)."""
-        return f"{self.host}/{self.node_id[:8]}"
+        return node_label(self.host, self.node_id)
 
     def holds(self, cpus: float, gpus: float) -> bool:
         return self.cpus >= cpus and self.gpus >= gpus
@@ -246,7 +251,7 @@ def _train_task(run_dir: str, spec: dict, gpus_per_run: float) -> str:
     """A Ray task: one run as a child process on this node; returns the node's name."""
     import ray  # lazy: runs on a node, inside a Ray worker
 
-    node = f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()[:8]}"
+    node = node_label(socket.gethostname(), ray.get_runtime_context().get_node_id())
     device = ",".join(str(i) for i in ray.get_gpu_ids()) if gpus_per_run > 0 else "none"
     env = child_env(dict(os.environ), device, min(gpus_per_run, 1.0), node)
     where = f"node {node} (Ray worker pid {os.getpid()}, CUDA_VISIBLE_DEVICES={env['CUDA_VISIBLE_DEVICES']})"
