@@ -22,30 +22,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # the browser test's helpers
 
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
-
-
-def zero_policy(task: Path, path: Path) -> Path:
-    """A policy file for ``task`` whose actions are all zero (as tests/viewer/conftest.py makes one)."""
-    from egohtr_rl.envs.setup import make_env
-    from egohtr_rl.export.export_run import metadata
-    from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, PolicyWeights, build_model
-    from egohtr_rl.train.config import load_run_config
-
-    cfg = load_run_config(task)
-    env = make_env(cfg.task, cfg.env)
-    n, j = env.observation_size["state"][0], env.action_size
-    zeros = PolicyWeights(
-        np.zeros(n, np.float32), np.ones(n, np.float32), (np.zeros((n, j), np.float32),), (np.zeros(j, np.float32),)
-    )
-    reference = {k: np.asarray(getattr(env.ref, k)) for k in REFERENCE_OUTPUTS}
-    path.write_bytes(build_model(zeros, reference, metadata(cfg, env)).SerializeToString())
-    return path
 
 
 def main() -> int:
@@ -64,6 +44,7 @@ def main() -> int:
 
     from egohtr_rl.cli import main as cli
     from egohtr_rl.tasks import load_task
+    from tests.viewer.policies import zero_policy_file
     from tests.viewer.test_browser import VIEWPORT, free_port, robot_mask, wait_for_pixels
 
     task = load_task(args.task)
@@ -73,7 +54,7 @@ def main() -> int:
     modes = {
         "motion": [str(task.reference), *terrain, *window],
         "task": [str(args.task), *window],
-        "rollout": [str(zero_policy(args.task, work / "policy.onnx")), "--task", str(args.task)],
+        "rollout": [str(zero_policy_file(args.task, work / "policy.onnx")), "--task", str(args.task)],
     }
     if task.motion_source is not None:
         modes["human"] = [str(task.motion_source), "--skeleton", task.skeleton, *terrain, *window]
