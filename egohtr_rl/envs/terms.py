@@ -136,6 +136,51 @@ def relative_targets(pos_w, quat_w, ref_pos_w, ref_quat_w, anchor: int):
     return t_pos, t_quat
 
 
+def reward_inputs(
+    body_states_w,
+    ref_states_w,
+    ref_contact,
+    load_fraction,
+    joint_pos,
+    joint_soft_limits,
+    action,
+    last_action,
+    undesired_contacts,
+    anchor: int,
+    feet: tuple[int, ...],
+    hands: tuple[int, ...],
+) -> RewardInputs:
+    """The reward terms' inputs, with the body targets re-anchored here (one place for the env and the
+    rollout scorer). ``body_states_w`` and ``ref_states_w``: (pos, quat, lin_vel, ang_vel) of the tracked
+    bodies, robot and reference frame; ``joint_soft_limits``: (lower, upper)."""
+    pos, quat, lin, ang = body_states_w
+    ref_pos, ref_quat, ref_lin, ref_ang = ref_states_w
+    t_pos, t_quat = relative_targets(pos, quat, ref_pos, ref_quat, anchor)
+    return RewardInputs(
+        body_pos_w=pos,
+        body_quat_w=quat,
+        body_lin_vel_w=lin,
+        body_ang_vel_w=ang,
+        target_pos_w=t_pos,
+        target_quat_w=t_quat,
+        ref_pos_w=ref_pos,
+        ref_quat_w=ref_quat,
+        ref_lin_vel_w=ref_lin,
+        ref_ang_vel_w=ref_ang,
+        ref_contact=ref_contact,
+        load_fraction=load_fraction,
+        joint_pos=joint_pos,
+        joint_soft_lower=joint_soft_limits[0],
+        joint_soft_upper=joint_soft_limits[1],
+        action=action,
+        last_action=last_action,
+        undesired_contacts=undesired_contacts,
+        anchor=anchor,
+        feet=feet,
+        hands=hands,
+    )
+
+
 def tracked_body_states(xpos, xquat, cvel, root_com_w, body_ids):
     """(pos_w, quat_w, lin_vel_w, ang_vel_w) of ``body_ids`` from MuJoCo's (MJX's) data fields: ``cvel``
     holds (angular, linear) velocities at the root subtree's centre of mass ``root_com_w``."""

@@ -355,40 +355,32 @@ class TrackingEnv(Env):
     def _reward_inputs(self, data, frame, action, last_action, history):
         """What the reward terms read after a step at reference ``frame``, and the quantities that
         terminations and metrics use."""
-        pos, quat, lin, ang = self._body_states(data)
-        ref_pos, ref_quat = self.ref.body_pos_w[frame], self.ref.body_quat_w[frame]
-        t_pos, t_quat = T.relative_targets(pos, quat, ref_pos, ref_quat, self.anchor)
+        states = self._body_states(data)
+        ref = self.ref
+        ref_states = tuple(a[frame] for a in (ref.body_pos_w, ref.body_quat_w, ref.body_lin_vel_w, ref.body_ang_vel_w))
         load_fraction = history.mean(axis=0)
-        inputs = T.RewardInputs(
-            body_pos_w=pos,
-            body_quat_w=quat,
-            body_lin_vel_w=lin,
-            body_ang_vel_w=ang,
-            target_pos_w=t_pos,
-            target_quat_w=t_quat,
-            ref_pos_w=ref_pos,
-            ref_quat_w=ref_quat,
-            ref_lin_vel_w=self.ref.body_lin_vel_w[frame],
-            ref_ang_vel_w=self.ref.body_ang_vel_w[frame],
-            ref_contact=self.ref.contact[frame],
-            load_fraction=load_fraction,
-            joint_pos=data.qpos[self.qadr],
-            joint_soft_lower=self.soft_lower,
-            joint_soft_upper=self.soft_upper,
-            action=action,
-            last_action=last_action,
-            undesired_contacts=self._undesired_contacts(data, frame),
-            anchor=self.anchor,
-            feet=self.feet,
-            hands=self.hands,
+        inputs = T.reward_inputs(
+            states,
+            ref_states,
+            ref.contact[frame],
+            load_fraction,
+            data.qpos[self.qadr],
+            (self.soft_lower, self.soft_upper),
+            action,
+            last_action,
+            self._undesired_contacts(data, frame),
+            self.anchor,
+            self.feet,
+            self.hands,
         )
+        pos, ref_pos = inputs.body_pos_w, inputs.ref_pos_w
         quantities = {
             "pos": pos,
-            "quat": quat,
+            "quat": inputs.body_quat_w,
             "ref_pos": ref_pos,
-            "ref_quat": ref_quat,
-            "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)),
-            "contact_agreement": R.reward_contact(self.ref.contact[frame], load_fraction),  # logged even for pi_0
+            "ref_quat": inputs.ref_quat_w,
+            "body_pos_err_m": jnp.mean(jnp.linalg.norm(pos - inputs.target_pos_w, axis=-1)),
+            "contact_agreement": R.reward_contact(ref.contact[frame], load_fraction),  # logged even for pi_0
         }
         return inputs, quantities
 

@@ -96,34 +96,24 @@ class StepRewards:
         s, ref = self.s, self.s.reference
         loaded = (foot_force_n > s.config.contact_load_fraction * s.body_weight_n).astype(np.float32)
         self.history = np.concatenate([self.history[1:], loaded[None]], axis=0)
-        pos, quat, lin, ang = (
+        states = tuple(
             np.asarray(a, np.float32)
             for a in T.tracked_body_states(data.xpos, data.xquat, data.cvel, data.subtree_com[s.root_id], s.body_ids)
         )
-        ref_pos, ref_quat = ref["body_pos_w"][frame], ref["body_quat_w"][frame]
-        t_pos, t_quat = T.relative_targets(pos, quat, ref_pos, ref_quat, s.anchor)
-        inputs = T.RewardInputs(
-            body_pos_w=pos,
-            body_quat_w=quat,
-            body_lin_vel_w=lin,
-            body_ang_vel_w=ang,
-            target_pos_w=t_pos,
-            target_quat_w=t_quat,
-            ref_pos_w=ref_pos,
-            ref_quat_w=ref_quat,
-            ref_lin_vel_w=ref["body_lin_vel_w"][frame],
-            ref_ang_vel_w=ref["body_ang_vel_w"][frame],
-            ref_contact=s.ref_contact[frame],
-            load_fraction=self.history.mean(axis=0),
-            joint_pos=np.asarray(data.qpos[s.qadr], np.float32),
-            joint_soft_lower=s.soft_lower,
-            joint_soft_upper=s.soft_upper,
-            action=np.asarray(action, np.float32),
-            last_action=np.asarray(last_action, np.float32),
-            undesired_contacts=self._undesired(data, frame),
-            anchor=s.anchor,
-            feet=s.feet,
-            hands=s.hands,
+        ref_states = tuple(ref[f"body_{k}_w"][frame] for k in ("pos", "quat", "lin_vel", "ang_vel"))
+        inputs = T.reward_inputs(
+            states,
+            ref_states,
+            s.ref_contact[frame],
+            self.history.mean(axis=0),
+            np.asarray(data.qpos[s.qadr], np.float32),
+            (s.soft_lower, s.soft_upper),
+            np.asarray(action, np.float32),
+            np.asarray(last_action, np.float32),
+            self._undesired(data, frame),
+            s.anchor,
+            s.feet,
+            s.hands,
         )
         return {k: float(v) for k, v in self._score(inputs).items()}
 
