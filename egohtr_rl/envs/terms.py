@@ -137,6 +137,7 @@ def relative_targets(pos_w, quat_w, ref_pos_w, ref_quat_w, anchor: int):
 
 
 def reward_inputs(
+    *,
     body_states_w,
     ref_states_w,
     ref_contact,

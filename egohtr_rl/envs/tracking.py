@@ -360,18 +360,18 @@ class TrackingEnv(Env):
         ref_states = tuple(a[frame] for a in (ref.body_pos_w, ref.body_quat_w, ref.body_lin_vel_w, ref.body_ang_vel_w))
         load_fraction = history.mean(axis=0)
         inputs = T.reward_inputs(
-            states,
-            ref_states,
-            ref.contact[frame],
-            load_fraction,
-            data.qpos[self.qadr],
-            (self.soft_lower, self.soft_upper),
-            action,
-            last_action,
-            self._undesired_contacts(data, frame),
-            self.anchor,
-            self.feet,
-            self.hands,
+            body_states_w=states,
+            ref_states_w=ref_states,
+            ref_contact=ref.contact[frame],
+            load_fraction=load_fraction,
+            joint_pos=data.qpos[self.qadr],
+            joint_soft_limits=(self.soft_lower, self.soft_upper),
+            action=action,
+            last_action=last_action,
+            undesired_contacts=self._undesired_contacts(data, frame),
+            anchor=self.anchor,
+            feet=self.feet,
+            hands=self.hands,
         )
         pos, ref_pos = inputs.body_pos_w, inputs.ref_pos_w
         quantities = {

@@ -102,18 +102,18 @@ class StepRewards:
         )
         ref_states = tuple(ref[f"body_{k}_w"][frame] for k in ("pos", "quat", "lin_vel", "ang_vel"))
         inputs = T.reward_inputs(
-            states,
-            ref_states,
-            s.ref_contact[frame],
-            self.history.mean(axis=0),
-            np.asarray(data.qpos[s.qadr], np.float32),
-            (s.soft_lower, s.soft_upper),
-            np.asarray(action, np.float32),
-            np.asarray(last_action, np.float32),
-            self._undesired(data, frame),
-            s.anchor,
-            s.feet,
-            s.hands,
+            body_states_w=states,
+            ref_states_w=ref_states,
+            ref_contact=s.ref_contact[frame],
+            load_fraction=self.history.mean(axis=0),
+            joint_pos=np.asarray(data.qpos[s.qadr], np.float32),
+            joint_soft_limits=(s.soft_lower, s.soft_upper),
+            action=np.asarray(action, np.float32),
+            last_action=np.asarray(last_action, np.float32),
+            undesired_contacts=self._undesired(data, frame),
+            anchor=s.anchor,
+            feet=s.feet,
+            hands=s.hands,
         )
         return {k: float(v) for k, v in self._score(inputs).items()}
 
