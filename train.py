@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Main job: train the G1 expert of a task (default: the shipped demo, climbing onto two boxes).
 
-    python train.py                      # demo task, 15 min of training; without a GPU, a CPU smoke run
+    python train.py                      # demo task, 15 min of training (on a GPU: MJX; else the CPU)
     python train.py --task tasks/X.toml [--out runs/X] [--smoke] [--steps N] [--set ppo.num_envs=4096]
                     [--time-budget-min M]   # and every other `egohtr-rl train` option
 
 Same as `egohtr-rl train TASK`, except that the demo task stops after DEMO_BUDGET_MIN minutes of
-training wall-clock (compilation included) unless --time-budget-min says otherwise. A run
-directory resumes where it stopped.
+training wall-clock (compilation included) unless --time-budget-min says otherwise, and that on a
+machine without a GPU it trains with `--cpu`: MuJoCo's C physics on every core this process may
+use, with a CPU-sized batch and networks. A run directory resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -34,15 +35,29 @@ def main() -> int:
     args, rest = parser.parse_known_args()
     enable_jax_compilation_cache()  # before JAX is imported
     smoke = args.smoke
-    if not smoke:
+    if "--cpu" not in rest:
         import jax
 
         if jax.default_backend() == "cpu":
-            print("train.py: no GPU found; running the CPU smoke configuration (full training needs a GPU)")
-            smoke = True
+            rest.insert(0, "--cpu")
+            if not smoke:
+                print(cpu_note(), flush=True)
     if not smoke and args.task.resolve() == DEMO_TASK and not any(a.startswith("--time-budget-min") for a in rest):
         rest += ["--time-budget-min", str(DEMO_BUDGET_MIN)]
     return cli_main(["train", str(args.task), *(["--smoke"] if smoke else []), *rest], program=True)
+
+
+def cpu_note() -> str:
+    """What train.py does on a machine without a GPU (the CPU preset, its thread count)."""
+    from egohtr_rl.envs.native import usable_cores
+    from egohtr_rl.train.presets import CPU
+
+    ppo = CPU["ppo"]
+    return (
+        f"train.py: no GPU found; training on the CPU (--cpu): MuJoCo's C physics on {usable_cores()} threads, "
+        f"{ppo['num_envs']} envs, {'-'.join(map(str, ppo['policy_hidden']))} networks, "
+        f"{ppo['eval_envs']} evaluation episodes"
+    )
 
 
 if __name__ == "__main__":

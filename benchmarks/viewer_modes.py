@@ -2,7 +2,8 @@
 ``egohtr-rl view ... --html``, served by a plain static file server and opened in headless Chromium
 (the browser test's helpers, ``tests/viewer/test_browser.py``). Per mode: the recording time, the
 G1's pixels on the first picture and the pixels that changed while the timeline played; one
-screenshot per mode.
+screenshot per mode (viser's software-WebGL notice hidden, as the browser test does; the human clip's
+paused at the window's start).
 
     python benchmarks/viewer_modes.py [--task tasks/suite/climb_seq_1.toml] [--frames 300:500] [--shots DIR]
 
@@ -45,7 +46,14 @@ def main() -> int:
     from egohtr_rl.cli import main as cli
     from egohtr_rl.tasks import load_task
     from tests.viewer.policies import zero_policy_file
-    from tests.viewer.test_browser import VIEWPORT, free_port, robot_mask, wait_for_pixels
+    from tests.viewer.test_browser import (
+        check_no_notice,
+        free_port,
+        open_page,
+        robot_mask,
+        seek_to_start,
+        wait_for_pixels,
+    )
 
     task = load_task(args.task)
     work = Path(tempfile.mkdtemp(prefix="viewer-modes-"))
@@ -76,14 +84,17 @@ def main() -> int:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
             for name in modes:
-                page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
-                page.goto(f"http://127.0.0.1:{port}/{name}/index.html")
+                page = open_page(browser, f"http://127.0.0.1:{port}/{name}/index.html")
                 first = wait_for_pixels(page, work / f"{name}.png")
                 page.wait_for_timeout(3000)
+                check_no_notice(page)
                 page.screenshot(path=work / "later.png", timeout=120_000)
                 changed = int((first ^ robot_mask(work / "later.png")).sum())
                 rows.append((name, record_s[name], int(first.sum()), changed))
                 if args.shots:
+                    if name == "human":  # playing, software WebGL draws the meshes behind the skeleton's points
+                        seek_to_start(page)
+                        wait_for_pixels(page, work / f"{name}.png")
                     args.shots.mkdir(parents=True, exist_ok=True)
                     shutil.copy(work / f"{name}.png", args.shots / f"viewer_{args.task.stem}_{name}.png")
                 page.close()

@@ -2,7 +2,8 @@
 
 Each entry names modules and packages (a package covers its submodules); a module belongs to the
 layer of its longest matching name. ``tests/test_layers.py`` walks every import, function-level
-ones included, and fails on one that goes up a layer.
+ones included, and fails on one that goes up a layer, on a package whose modules sit in different
+layers, and on packages that import each other (directly or round a longer cycle).
 """
 
 from __future__ import annotations
@@ -13,37 +14,12 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "layers"),
     ),
     (
-        "geometry and motion types",
-        (
-            "motion",
-            "motion.types",
-            "motion.rotations",
-            "motion.units",
-            "motion.resample",
-            "motion.noise",
-            "motion.contact_labels",
-            "motion.kinds",
-            "motion.skeleton_map",
-            "skeletons",
-            "motion.joint_positions",
-            "motion.bvh",
-            "motion.smplx_npz",
-            "motion.load",
-        ),
+        "human motion and the shared motion types",
+        ("motion", "skeletons"),
     ),
     ("robot", ("robot",)),
     ("scene", ("scene",)),
-    (
-        "G1 motion files and tasks",
-        (
-            "motion.robot_io",
-            "motion.convert",
-            "motion.peer_formats",
-            "motion.foot_contacts",
-            "motion.reference",
-            "tasks",
-        ),
-    ),
+    ("G1 motion files and tasks", ("g1motion", "tasks")),
     ("retarget, metrics and rendering", ("retarget", "metrics", "render")),
     ("envs", ("envs",)),
     ("train", ("train",)),
@@ -55,11 +31,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
-def layer_of(module: str) -> int:
-    """Index into ``LAYERS`` of a module (``egohtr_rl.x.y``): its longest listed name or package."""
+def layer_of(module: str, layers: tuple[tuple[str, tuple[str, ...]], ...] = LAYERS) -> int:
+    """Index into ``layers`` of a module (``egohtr_rl.x.y``): its longest listed name or package."""
     name = module.removeprefix("egohtr_rl").removeprefix(".") or "egohtr_rl"
     best, best_len = None, -1
-    for i, (_, names) in enumerate(LAYERS):
+    for i, (_, names) in enumerate(layers):
         for n in names:
             if (name == n or name.startswith(n + ".")) and len(n) > best_len:
                 best, best_len = i, len(n)

@@ -16,10 +16,11 @@ from pathlib import Path
 from egohtr_rl.atomic import atomic_paths
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.convert import FORMATS, convert_g1_motion
+from egohtr_rl.g1motion.convert import convert_g1_motion
+from egohtr_rl.g1motion.detect import FORMATS
+from egohtr_rl.g1motion.robot_io import write_npz
 from egohtr_rl.motion.kinds import HUMAN_KINDS, file_kind
 from egohtr_rl.motion.load import LoadOptions, load_human, pick_skeleton_map
-from egohtr_rl.motion.robot_io import write_npz
 from egohtr_rl.retarget.pipeline import RetargetOptions, retarget
 from egohtr_rl.scene.mesh import load_mesh
 from egohtr_rl.tasks import TaskSpec

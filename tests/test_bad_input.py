@@ -139,6 +139,11 @@ def f(tmp_path_factory) -> SimpleNamespace:
         "no_motion": 'name = "x"\n',
         "not_toml": "[motion\nreference = 1\n",
         "margin_neg": _task("[terrain]\npair_margin_m = -1"),
+        "threads_zero": _task('[env]\nphysics = "native"\nnative_threads = 0'),
+        "warp_size_native": _task('[env]\nphysics = "native"\nwarp_contacts_per_env = 64'),
+        "physics_typo": _task('[env]\nphysics = "mujoco"'),
+        "window_reversed": _task("window_s = [3.0, 1.0]"),
+        "window_past_end": _task("window_s = [0.0, 60.0]"),
     }
     for name, text in tasks.items():
         (root / f"task_{name}.toml").write_text(text)
@@ -282,6 +287,11 @@ CASES = [
     _task_case("no_motion", "motion", "required"),
     _task_case("not_toml", "not valid TOML"),
     _task_case("margin_neg", "terrain.pair_margin_m", ">= 0"),
+    _task_case("threads_zero", "env.native_threads", "expected a thread count >= 1, got 0"),
+    _task_case("warp_size_native", "env.warp_contacts_per_env", "physics = 'native' cannot honour it"),
+    _task_case("physics_typo", "env.physics", "expected one of jax, warp, native, got 'mujoco'"),
+    _task_case("window_reversed", "motion.window_s", "0 <= start < end"),
+    _task_case("window_past_end", "motion.window_s", "after the clip's last frame (10 s)"),
     C("schema", "task_missing", lambda f, o: _train(f.root / "nope.toml", o), "nope.toml", "not found"),
     C(
         "schema",

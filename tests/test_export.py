@@ -114,8 +114,10 @@ def test_export_without_checkpoint_is_a_clear_error(tmp_path):
 def test_metadata_parses_back_to_the_run_config():
     from egohtr_rl.envs.setup import make_env
     from egohtr_rl.export.export_run import metadata
+    from egohtr_rl.export.policy_file import parse_metadata
     from egohtr_rl.robot import g1
     from egohtr_rl.train.config import load_run_config
+    from tests.test_policy_metadata import export_like_metadata
 
     cfg = load_run_config(REPO / "tasks" / "climb_box_up.toml")
     env = make_env(cfg.task, cfg.env)
@@ -137,3 +139,11 @@ def test_metadata_parses_back_to_the_run_config():
     assert meta["task"] == "climb_box_up" and "height_scan" in meta
     assert [float(v) for v in meta["height_scan_size_m"].split(",")] == list(cfg.env.scan_size_m)
     assert float(meta["height_scan_spacing_m"]) == cfg.env.scan_spacing_m
+    # play's reader parses back what was written; the metadata tests cover the same fields
+    assert set(meta) == set(export_like_metadata())
+    parsed = parse_metadata(meta, "policy.onnx")
+    assert list(parsed.observations) == env.observation_names() and parsed.motion_frames == env.ref.num_frames
+    assert parsed.command_frames == cfg.env.command_frames and parsed.control_dt_s == env.dt_s
+    assert parsed.scan.size_m == tuple(cfg.env.scan_size_m) and parsed.scan.num_points == env.scan.num_points
+    assert parsed.task_file == (REPO / "tasks" / "climb_box_up.toml").resolve()
+    np.testing.assert_allclose(parsed.action_scale, np.asarray(env.action_scale), rtol=1e-5)

@@ -56,7 +56,7 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
     assert climb.reference.is_file() and climb.motion_source.name == "mocap_climb_seq_3_joint_positions_f0-240.npy"
     assert flat.terrain_mesh is None and flat.reference == DEMO / "flat_cmu_01_01_g1.npz"
     assert stones.terrain_mesh.name == "stones.obj" and stones.terrain_scale == "real"
-    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.g1motion.robot_io import read_npz
 
     src, lifted = read_npz(DEMO / "flat_cmu_01_01_g1.npz"), read_npz(stones.reference)
     np.testing.assert_allclose(lifted.body_pos_w[:, 0, 2] - src.body_pos_w[:, 0, 2], 0.2, atol=1e-6)

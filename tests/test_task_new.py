@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
-from egohtr_rl.motion.robot_io import read_npz, write_lafan_csv
+from egohtr_rl.g1motion.robot_io import read_npz, write_lafan_csv
 from egohtr_rl.tasks import load_task
 from egohtr_rl.train.metrics_file import read_metrics
 from tests.conftest import DEMO

@@ -118,8 +118,8 @@ def test_the_ablations_take_the_same_cluster_options(tmp_path, capsys):
 
     task = write_task(tmp_path / "a.toml", "a")
     argv = ["ablate", "root-noise", "--task", str(task), "--smoke", "--out", str(tmp_path / "q")]
-    assert main(argv + ["--cpus-per-run", "2"]) == 2
-    assert "field '--cpus-per-run': only with --ray-address" in capsys.readouterr().err
+    assert main(argv + ["--max-retries", "2"]) == 2
+    assert "field '--max-retries': only with --ray-address" in capsys.readouterr().err
     assert main(argv + ["--ray-address", "127.0.0.1:1", "--gpus-per-run", "0"]) == 2
     assert "field '--ray-address': no Ray cluster at '127.0.0.1:1'" in capsys.readouterr().err
     assert not (tmp_path / "q").exists()
@@ -154,7 +154,7 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 1500
     while time.time() < deadline and proc.poll() is None and not (out / "c" / "log.txt").is_file():
-        time.sleep(1)  # c starts when a or b has finished
+        time.sleep(0.2)  # c starts when a or b has finished; it imports JAX and compiles for seconds before training
     assert proc.poll() is None, proc.stderr.read().decode()[-3000:]
     os.killpg(proc.pid, signal.SIGKILL)  # the queue and its runs, mid-way
     proc.wait()
@@ -281,6 +281,29 @@ def _mid_run(out: Path) -> tuple[str, int] | None:
     return None
 
 
+def _stopped_mid_run(out: Path) -> tuple[str, int, int] | None:
+    """A run seen mid-way (``_mid_run``) and then stopped (SIGSTOP), so that it cannot finish before its
+    worker is killed: its name, its worker's pid and its own pid. None if it ended in between (it is then
+    let go on)."""
+    seen = _mid_run(out)
+    if seen is None:
+        return None
+    name, worker_pid = seen
+    children = _run_processes(out / name)
+    if len(children) != 1:
+        return None
+    (child,) = children
+    try:
+        os.kill(child, signal.SIGSTOP)
+    except ProcessLookupError:
+        return None
+    if (out / name / "eval.json").exists() or not Path(f"/proc/{child}").exists():
+        if Path(f"/proc/{child}").exists():
+            os.kill(child, signal.SIGCONT)
+        return None
+    return name, worker_pid, child
+
+
 @pytest.mark.slow
 def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
     tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in "abc"]  # one clip: one set of compiled programs
@@ -293,15 +316,14 @@ def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
     try:
         victim = None
         while victim is None and proc.poll() is None and time.time() - t0 < 1200:
-            victim = _mid_run(out)
+            victim = _stopped_mid_run(out)
             time.sleep(0.2)
         assert victim is not None, (tmp_path / "driver.log").read_text()[-3000:]
-        name, worker_pid = victim
+        name, worker_pid, child = victim
         killed_at = _checkpoint_steps(out / name)[-1]
-        children = _run_processes(out / name)
-        assert len(children) == 1
-        os.kill(worker_pid, signal.SIGKILL)  # the Ray worker running the task; its run dies with it
-        assert _gone(children, 10.0)
+        assert 0 < killed_at < CLUSTER_STEPS and not (out / name / "eval.json").exists()
+        os.kill(worker_pid, signal.SIGKILL)  # the Ray worker running the task; its (stopped) run dies with it
+        assert _gone({child}, 10.0)
         assert proc.wait(timeout=1500) == 0, (tmp_path / "driver.log").read_text()[-3000:]
     finally:
         if proc.poll() is None:
@@ -373,26 +395,66 @@ def test_a_cluster_run_failing_on_its_input_is_not_retried(tmp_path, ray_cluster
     assert json.loads((out / "results.json").read_text()) == {"tasks": [], "pending": ["d"]}
 
 
+# Runs that cannot end before the Ctrl-C (a smoke run steps MuJoCo's C physics and ends its 2048 steps in
+# seconds), so that a driver which missed the signal cannot pass for one that handled it by exiting 0 once
+# they end; the budget stops them should the test fail.
+ENDLESS_STEPS = 100_000_000
+ENDLESS_BUDGET_MIN = 20
+
+
+def _worker_pids(run_dir: Path) -> set[int]:
+    return {int(p) for p in re.findall(r"Ray worker pid (\d+)", (run_dir / "log.txt").read_text())}
+
+
+def _start_as_from_a_terminal(cmd: list[str], **kwargs) -> subprocess.Popen:
+    """``Popen`` with SIGINT at its default in the child, as a shell in a terminal starts a command. A test
+    session started in the background (``pytest &``, nohup, a CI runner) has SIGINT ignored, a child
+    inherits that, and Python then never turns a Ctrl-C into KeyboardInterrupt: the driver would go on
+    and exit 0 once its runs end. A handler (unlike SIG_IGN) is reset to the default at exec."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(cmd, **kwargs)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _ignores_sigint(pid: int) -> bool:
+    ignored = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("SigIgn"))
+    return bool(int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+
+
 @pytest.mark.slow
 def test_ctrl_c_on_the_driver_cancels_the_clusters_runs(tmp_path, ray_cluster):
     tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in "ef"]
     out = tmp_path / "q"
-    cmd = _cli("train", *tasks, "--smoke", "--out", str(out), "--ray-address", ray_cluster.address)
+    cmd = _cli("train", *tasks, "--smoke", "--steps", str(ENDLESS_STEPS), "--time-budget-min", str(ENDLESS_BUDGET_MIN))
+    cmd += ["--out", str(out), "--ray-address", ray_cluster.address, "--gpus-per-run", "0"]
     log = open(tmp_path / "driver.log", "w")
-    proc = subprocess.Popen(cmd + ["--gpus-per-run", "0"], env=ray_cluster.env, stdout=log, stderr=subprocess.STDOUT)
+    proc = _start_as_from_a_terminal(cmd, env=ray_cluster.env, stdout=log, stderr=subprocess.STDOUT)
     try:
+        assert not _ignores_sigint(proc.pid)
         deadline = time.time() + 300
-        while time.time() < deadline and not all(_run_processes(out / n) for n in "ef"):
+        while time.time() < deadline and proc.poll() is None and not all(_run_processes(out / n) for n in "ef"):
             time.sleep(0.2)
         children = _run_processes(out / "e") | _run_processes(out / "f")
         assert len(children) == 2, (tmp_path / "driver.log").read_text()[-3000:]
+        workers = _worker_pids(out / "e") | _worker_pids(out / "f")
+        assert len(workers) == 2
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=120) == 130
+        assert proc.wait(timeout=120) == 130, (tmp_path / "driver.log").read_text()[-3000:]
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert "cancelled 2 runs on the cluster" in (tmp_path / "driver.log").read_text()
-    assert _gone(children, 30.0)  # no run goes on training without its queue
+    driver = (tmp_path / "driver.log").read_text()
+    assert "cancelled 2 runs on the cluster" in driver and "interrupted" in driver.splitlines()
+    # nothing goes on training without its queue: the runs and the Ray workers that ran them are gone,
+    # and no retry starts them again
+    assert _gone(children | workers, 30.0)
+    time.sleep(3.0)
+    assert not _run_processes(out / "e") | _run_processes(out / "f")
+    for n in "ef":
+        assert len(_starts(out / n)) == 1 and not (out / n / "eval.json").exists()
     assert json.loads((out / "results.json").read_text()) == {"tasks": [], "pending": ["e", "f"]}
 
 

@@ -84,6 +84,26 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert (run / "policy.onnx").stat().st_size > 0 and report["parity_ok"] and report["parity_samples"] == 1000
     assert report["checkpoint_step"] == TOTAL_STEPS and report["latency_ms_median"] > 0
     assert not [p.name for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left behind
+    # the smoke trains on native physics; the run goes on with MJX's JAX implementation (as a CPU run
+    # continues on a GPU), and config.json lists each session's physics
+    more = cmd + ["--steps", str(TOTAL_STEPS + 1024), "--set", 'env.physics="jax"']
+    switched = subprocess.run(more, env=env, capture_output=True, text=True, timeout=1500)
+    assert switched.returncode == 0, switched.stderr[-2000:]
+    segments = json.loads((run / "config.json").read_text())["segments"]
+    assert [(s["start_step"], s["physics"]) for s in segments] == [(0, "native"), (1024, "native"), (2048, "jax")]
+    assert segments[0]["native_threads"] >= 1 and "native_threads" not in segments[-1] and segments[-1]["device"]
+    assert json.loads((run / "eval.json").read_text())["env_steps"] == TOTAL_STEPS + 1024
+    # a checkpoint of other networks than the recorded configuration's: one line, exit 2, nothing written
+    record = json.loads((run / "config.json").read_text())
+    record["ppo"]["policy_hidden"] = [16, 16]
+    (run / "config.json").write_text(json.dumps(record))
+    before = {p.name: p.stat().st_mtime_ns for p in run.rglob("*")}
+    other = cmd + ["--steps", str(TOTAL_STEPS + 2048), "--set", "ppo.policy_hidden=[16, 16]"]
+    refused = subprocess.run(other, env=env, capture_output=True, text=True, timeout=1500)
+    lines = refused.stderr.strip().splitlines()
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr[-2000:]
+    assert "the checkpoint's learner does not match this run's" in lines[-1] and "shape [" in lines[-1], lines[-1]
+    assert {p.name: p.stat().st_mtime_ns for p in run.rglob("*")} == before
 
 
 def optimizer_counts(tree) -> list[int]:

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from egohtr_rl.g1motion.reference import load_reference
+from egohtr_rl.g1motion.robot_io import write_npz
 from egohtr_rl.motion.noise import noisy_reference
-from egohtr_rl.motion.reference import load_reference
-from egohtr_rl.motion.robot_io import write_npz
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.tasks import load_task
 from egohtr_rl.train.presets import merge

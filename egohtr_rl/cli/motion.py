@@ -32,8 +32,8 @@ def add_retarget(sub) -> None:
 def cmd_retarget(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.atomic import atomic_paths, write_json
+    from egohtr_rl.g1motion.robot_io import write_lafan_csv, write_npz
     from egohtr_rl.motion.load import load_human, pick_skeleton_map
-    from egohtr_rl.motion.robot_io import write_lafan_csv, write_npz
     from egohtr_rl.retarget.pipeline import retarget
     from egohtr_rl.scene.mesh import load_mesh
 
@@ -115,8 +115,9 @@ def add_convert(sub) -> None:
 
 def cmd_convert(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.motion.convert import FORMATS, convert_g1_motion, warn_identity_transform
-    from egohtr_rl.motion.robot_io import write_npz
+    from egohtr_rl.g1motion.convert import convert_g1_motion, warn_identity_transform
+    from egohtr_rl.g1motion.detect import FORMATS
+    from egohtr_rl.g1motion.robot_io import write_npz
     from egohtr_rl.scene.mesh import load_mesh, load_transform
 
     if args.out.suffix.lower() != ".npz":

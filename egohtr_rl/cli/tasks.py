@@ -40,7 +40,7 @@ def cmd_scene(args) -> int:
     from tqdm import tqdm
 
     from egohtr_rl.atomic import write_json
-    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.g1motion.robot_io import read_npz
     from egohtr_rl.scene.build import LowFidelityError, SceneOptions, build_cached, footprint_from_motion, save_terrain
     from egohtr_rl.scene.convex import ConvexOptions
     from egohtr_rl.scene.mesh import load_transform

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from egohtr_rl.cli.args import number, number_list
@@ -26,6 +27,7 @@ def add_train(sub) -> None:
         "results (default runs/suite)",
     )
     p.add_argument("--smoke", action="store_true", help="a tiny CPU run: compile everything, a few updates")
+    add_cpu_option(p)
     p.add_argument(
         "--steps", type=number(1, integer=True), default=None, help="total env steps (overrides ppo.num_timesteps)"
     )
@@ -36,13 +38,25 @@ def add_train(sub) -> None:
     p.set_defaults(func=cmd_train)
 
 
-def task_overrides(args) -> dict:
-    """Task-option overrides of a train/ablate command: the smoke preset, then each ``--set``."""
-    # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.train.presets import SMOKE, merge, parse_set
+def add_cpu_option(p) -> None:
+    p.add_argument(
+        "--cpu",
+        action="store_true",
+        help="train on this machine's CPU cores: MuJoCo's C physics (env.physics = 'native') and a CPU-sized "
+        "batch, networks and evaluation (train/presets.py: CPU)",
+    )
 
+
+def task_overrides(args) -> dict:
+    """Task-option overrides of a train/ablate command: the CPU preset, the smoke preset, then each ``--set``."""
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.train.presets import CPU, SMOKE, merge, parse_set
+
+    threads = run_threads(args)
+    presets = merge(CPU if args.cpu else {}, SMOKE if args.smoke else {})
+    presets = merge(presets, {} if threads is None else {"env": {"native_threads": threads}})
     try:
-        return merge(SMOKE if args.smoke else {}, parse_set(args.set))
+        return merge(presets, parse_set(args.set))
     except ValueError as err:
         raise InputError(None, "--set", str(err)) from None
 
@@ -141,10 +155,17 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     return 0
 
 
+def run_threads(args) -> int | None:
+    """Each run's ``env.native_threads``: its ``--cpus-per-run`` share rounded up; on a cluster without
+    it, the one CPU Ray reserves per run; else None (the cores the run's process may use)."""
+    if args.cpus_per_run is not None:
+        return max(1, math.ceil(args.cpus_per_run))
+    return 1 if args.ray_address is not None else None
+
+
 def check_cluster_flags(args) -> None:
     """The cluster-only options need ``--ray-address``; ``--runs-per-device`` is local only."""
-    cluster_only = {"--gpus-per-run": args.gpus_per_run, "--cpus-per-run": args.cpus_per_run}
-    cluster_only["--max-retries"] = args.max_retries
+    cluster_only = {"--gpus-per-run": args.gpus_per_run, "--max-retries": args.max_retries}
     if args.ray_address is None:
         for flag, value in cluster_only.items():
             if value is not None:
@@ -209,7 +230,12 @@ def add_queue_options(p, unit: str, prefix: str, default_runs_per_device: int | 
         "cluster has GPUs, else 0",
     )
     p.add_argument(
-        "--cpus-per-run", type=number(0, unit="CPUs"), default=None, metavar="C", help="with --ray-address: default 1"
+        "--cpus-per-run",
+        type=number(0, unit="CPUs"),
+        default=None,
+        metavar="C",
+        help="CPU threads of each run's native physics (env.native_threads, C rounded up); with --ray-address "
+        "also the CPUs Ray reserves per run (default 1 there)",
     )
     p.add_argument(
         "--max-retries",
@@ -247,6 +273,7 @@ def add_ablate(sub) -> None:
             help="env steps per run (default: the task's ppo.num_timesteps)",
         )
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
+        add_cpu_option(q)
         add_queue_options(q, "run", "", default_runs_per_device=1, store_example="docs/results/ablations/NAME")
         if name == "root-noise":
             q.add_argument(

@@ -181,7 +181,7 @@ def _content(args):
 
 def _video(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.g1motion.robot_io import read_npz
     from egohtr_rl.render import check_renderer, render_video
     from egohtr_rl.scene.mesh import load_mesh
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from egohtr_rl.envs.native import usable_cores
 from egohtr_rl.envs.sampling import SamplingConfig
 
 
@@ -127,8 +128,9 @@ class EnvConfig:
     # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
     solver_iterations: int = 10
     solver_ls_iterations: int = 20
-    # MJX's implementation: "jax" (default) or "warp" (MuJoCo Warp; pip install -e .[warp]);
-    # egohtr_rl/envs/physics.py
+    # the physics: MJX's "jax" (default) or "warp" implementation (MuJoCo Warp; pip install -e .[warp]),
+    # or "native", MuJoCo's C library on native_threads CPU threads; egohtr_rl/envs/physics.py
     physics: str = "jax"
+    native_threads: int = field(default_factory=usable_cores)  # default: the cores this process may use
     warp_contacts_per_env: int = 0  # 0: the task's contact pairs' most contacts x 1.5
     warp_constraint_rows_per_env: int = 0  # 0: 4 per contact + 2 per joint

@@ -1,5 +1,6 @@
-"""Where the env's physics runs: MJX's JAX implementation or its Warp implementation (MuJoCo Warp
-behind the same ``mjx`` API), and the one place that reads contacts and constraint forces.
+"""Where the env's physics runs: MJX's JAX implementation, its Warp implementation (MuJoCo Warp
+behind the same ``mjx`` API) or MuJoCo's own C library on the CPU's threads (``native``,
+``egohtr_rl/envs/native.py``), and the one place that reads contacts and constraint forces.
 
 The two implementations lay out their internals differently (JAX: ``data._impl.contact`` and
 ``efc_force`` with one slot per candidate contact; Warp: ``contact__*`` arrays shared by every world
@@ -14,8 +15,8 @@ rewards and observations need:
 reads MuJoCo sensors that ``add_contact_sensors`` puts in the model: a touch sensor per foot (every
 contact of the foot body whose force ray crosses a box around its sole) and a contact sensor per
 penalised geom (its number of active contacts). Both implementations compute those sensors, so the
-Warp implementation reads them; ``tests/envs/test_physics.py`` checks that the two readers agree on
-recorded states.
+Warp and native implementations read them; ``tests/envs/test_physics.py`` checks that the two readers
+agree on recorded states.
 
 Warp sizes its contact and constraint buffers up front (MJX passes them to ``make_data``):
 ``naconmax`` counts contacts over every world of a batch, ``njmax`` constraint rows per world.
@@ -23,6 +24,7 @@ Warp sizes its contact and constraint buffers up front (MJX passes them to ``mak
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import jax
@@ -32,10 +34,17 @@ import numpy as np
 from mujoco import mjx
 
 from egohtr_rl.envs import rewards as R
+from egohtr_rl.envs.native import Actuation, NativeSim, usable_cores
 from egohtr_rl.errors import InputError
 from egohtr_rl.robot import g1
 
-IMPLEMENTATIONS = ("jax", "warp")
+IMPLEMENTATIONS = ("jax", "warp", "native")
+# MuJoCo Warp's ``OverflowType`` bits that are solver caps, not dropped buffers: the solver or its line
+# search stopped at ``opt.iterations`` / ``opt.ls_iterations``, which the task sets on purpose (as
+# mjlab's tracking task does). Every other bit means contacts or constraint rows were dropped.
+# (mujoco_warp/_src/types.py: ITERATIONS = 1 << 9, LS_ITERATIONS = 1 << 10; tests/envs/test_physics.py
+# checks these against the installed MuJoCo Warp.)
+WARP_SOLVER_CAP_BITS = (1 << 9) | (1 << 10)
 TOUCH_SITE = "{side}_sole_box"  # one per foot, on its ankle-roll body
 TOUCH_SENSOR = "{side}_sole_touch"
 CONTACT_SENSOR = "contact_{geom}"
@@ -64,6 +73,23 @@ def check_physics(config) -> None:
             raise PhysicsError(
                 f"env.{name}", f"expected 0 (sized from the task) or a positive count, got {getattr(config, name)}"
             )
+        if getattr(config, name) and config.physics != "warp":
+            raise PhysicsError(
+                f"env.{name}", f"sizes Warp's buffers; physics = {config.physics!r} cannot honour it (leave it 0)"
+            )
+    cores = usable_cores()
+    if config.native_threads < 1:
+        raise PhysicsError(
+            "env.native_threads",
+            f"expected a thread count >= 1, got {config.native_threads} "
+            f"(default: the {cores} cores this process may use)",
+        )
+    if config.physics == "native" and config.native_threads > cores:
+        print(
+            f"warning: env.native_threads = {config.native_threads} is more than the {cores} cores this process may "
+            "use; the extra threads only wait",
+            file=sys.stderr,
+        )
 
 
 def add_contact_sensors(spec: mujoco.MjSpec, penalised_geoms: tuple[str, ...]) -> None:
@@ -142,35 +168,65 @@ class Physics:
     """One implementation's way to build, reset and read the env's MJX model and data.
 
     ``contacts_per_env`` and ``constraint_rows_per_env`` size Warp's buffers (the JAX implementation
-    sizes its own from the model); ``num_worlds`` is the largest batch that steps at once.
+    sizes its own from the model); ``num_worlds`` is the largest batch that steps at once;
+    ``threads`` step the native implementation's batch.
     """
 
     impl: str = "jax"
     contacts_per_env: int = 0  # 0: from the model's contact pairs (``contact_capacity``)
     constraint_rows_per_env: int = 0  # 0: 4 rows per contact (pyramidal cone, condim 3) + 2 per joint
     num_worlds: int = 1
+    threads: int = 1
 
     def __post_init__(self):
         if self.impl not in IMPLEMENTATIONS:
             raise PhysicsError("env.physics", f"expected one of {', '.join(IMPLEMENTATIONS)}, got {self.impl!r}")
 
-    def put_model(self, model: mujoco.MjModel):
-        if self.impl == "warp":
-            check_warp()
-        return mjx.put_model(model, impl=self.impl)
+    def put_model(self, model: mujoco.MjModel, actuation: Actuation | None = None):
+        """The implementation's model: MJX's on the device, or (native) the C stepper of ``actuation``.
+        Warp's prints a line per capped solve; those caps are counted as a metric instead."""
+        if self.impl == "native":
+            return NativeSim(model, actuation, self.threads)
+        if self.impl == "jax":
+            return mjx.put_model(model, impl="jax")
+        check_warp()
+        mx = mjx.put_model(model, impl="warp")
+        opt = mx.opt._impl
+        return mx.replace(
+            opt=mx.opt.replace(_impl=opt.replace(warn_overflow=opt.warn_overflow & ~WARP_SOLVER_CAP_BITS))
+        )
 
     def make_data(self, mx, model: mujoco.MjModel):
+        if self.impl == "native":
+            return mx.make_data()
         if self.impl == "jax":
             return mjx.make_data(mx)
         contacts = self.contacts_per_env or contact_capacity(model)
         rows = self.constraint_rows_per_env or 4 * contacts + 2 * model.njnt
         return mjx.make_data(model, impl="warp", naconmax=contacts * self.num_worlds, njmax=rows)
 
+    def forward(self, mx, data):
+        """Kinematics, velocities and sensors of ``data``'s state (``mj_forward``)."""
+        return mx.forward(data) if self.impl == "native" else mjx.forward(mx, data)
+
+    def clear_flags(self, data):
+        """``data`` with Warp's overflow flags cleared (they stick until a reset): flags read after a
+        step are that step's."""
+        if self.impl != "warp":
+            return data
+        return data.replace(_impl=data._impl.replace(overflow=jnp.zeros_like(data._impl.overflow)))
+
     def overflowed(self, data) -> jax.Array:
         """Whether a step dropped contacts or constraint rows (Warp's buffers were too small)."""
-        if self.impl == "jax":
+        if self.impl != "warp":
             return jnp.zeros((), bool)
-        return data._impl.overflow != 0
+        return (data._impl.overflow & ~WARP_SOLVER_CAP_BITS) != 0
+
+    def solver_capped(self, data) -> jax.Array:
+        """Whether a step's constraint solver or line search stopped at its iteration cap (Warp reports it)."""
+        if self.impl != "warp":
+            return jnp.zeros((), bool)
+        return (data._impl.overflow & WARP_SOLVER_CAP_BITS) != 0
 
     def reader(self, model: mujoco.MjModel, geom_penalised_body: np.ndarray, num_penalised: int):
         kind = InternalsReader if self.impl == "jax" else SensorReader
@@ -184,7 +240,7 @@ class Physics:
             mask = jnp.reshape(keep_new, keep_new.shape + (1,) * (a.ndim - keep_new.ndim))
             return jnp.where(mask, a, b)
 
-        if self.impl == "jax":
+        if self.impl != "warp":
             return jax.tree_util.tree_map(pick, new, old)
         shared = shared_fields()
         return jax.tree_util.tree_map_with_path(
@@ -193,7 +249,7 @@ class Physics:
 
     def gather(self, pool, index: jax.Array, like):
         """Entries ``index`` of a batched ``pool`` of data, with ``like``'s shared buffers (Warp)."""
-        if self.impl == "jax":
+        if self.impl != "warp":
             return jax.tree_util.tree_map(lambda x: x[index], pool)
         shared = shared_fields()
         return jax.tree_util.tree_map_with_path(

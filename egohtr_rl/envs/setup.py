@@ -10,14 +10,13 @@ import numpy as np
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.physics import add_contact_sensors
 from egohtr_rl.envs.tracking import TrackingEnv
-from egohtr_rl.motion.reference import load_reference
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.scene.build import Terrain, build_cached, footprint_from_motion
 from egohtr_rl.scene.heightmap import Heightmap
 from egohtr_rl.scene.mjcf import FLOOR_GEOM, ContactOptions, add_terrain, min_terrain_distance_m, pair_min_distance_m
-from egohtr_rl.tasks import TaskSpec
+from egohtr_rl.tasks import TaskSpec, task_motion
 
 PENETRATION_LIMIT_M = 0.01
 FLAT_MARGIN_M = 2.0
@@ -70,9 +69,9 @@ def build_parts(task: TaskSpec, world_motion: RobotMotion | None = None) -> EnvP
     """``world_motion`` (default: the task's ``world_reference``, else its reference) is the clip whose
     footprint crops the terrain and whose poses pick the kept contact pairs; a noisy copy of a
     reference trains in its clean world."""
-    motion = load_reference(task.reference, task.terrain_mesh)
+    motion = task_motion(task)
     if world_motion is None and task.world_reference is not None:
-        world_motion = load_reference(task.world_reference, task.terrain_mesh)
+        world_motion = task_motion(task, task.world_reference)
     world = motion if world_motion is None else world_motion
     spec = g1.training_spec()
     contact = ContactOptions(robot_geoms=g1.TRAIN_CONTACT_GEOMS)

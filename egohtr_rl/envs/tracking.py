@@ -1,4 +1,5 @@
-"""Motion tracking of one reference clip on its terrain, in MJX. Pure JAX; brax's Env interface.
+"""Motion tracking of one reference clip on its terrain. Pure JAX; brax's Env interface. The physics
+is MJX (its JAX or Warp implementation) or MuJoCo's C library (``native``), ``egohtr_rl/envs/physics.py``.
 
 Control at 50 Hz (the reference's rate), physics at 200 Hz. ``reset_at(rng, frame)`` starts an
 episode at a reference frame; ``step`` never resets by itself: the batched wrapper in
@@ -20,8 +21,10 @@ from mujoco import mjx
 from egohtr_rl.envs import jmath
 from egohtr_rl.envs import rewards as R
 from egohtr_rl.envs import terms as T
+from egohtr_rl.envs.actuation import pd_command
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.contacts import penalised_contacts
+from egohtr_rl.envs.native import Actuation
 from egohtr_rl.envs.physics import Physics, check_physics
 from egohtr_rl.envs.sampling import bin_of_frames
 from egohtr_rl.motion.types import RobotMotion
@@ -77,12 +80,15 @@ class TrackingEnv(Env):
         check_physics(config)
         self.cfg = config
         self.physics = Physics(
-            config.physics, config.warp_contacts_per_env, config.warp_constraint_rows_per_env, num_worlds
+            config.physics,
+            config.warp_contacts_per_env,
+            config.warp_constraint_rows_per_env,
+            num_worlds,
+            config.native_threads,
         )
         self.mj_model = with_solver_options(mj_model, config)
         if config.physics == "jax":  # the JAX implementation reads contacts from its internals, not sensors
             self.mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-        self.mx = self.physics.put_model(self.mj_model)
         self.dt_s = g1.CONTROL_DT_S
         self.substeps = g1.DECIMATION
         if abs(motion.fps * self.dt_s - 1.0) > 1e-6:
@@ -104,6 +110,14 @@ class TrackingEnv(Env):
         self.default_joint_pos = jnp.asarray(g1.default_joint_pos(self.joint_names), jnp.float32)
         self.action_scale = jnp.asarray(gains.action_scale, jnp.float32)
         self.kd = jnp.asarray(gains.damping, jnp.float32)
+        actuation = Actuation(
+            self.substeps,
+            np.asarray(self.qadr),
+            np.asarray(self.vadr),
+            np.asarray(gains.damping),
+            config.hardware.enabled,
+        )
+        self.mx = self.physics.put_model(self.mj_model, actuation)
         self.foot_body_ids = [mj_model.body(b).id for b in g1.FOOT_BODIES]
         lower, upper = g1.soft_joint_limits(mj_model, self.joint_names)
         self.soft_lower, self.soft_upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
@@ -202,7 +216,7 @@ class TrackingEnv(Env):
             .set(self.ref.joint_vel[frame])
         )
         data = self.physics.make_data(self.mx, self.mj_model).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
-        data = mjx.forward(self.mx, data)
+        data = self.physics.forward(self.mx, data)
         info = {
             "dr": self._draw_randomisation(keys[7], hardware_scale, push_scale),
             "rng": keys[5],
@@ -222,14 +236,20 @@ class TrackingEnv(Env):
     # ------------------------------------------------------------------ step
 
     def step(self, state: State, action: jax.Array) -> State:
+        data0, target = self.physics_inputs(state, action)
+        return self.after_physics(state, action, self._advance(data0, target, state.info["dr"]))
+
+    def physics_inputs(self, state: State, action: jax.Array):
+        """(physics state to step from, joint target): what a control step hands the physics."""
+        target = self.default_joint_pos + self.action_scale * action
+        data0 = self.physics.clear_flags(state.pipeline_state)
+        return data0.replace(xfrc_applied=self._applied_wrenches(state.info["dr"])), target
+
+    def after_physics(self, state: State, action: jax.Array, data) -> State:
+        """The control step's result from the physics state ``data`` it ended in: rewards, terminations,
+        observations and the episode's bookkeeping."""
         info = dict(state.info)
         rng, k_obs = jax.random.split(info["rng"])
-        target = self.default_joint_pos + self.action_scale * action
-        data0 = state.pipeline_state.replace(xfrc_applied=self._applied_wrenches(info["dr"]))
-        mx = self._sim_model(info["dr"])
-        data = jax.lax.fori_loop(
-            0, self.substeps, lambda _, d: mjx.step(mx, self._actuate(d, target, info["dr"])), data0
-        )
         frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
         loads = self._foot_loads(data)
         loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
@@ -266,13 +286,15 @@ class TrackingEnv(Env):
         )
         if self.physics.impl == "warp":  # contacts or constraint rows dropped: the buffers are too small
             metrics["physics_overflow"] = self.physics.overflowed(data).astype(jnp.float32)
+            # the solver stopped at its iteration cap (expected now and then: the caps are set low on purpose)
+            metrics["solver_iteration_cap"] = self.physics.solver_capped(data).astype(jnp.float32)
         done = (terminated | truncated).astype(jnp.float32)
         return State(data, obs, reward, done, metrics, info)
 
     def metric_names(self) -> list[str]:
         names = [f"reward/{k}" for k in self._term_names()]
         names += ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
-        return names + (["physics_overflow"] if self.physics.impl == "warp" else [])
+        return names + (["physics_overflow", "solver_iteration_cap"] if self.physics.impl == "warp" else [])
 
     def _term_names(self) -> list[str]:
         """The active reward terms (non-zero weight), in the config's order."""
@@ -320,16 +342,19 @@ class TrackingEnv(Env):
             geom_friction=self.mx.geom_friction.at[:, 0].set(mu), pair_friction=self.mx.pair_friction.at[:, 0:2].set(mu)
         )
 
+    def _advance(self, data, target, dr):
+        """One control step: ``substeps`` physics steps towards the joint ``target``."""
+        if self.physics.impl == "native":  # the C stepper runs the substeps (and the scaled gains) itself
+            return self.mx.step(data, target, dr["kp"], dr["kd"], dr["friction"])
+        mx = self._sim_model(dr)
+        return jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(mx, self._actuate(d, target, dr)), data)
+
     def _actuate(self, data, target, dr):
-        """Position control with gains scaled by ``dr``: Kp' = s Kp is exactly the target
-        q + s (target - q) for the model's Kp; Kd' = s Kd adds -(s - 1) Kd qdot as a joint force."""
+        """Position control with gains scaled by ``dr`` (``actuation.pd_command``)."""
         if not self.cfg.hardware.enabled:
             return data.replace(ctrl=target)
-        q = data.qpos[self.qadr]
-        qd = data.qvel[self.vadr]
-        ctrl = q + dr["kp"] * (target - q)
-        extra = jnp.zeros(self.mj_model.nv).at[self.vadr].set(-(dr["kd"] - 1.0) * self.kd * qd)
-        return data.replace(ctrl=ctrl, qfrc_applied=extra)
+        ctrl, torque = pd_command(data.qpos[self.qadr], data.qvel[self.vadr], target, dr["kp"], dr["kd"], self.kd)
+        return data.replace(ctrl=ctrl, qfrc_applied=jnp.zeros(self.mj_model.nv).at[self.vadr].set(torque))
 
     def _applied_wrenches(self, dr):
         """Added base mass as its weight on the pelvis; a constant horizontal push on each foot."""

@@ -10,16 +10,22 @@ from pathlib import Path
 import jax
 import mujoco
 import numpy as np
-import onnx
 import onnxruntime as ort
 
 from egohtr_rl.envs import terms as T
 from egohtr_rl.envs.config import RewardConfig
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.errors import InputError
+from egohtr_rl.export.policy_file import (
+    PolicyMetadata,
+    check_graph,
+    metadata_of,
+    parse_metadata,
+    read_metadata,
+    read_model,
+)
 from egohtr_rl.export.step_rewards import StepRewards, StepScorer, step_scorer
 from egohtr_rl.motion.rotations import matrix_from_quat
-from egohtr_rl.readers import head
 from egohtr_rl.render import render_qpos
 from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
@@ -34,22 +40,17 @@ def _rotate_inv(q, v):
 @dataclass
 class OnnxPolicy:
     session: object
-    meta: dict[str, str]
+    metadata: PolicyMetadata  # a dict of the file's metadata fields is parsed on construction
     reference: dict[str, np.ndarray]  # (T, ...) every output but actions
     path: Path | None = None  # the file, named in errors
 
+    def __post_init__(self):
+        if not isinstance(self.metadata, PolicyMetadata):
+            self.metadata = parse_metadata(self.metadata, self.path)
+
     @property
     def num_frames(self) -> int:
-        return int(self.meta["motion_frames"])
-
-    def floats(self, key: str) -> np.ndarray:
-        return np.array([float(v) for v in self.meta[key].split(",")])
-
-    def names(self, key: str) -> list[str]:
-        return self.meta[key].split(",")
-
-    def obs_layout(self) -> list[tuple[str, int]]:
-        return [(n.split(":")[0], int(n.split(":")[1])) for n in self.meta["observation_names"].split(",")]
+        return self.metadata.motion_frames
 
     def act(self, obs: np.ndarray, t: int) -> np.ndarray:
         return self.session.run(
@@ -58,25 +59,17 @@ class OnnxPolicy:
 
 
 def load_onnx_policy(path: Path) -> OnnxPolicy:
-    if not head(path):
-        raise InputError(path, None, "empty file (expected a policy .onnx)")
-    try:
-        model = onnx.load(str(path))
-    except Exception as err:  # protobuf raises DecodeError and others for text or truncated files
-        raise InputError(
-            path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}"
-        ) from None
-    meta = {p.key: p.value for p in model.metadata_props}
-    for key in ("joint_names", "observation_names", "default_joint_pos", "action_scale", "body_names", "motion_frames"):
-        if key not in meta:
-            raise InputError(path, f"metadata.{key}", "missing: not an egohtr-rl policy file")
+    """A policy file, its metadata parsed and checked against its graph, and the clip it holds."""
+    model = read_model(path)
+    meta = metadata_of(model, path)
+    check_graph(meta, model, path)
     try:
         session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     except Exception as err:  # onnxruntime's own exception types
         raise InputError(path, None, f"onnxruntime cannot load the model: {str(err).splitlines()[0][:200]}") from None
     n_obs = session.get_inputs()[0].shape[1]
     names = [o.name for o in session.get_outputs()][1:]
-    frames = int(meta["motion_frames"])
+    frames = meta.motion_frames
     ref = {n: [] for n in names}
     for t in range(frames):
         out = session.run(names, {"obs": np.zeros((1, n_obs), np.float32), "time_step": np.array([[t]], np.float32)})
@@ -87,22 +80,14 @@ def load_onnx_policy(path: Path) -> OnnxPolicy:
 
 def task_of_policy(path: Path) -> Path:
     """The task file a policy was exported from (its ``task_file`` metadata), if it exists here."""
-    if not head(path):
-        raise InputError(path, None, "empty file (expected a policy .onnx)")
-    try:
-        meta = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
-    except Exception as err:  # protobuf raises DecodeError and others for text or truncated files
-        raise InputError(
-            path, None, f"not a readable ONNX model (text, truncated or corrupt?): {type(err).__name__}"
-        ) from None
-    task = meta.get("task_file")
+    task = read_metadata(path).task_file
     if task is None:
         raise InputError(
             path, "metadata.task_file", "names no task file (exported before it was recorded); pass --task"
         )
-    if not Path(task).is_file():
+    if not task.is_file():
         raise InputError(path, "metadata.task_file", f"{task} does not exist on this machine; pass --task")
-    return Path(task)
+    return task
 
 
 class Observer:
@@ -115,36 +100,25 @@ class Observer:
     ):
         self.model = model
         self.policy = policy
-        joints = policy.names("joint_names")
+        meta = policy.metadata
+        joints = meta.joint_names
         self.qadr = np.array([model.joint(n).qposadr[0] for n in joints])
         self.vadr = np.array([model.joint(n).dofadr[0] for n in joints])
-        bodies = policy.names("body_names")
-        self.body_ids = np.array([model.body(b).id for b in bodies])
-        self.anchor_ref = bodies.index(policy.meta["anchor_body_name"])
-        self.anchor_id = model.body(policy.meta["anchor_body_name"]).id
+        self.body_ids = np.array([model.body(b).id for b in meta.body_names])
+        self.anchor_ref = meta.anchor_index
+        self.anchor_id = model.body(meta.anchor_body_name).id
         self.root_id = int(
             model.body_rootid[self.anchor_id]
         )  # the free-floating base, whose subtree COM cvel refers to
-        self.default = policy.floats("default_joint_pos")
+        self.default = meta.default_joint_pos
         by_joint = {model.joint(model.actuator_trnid[i, 0]).name: i for i in range(model.nu)}
         self.act_ids = np.array([by_joint[n] for n in joints])
-        layout = policy.obs_layout()
-        unknown = [name for name, _ in layout if name not in T.OBSERVATIONS]
-        if unknown:
-            raise InputError(
-                policy.path,
-                "metadata.observation_names",
-                f"unknown observation term(s) {', '.join(unknown)} (registered: {', '.join(T.OBSERVATIONS)})",
-            )
-        if "command_frames" in policy.meta:
-            self.command_frames = int(policy.meta["command_frames"])
-        else:  # files exported before the metadata carried it: positions and velocities of every joint per frame
-            self.command_frames = dict(layout).get("command", 2 * len(joints)) // (2 * len(joints))
+        self.command_frames = meta.command_frames
         if heightmap is None:
             heightmap = Heightmap(np.zeros((2, 2)), np.zeros(2), 1.0)
         self.heightmap = heightmap
         self.scan_offsets = np.zeros((1, 2)) if scan is None else scan.offsets_b()
-        fns = [T.OBSERVATIONS[name].fn for name, _ in layout]
+        fns = [T.OBSERVATIONS[name].fn for name, _ in meta.observations]
         self._observe = jax.jit(lambda inputs: [fn(inputs) for fn in fns])
 
     def inputs(self, data: mujoco.MjData, t: int, last_action: np.ndarray):
@@ -182,7 +156,7 @@ class Observer:
 
     def __call__(self, data: mujoco.MjData, t: int, last_action: np.ndarray) -> np.ndarray:
         parts = [np.asarray(p, np.float64).ravel() for p in self._observe(self.inputs(data, t, last_action))]
-        for (name, size), part in zip(self.policy.obs_layout(), parts):
+        for (name, size), part in zip(self.policy.metadata.observations, parts):
             if part.size != size:
                 raise InputError(
                     self.policy.path,
@@ -246,9 +220,9 @@ def rollout(
     data.qvel[3:6] = _rotate_inv(ref["body_quat_w"][0, 0], ref["body_ang_vel_w"][0, 0])
     data.qvel[observer.vadr] = ref["joint_vel"][0]
     mujoco.mj_forward(model, data)
-    body_ids = np.array([model.body(b).id for b in policy.names("body_names")])
+    body_ids = np.array([model.body(b).id for b in policy.metadata.body_names])
     feet = tuple(frozenset(model.geom(name).id for name in side) for side in g1.FOOT_GEOMS)
-    scale, default = policy.floats("action_scale"), policy.floats("default_joint_pos")
+    scale, default = policy.metadata.action_scale, policy.metadata.default_joint_pos
     action = np.zeros(len(default))
     errors, forces, traj = [0.0], [foot_forces_n(model, data, feet)], [data.qpos.copy()]
     rewards = None if scorer is None else StepRewards(scorer)
@@ -296,18 +270,9 @@ def policy_rollout(
     config = load_run_config(task_path)
     # Plain MuJoCo has a broadphase: keep every robot-terrain pair, as the robot's world would.
     parts = build_parts(replace(config.task, pair_margin_m=0.0))
-    scan = None
-    if "height_scan_size_m" in policy.meta:
-        sx, sy = policy.floats("height_scan_size_m")
-        scan = ScanPattern((float(sx), float(sy)), float(policy.meta["height_scan_spacing_m"]))
-    elif "height_scan" in dict(policy.obs_layout()):
-        raise InputError(
-            policy_path,
-            "metadata.height_scan_size_m",
-            "the policy observes a height scan but the file does not describe it; re-export it",
-        )
-    dt = float(policy.meta["control_dt"])
-    substeps = int(round(dt / parts.model.opt.timestep))
+    meta = policy.metadata
+    dt = meta.control_dt_s
+    substeps = meta.substeps(parts.model.opt.timestep, policy_path)
     scorer = None
     if score:
         if parts.motion.num_frames != policy.num_frames:
@@ -319,12 +284,12 @@ def policy_rollout(
         scorer = step_scorer(
             parts.model,
             policy.reference,
-            policy.names("body_names"),
-            policy.names("joint_names"),
+            list(meta.body_names),
+            list(meta.joint_names),
             parts.motion,
             rewards or config.env.rewards,
         )
-    run = rollout(parts.model, policy, parts.heightmap, scan, substeps, scorer=scorer)
+    run = rollout(parts.model, policy, parts.heightmap, meta.scan, substeps, scorer=scorer)
     return PolicyRollout(run, policy, parts.model, dt)
 
 

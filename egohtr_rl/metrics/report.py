@@ -10,10 +10,10 @@ import numpy as np
 
 from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.errors import InputError
+from egohtr_rl.g1motion.robot_io import read_npz
 from egohtr_rl.metrics.motion_metrics import JointSet, MetricOptions, apply_lag, compute_metrics, estimate_lag_frames
 from egohtr_rl.motion.load import LoadOptions, detect_format, load_human, pick_skeleton_map
 from egohtr_rl.motion.resample import lerp_frames, sample_times
-from egohtr_rl.motion.robot_io import read_npz
 from egohtr_rl.motion.skeleton_map import load_skeleton_map, mean_joint
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.readers import npz_keys

@@ -1,4 +1,5 @@
-"""Motion data: the HumanMotion / RobotMotion types, loaders, writers and resampling."""
+"""Human motion (BVH, joint positions, SMPL-X: loading, units, resampling, contact labels) and the shared
+HumanMotion / RobotMotion types. G1 motion files are ``egohtr_rl.g1motion``, above ``robot`` and ``scene``."""
 
 from egohtr_rl.motion.types import HumanMotion, RobotMotion
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -123,6 +123,22 @@ class RobotMotion:
             return self.body_names.index(name)
         except ValueError:
             raise InputError(self.source, "body_names", f"body '{name}' not found") from None
+
+    def window(self, start_frame: int, end_frame: int) -> RobotMotion:
+        """Frames ``start_frame`` to ``end_frame`` (both included) of the clip, as a clip of its own."""
+        if not 0 <= start_frame < end_frame < self.num_frames:
+            raise ValueError(f"window {start_frame}-{end_frame} is not inside frames 0-{self.num_frames - 1}")
+        cut = slice(start_frame, end_frame + 1)
+        per_frame = (
+            "joint_pos",
+            "joint_vel",
+            "body_pos_w",
+            "body_quat_w",
+            "body_lin_vel_w",
+            "body_ang_vel_w",
+            "contact",
+        )
+        return replace(self, **{name: getattr(self, name)[cut] for name in per_frame})
 
     @property
     def root_pos_w(self) -> np.ndarray:

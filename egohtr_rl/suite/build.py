@@ -19,8 +19,8 @@ from tqdm import tqdm
 from egohtr_rl.atomic import atomic_open, atomic_path
 from egohtr_rl.cache import cache_base
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.reference import load_reference
-from egohtr_rl.motion.robot_io import write_npz
+from egohtr_rl.g1motion.reference import load_reference
+from egohtr_rl.g1motion.robot_io import write_npz
 from egohtr_rl.scene import fitted
 from egohtr_rl.schema import load_toml
 from egohtr_rl.task_new import NAME_RE, new_task, task_toml

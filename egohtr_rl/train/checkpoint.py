@@ -100,7 +100,26 @@ def load_checkpoint(path: Path, learner_template=None) -> dict:
         raise InputError(
             path, None, f"checkpoint does not match this run's networks: {type(err).__name__}: {err}"
         ) from None
+    if learner_template is not None:
+        _check_shapes(path, learner_template, out["learner"])
     return out
+
+
+def _check_shapes(path: Path, template, restored) -> None:
+    """An ``InputError`` naming the first array of ``restored`` whose shape is not ``template``'s
+    (a checkpoint of other networks or observations restores without complaint otherwise)."""
+    for (where, want), got in zip(
+        jax.tree_util.tree_flatten_with_path(template)[0], jax.tree_util.tree_leaves(restored)
+    ):
+        if np.shape(want) != np.shape(got):
+            name = jax.tree_util.keystr(where)
+            raise InputError(
+                path,
+                None,
+                f"the checkpoint's learner does not match this run's: {name} has shape {list(np.shape(got))}, "
+                f"expected {list(np.shape(want))}; resume with the networks it was trained with or train into a "
+                "new --out",
+            )
 
 
 def _restore(data: bytes, path: Path) -> dict:

@@ -108,8 +108,20 @@ def load_run_config(
 
 # The run's input files, recorded with their content hashes in config.json.
 INPUT_FIELDS = ("reference", "world_reference", "terrain_mesh")
-# What a resumed run may change: how far and how often (the wall-clock budget is not configuration).
-RESUMABLE = ("ppo.num_timesteps", "ppo.num_evals")
+# What a resumed run may change: how far and how often (the wall-clock budget is not configuration),
+# how many envs it steps, and where its physics runs (the policy and learner state depend on neither:
+# a run started on a CPU with native physics goes on with MJX on a GPU). config.json's ``segments``
+# records each session.
+RESUMABLE = (
+    "ppo.num_timesteps",
+    "ppo.num_evals",
+    "ppo.num_envs",  # the learner state holds no per-env array: a GPU continues a CPU run with its batch
+    "ppo.eval_envs",
+    "env.physics",
+    "env.native_threads",
+    "env.warp_contacts_per_env",
+    "env.warp_constraint_rows_per_env",
+)
 
 
 def file_sha256(path: str | Path) -> str:
@@ -133,15 +145,39 @@ def input_records(task: TaskSpec) -> dict:
     }
 
 
-def to_dict(cfg: RunConfig, terrain_key: str | None = None, reference_origin: dict | None = None) -> dict:
+def to_dict(
+    cfg: RunConfig,
+    terrain_key: str | None = None,
+    reference_origin: dict | None = None,
+    segments: list[dict] | None = None,
+) -> dict:
     """config.json: the resolved task (paths as strings), env and PPO options, and the provenance of
     the inputs: each input file with its SHA-256, the scene cache's terrain key and, for a clip that
-    stands in for the task's own (a noisy copy, say), how it was made."""
+    stands in for the task's own (a noisy copy, say), how it was made; ``segments``: each session of
+    the run (its first env step, physics, threads and device)."""
     out = options_dict(cfg)
     out["inputs"] = input_records(cfg.task)
     out["terrain_key"] = terrain_key
     out["reference_origin"] = reference_origin
+    out["segments"] = list(segments or [])
     return out
+
+
+def segment_record(cfg: RunConfig, start_step: int, device: str, started_utc: str) -> dict:
+    """One session of a run, as ``segments`` in config.json lists it."""
+    record = {"start_step": int(start_step), "physics": cfg.env.physics, "device": device, "started_utc": started_utc}
+    if cfg.env.physics == "native":
+        record["native_threads"] = cfg.env.native_threads
+    return record
+
+
+def recorded_segments(run_dir: Path) -> list[dict]:
+    """The ``segments`` a run's config.json lists so far (none for a new run or one from before them)."""
+    path = run_dir / "config.json"
+    if not path.is_file():
+        return []
+    found = load_json_object(path, "run config").raw.get("segments")
+    return [s for s in found if isinstance(s, dict)] if isinstance(found, list) else []
 
 
 def config_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -178,6 +214,16 @@ def _margin(task: Table) -> float:
     return margin
 
 
+def _window(task: Table) -> tuple[float, float] | None:
+    """``task.window_s``: None or [start, end] seconds (runs before it was recorded train the whole clip)."""
+    value = task.raw.get("window_s")
+    if value is None:
+        return None
+    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(x, (int, float)) for x in value)):
+        raise task.error("window_s", f"expected [start, end] in seconds, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
 def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> RunConfig:
     """The configuration a run trained with, from its config.json alone (the task file may have
     changed or gone since). An input file whose bytes changed since training is an ``InputError``
@@ -186,7 +232,7 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
     # "reference_noise": the name of "reference_origin" in runs before the one results vocabulary
-    known = ("task", "env", "ppo", "inputs", "terrain_key", "reference_origin", "reference_noise")
+    known = ("task", "env", "ppo", "inputs", "terrain_key", "reference_origin", "reference_noise", "segments")
     raw = load_json_object(cfg_path, "run config").only(known)
     t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
     path_or_none = lambda key: None if t.raw.get(key) is None else Path(t.string(key))  # noqa: E731
@@ -200,6 +246,7 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
         terrain_scale=t.string("terrain_scale", "scaled"),
         pair_margin_m=_margin(t),
         world_reference=path_or_none("world_reference"),
+        window_s=_window(t),
     )
     env = _check_env(
         override_dataclass(EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")),

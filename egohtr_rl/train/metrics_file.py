@@ -26,6 +26,7 @@ CSV_FIELDS = (
     "noise_free_end_frame",
     "episode_reward",
     "episode_length",
+    "solver_cap_per_step",  # Warp only: the fraction of env steps whose solver stopped at its iteration cap
 )
 
 

@@ -2,7 +2,8 @@
 
 import tomllib
 
-# A CPU smoke run: compiles the whole pipeline and takes a few PPO updates (CI).
+# A CPU smoke run: compiles the whole pipeline and takes a few PPO updates (CI), on MuJoCo's C physics
+# (tests/envs checks MJX itself; `--smoke --set env.physics="jax"` smokes MJX).
 SMOKE = {
     "ppo": {
         "num_timesteps": 2048,
@@ -15,7 +16,20 @@ SMOKE = {
         "policy_hidden": [32, 32],
         "value_hidden": [32, 32],
     },
-    "env": {"max_episode_s": 2.0},
+    "env": {"max_episode_s": 2.0, "physics": "native"},
+}
+
+# Training on a CPU: MuJoCo's C physics on every core this process may use, and a batch, networks
+# and evaluation sized for a few cores (measured on a 2-core machine: docs/results/throughput/).
+CPU = {
+    "ppo": {
+        "num_envs": 256,
+        "policy_hidden": [256, 128, 128],
+        "value_hidden": [256, 128, 128],
+        "eval_envs": 64,
+        "num_evals": 20,
+    },
+    "env": {"physics": "native"},
 }
 
 

@@ -10,6 +10,7 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import time
@@ -33,6 +34,8 @@ from egohtr_rl.train.config import (
     input_records,
     options_dict,
     read_run_config,
+    recorded_segments,
+    segment_record,
     to_dict,
 )
 from egohtr_rl.train.eval_report import write_eval_outputs
@@ -72,13 +75,12 @@ def train(
     A resume must use the configuration the run started with (``check_resume``); config.json records
     it with the inputs' hashes, the terrain key and ``reference_origin`` (how a substitute clip was made).
     """
-    run_dir.mkdir(parents=True, exist_ok=True)
     check_resume(run_dir, cfg)
     terrain_key = None
     if env is None:
         parts = build_parts(cfg.task)
         env, terrain_key = make_env(cfg.task, cfg.env, parts, num_worlds(cfg)), parts.terrain_key
-    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_origin))
+    run_dir.mkdir(parents=True, exist_ok=True)  # once the task's inputs have been read and checked
     p = cfg.ppo
     batched = AdaptiveStartWrapper(env)
     learner = Learner(batched, p, steps_per_epoch(p))
@@ -91,6 +93,11 @@ def train(
     if ckpt:
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
         print(f"{run_dir}: resuming from checkpoint {ckpt_path.name} at {step:,} env steps", flush=True)
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    # the sessions that led to the checkpoint (one that saved nothing before this one started is dropped)
+    segments = [s for s in recorded_segments(run_dir) if ckpt and s.get("start_step", 0) < step]
+    segments.append(segment_record(cfg, step, jax.devices()[0].device_kind, started))
+    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_origin, segments))
     eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
     writer = _tensorboard(run_dir)
     bar = tqdm(
@@ -125,6 +132,8 @@ def train(
             episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
             episode_length=train_metrics.get("episode/length", float("nan")),
         )
+        if "episode/solver_iteration_cap" in train_metrics:  # Warp: env steps whose solver stopped at its cap
+            row["solver_cap_per_step"] = round(train_metrics["episode/solver_iteration_cap"], 5)
         append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
         save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)

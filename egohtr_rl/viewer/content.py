@@ -110,7 +110,7 @@ def scan_points(model: mujoco.MjModel, qpos: np.ndarray, heightmap: Heightmap, p
 def from_motion_file(path: Path, terrain_path: Path | None = None) -> ViewContent:
     """A G1 motion in any accepted format on the mesh it was retargeted onto (if given)."""
     # lazy: the scene and motion stacks only for this input kind
-    from egohtr_rl.motion.reference import load_reference
+    from egohtr_rl.g1motion.reference import load_reference
     from egohtr_rl.scene.mesh import load_mesh
 
     motion = load_reference(path, terrain_path)
@@ -265,7 +265,7 @@ def from_policy(policy_path: Path, task_path: Path, rewards=None) -> ViewContent
     model = visual_model()
     qpos = retarget_qpos(run.qpos, done.model, model)
     ref = done.policy.reference
-    joints = done.policy.names("joint_names")
+    joints = list(done.policy.metadata.joint_names)
     ghost = qpos_from_root_joints(ref["body_pos_w"][:, 0], ref["body_quat_w"][:, 0], ref["joint_pos"], joints, model)
     end = len(qpos) - 1
     status = "reached the clip's end" if run.success else f"terminated at frame {end}: {run.end_reason}"

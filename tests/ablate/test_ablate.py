@@ -48,7 +48,7 @@ def test_drift_noise_statistics():
 
 
 def test_noisy_reference_moves_every_body_together():
-    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.g1motion.robot_io import read_npz
 
     m = read_npz(DEMO / "climb_box_up_g1.npz")
     n = noisy_reference(m, 0.05, "iid", seed=3)
@@ -64,7 +64,7 @@ def test_noisy_reference_trains_in_the_clean_world(tmp_path):
     import dataclasses
 
     from egohtr_rl.envs.setup import build_parts
-    from egohtr_rl.motion.robot_io import read_npz, write_npz
+    from egohtr_rl.g1motion.robot_io import read_npz, write_npz
     from egohtr_rl.tasks import load_task
 
     task = load_task(REPO / "tasks" / "climb_box_up.toml")
@@ -117,8 +117,8 @@ def test_max_sr_and_conv_on_synthetic_curves(tmp_path):
 
 
 def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
-    from egohtr_rl.motion.reference import load_reference
-    from egohtr_rl.motion.robot_io import read_npz
+    from egohtr_rl.g1motion.reference import load_reference
+    from egohtr_rl.g1motion.robot_io import read_npz
     from egohtr_rl.tasks import load_task
 
     task = REPO / "tasks" / "flat_cmu_01_01.toml"

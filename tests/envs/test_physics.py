@@ -12,6 +12,7 @@ import pytest
 from mujoco import mjx
 
 from egohtr_rl.envs.contacts import penalised_contacts
+from egohtr_rl.envs.native import Actuation, NativeSim
 from egohtr_rl.envs.physics import InternalsReader, Physics, PhysicsError, SensorReader, contact_capacity
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.export.sim2sim import foot_forces_n
@@ -92,6 +93,29 @@ def test_touching_bodies_agree_between_readers(recorded, both):
     assert {"pelvis", "left_knee_link"} & {pen.body_names[i] for i in np.flatnonzero(sunk.any(axis=0))}
 
 
+def test_native_physics_reads_the_same_loads_and_touches(recorded, both):
+    """MuJoCo's C library behind the env (``native``) reads its sensors: the same touching bodies as
+    MJX's internals, and foot loads as MJX's (float32, its own solver) on the standing states."""
+    model, states, pen = recorded
+    names = g1.actuated_joint_names(model)
+    actuation = Actuation(
+        g1.DECIMATION,
+        np.array(g1.joint_qpos_indices(model, names)),
+        np.array(g1.joint_dof_indices(model, names)),
+        g1.gains(model).damping,
+    )
+    sim = NativeSim(model, actuation, threads=2)
+    sensors = SensorReader(model, pen.geom_body, len(pen.body_names))
+    qpos, qvel, ctrl = (jnp.asarray(np.stack(x), jnp.float32) for x in zip(*states))
+    data = jax.vmap(lambda q, v, c: sim.forward(sim.make_data().replace(qpos=q, qvel=v, ctrl=c)))(qpos, qvel, ctrl)
+    loads, touching = np.asarray(jax.vmap(sensors.foot_loads_n)(data)), np.asarray(jax.vmap(sensors.touching)(data))
+    loads_internal, _, touch_internal, _ = both
+    np.testing.assert_array_equal(touching, touch_internal)
+    standing = slice(0, len(states) - 3)
+    assert (loads[standing] > 50.0).sum() >= 10
+    np.testing.assert_allclose(loads[standing], loads_internal[standing], rtol=0.15, atol=5.0)
+
+
 def test_warp_buffers_are_sized_from_the_pairs_and_bad_settings_name_their_field(recorded):
     from dataclasses import replace
 
@@ -104,7 +128,7 @@ def test_warp_buffers_are_sized_from_the_pairs_and_bad_settings_name_their_field
         1 if t == mujoco.mjtGeom.mjGEOM_SPHERE else 2 if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 8 for t in types
     )
     assert contact_capacity(model) == int(np.ceil(1.5 * most))
-    with pytest.raises(PhysicsError, match="expected one of jax, warp, got 'mujoco'") as err:
+    with pytest.raises(PhysicsError, match="expected one of jax, warp, native, got 'mujoco'") as err:
         Physics("mujoco")
     assert err.value.field == "env.physics"
     with pytest.raises(PhysicsError, match="'warp' does not run the hardware variant"):

@@ -23,7 +23,9 @@ N = 4
 def wrapped():
     # a negative anchor threshold ends every episode at its first step
     cfg = EnvConfig(
-        terminations=TerminationConfig(anchor_height_m=-1.0), sampling=SamplingConfig(reset_pool_fraction=1.0)
+        terminations=TerminationConfig(anchor_height_m=-1.0),
+        sampling=SamplingConfig(reset_pool_fraction=1.0),
+        physics="native",  # the wrapper's bookkeeping, not MJX, is under test
     )
     env = make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg)
     w = AdaptiveStartWrapper(env)

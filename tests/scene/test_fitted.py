@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.robot_io import read_npz
+from egohtr_rl.g1motion.robot_io import read_npz
 from egohtr_rl.scene import fitted
 from tests.conftest import DEMO
 

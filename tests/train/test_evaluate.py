@@ -28,8 +28,7 @@ NEVER_FALLS = TerminationConfig(anchor_height_m=5.0, gravity_z=3.0, end_effector
 
 
 def cut(motion: RobotMotion, frames: int) -> RobotMotion:
-    arrays = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w", "contact")
-    return replace(motion, **{k: getattr(motion, k)[:frames] for k in arrays})
+    return motion.window(0, frames - 1)
 
 
 def zero_policy(params, deterministic=True):
@@ -47,7 +46,8 @@ def flat_parts():
 
 def make(flat_parts, motion) -> TrackingEnv:
     parts, _, valid = flat_parts
-    cfg = EnvConfig(terminations=NEVER_FALLS, max_episode_s=1.0)  # a training cap of 50 steps < the clip's 150
+    # a training cap of 50 steps < the clip's 150; MuJoCo's C physics (evaluation is not about MJX)
+    cfg = EnvConfig(terminations=NEVER_FALLS, max_episode_s=1.0, physics="native")
     return TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
 
 

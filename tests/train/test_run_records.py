@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from egohtr_rl.errors import InputError
+from egohtr_rl.g1motion.robot_io import read_npz, write_npz
 from egohtr_rl.motion.noise import noisy_reference
-from egohtr_rl.motion.robot_io import read_npz, write_npz
 from egohtr_rl.train.config import load_run_config, read_run_config, to_dict
 from egohtr_rl.train.run import check_resume
 from tests.conftest import REPO
@@ -23,9 +23,8 @@ FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
 
 def noisy_run_dir(tmp_path, sigma_m: float = 0.05):
     """A run directory as ``runner.run_one`` leaves it for a noisy-reference run (before training)."""
-    cfg = load_run_config(
-        FLAT, {"ppo": {"num_envs": 8, "num_minibatches": 2, "eval_envs": 4, "policy_hidden": [8], "value_hidden": [8]}}
-    )
+    ppo = {"num_envs": 8, "num_minibatches": 2, "eval_envs": 4, "policy_hidden": [8], "value_hidden": [8]}
+    cfg = load_run_config(FLAT, {"ppo": ppo, "env": {"physics": "native"}})
     run = tmp_path / "run"
     run.mkdir()
     noisy_path = run / "reference_noisy.npz"

@@ -1,6 +1,8 @@
 """The viewer in a real browser (headless Chromium, software WebGL): the live server draws the G1
 where the camera puts its pelvis and a frame-slider move in the page changes the picture; the
-recorded folder plays from a plain static file server, its timeline running.
+recorded folder plays from a plain static file server, its timeline running. viser's client tells
+a software-WebGL browser so in a notice over the scene; every page hides it, and every screenshot
+is taken with no notice on the page.
 
 Screenshots go to ``$EGOHTR_RL_SCREENSHOTS`` when it is set (the README's pictures come from here)."""
 
@@ -57,6 +59,53 @@ def browser(chromium):
         b.close()
 
 
+# viser's client (``BrowserWarning.tsx``, viser 1.1.1) shows this Mantine notification, which never closes by
+# itself, over the scene when the WebGL renderer is a software one (SwiftShader here)
+SOFTWARE_WEBGL_NOTICE = "Software WebGL rendering detected"
+SOFTWARE_WEBGL_NOTICE_ID = "webgl-software-rendering"
+# A style sheet that hides it, put in the page before the client's scripts run: no click needed, so a page
+# whose main thread is busy decoding a recording (seconds on two loaded cores) cannot keep it on screen.
+HIDE_NOTICE = f"""
+new MutationObserver((_, observer) => {{
+  if (!document.head) return;
+  const style = document.createElement("style");
+  style.textContent = "#{SOFTWARE_WEBGL_NOTICE_ID} {{ display: none !important; }}";
+  document.head.appendChild(style);
+  observer.disconnect();
+}}).observe(document, {{ childList: true, subtree: true }});
+"""
+
+
+def open_page(browser, url: str):
+    """A page of ``url`` with viser's software-WebGL notice hidden. Headless Chromium draws with
+    SwiftShader, so the notice always comes: waiting for it checks that the hidden element is that
+    notice (a client that renamed it would leave it on screen, which ``check_no_notice`` refuses)."""
+    page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
+    page.add_init_script(script=HIDE_NOTICE)
+    page.goto(url)
+    page.locator(f"#{SOFTWARE_WEBGL_NOTICE_ID}").wait_for(state="attached", timeout=120_000)
+    check_no_notice(page)
+    return page
+
+
+def check_no_notice(page) -> None:
+    """Nothing covers the scene: the software-WebGL notice is not shown, nor is any other notification."""
+    assert not page.get_by_text(SOFTWARE_WEBGL_NOTICE).is_visible(), "the software-WebGL notice is on the page"
+    shown = page.locator(".mantine-Notification-root:visible")
+    assert shown.count() == 0, f"a notification covers the scene: {shown.all_inner_texts()}"
+
+
+def seek_to_start(page) -> None:
+    """Type 0 into the player's time field: viser's player jumps to the recording's start and pauses
+    (``FilePlayback.tsx``); then give software WebGL a few seconds to draw that frame."""
+    time_field = page.locator("input.mantine-NumberInput-input").first
+    time_field.fill("0", timeout=120_000)
+    time_field.blur(timeout=120_000)
+    page.wait_for_timeout(5000)  # had it kept playing, the field would read 5 s or more by now
+    shown = time_field.input_value()
+    assert float(shown) < 0.05, f"the player did not stay at the start: it shows {shown} s"
+
+
 def keep(png: Path, name: str) -> None:
     out = os.environ.get("EGOHTR_RL_SCREENSHOTS")
     if out:
@@ -89,9 +138,11 @@ def project(point, position, look_at, fov_rad, size) -> np.ndarray:
 
 def wait_for_pixels(page, path: Path, min_pixels: int = 300, timeout_s: float = 240.0) -> np.ndarray:
     """Screenshots until the G1 shows: software WebGL on two cores takes tens of seconds to draw the
-    first frames in full colour (the scene fades in while the recording loads)."""
+    first frames in full colour (the scene fades in while the recording loads). Each with no notice
+    over the scene."""
     deadline = time.time() + timeout_s
     while True:
+        check_no_notice(page)
         page.screenshot(path=path, timeout=120_000)
         mask = robot_mask(path)
         if mask.sum() >= min_pixels or time.time() > deadline:
@@ -123,11 +174,10 @@ def test_live_viewer_draws_the_g1_at_its_pelvis_and_follows_the_slider(browser, 
         pelvis = timeline.viewer.robot.pelvis_w[0]
         position = pelvis + np.array([0.3, -3.2, 0.6])
         look_at = pelvis + np.array([0.45, 0.0, 0.0])  # the pelvis sits left of the image centre
-        page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
         query = (
             f"initialCameraPosition={','.join(map(str, position))}&initialCameraLookAt={','.join(map(str, look_at))}"
         )
-        page.goto(f"http://127.0.0.1:{port}/?{query}")
+        page = open_page(browser, f"http://127.0.0.1:{port}/?{query}")
         deadline = time.time() + 60
         while not server.get_clients() and time.time() < deadline:
             time.sleep(0.5)
@@ -146,6 +196,7 @@ def test_live_viewer_draws_the_g1_at_its_pelvis_and_follows_the_slider(browser, 
             time.sleep(0.5)
         assert timeline.frame.value == content.num_frames - 1
         page.wait_for_timeout(3000)
+        check_no_notice(page)
         page.screenshot(path=tmp_path / "last.png", timeout=120_000)
         last = robot_mask(tmp_path / "last.png")
         moved = check_pelvis_pixel(last, timeline.viewer.robot.pelvis_w[-1], *camera)
@@ -187,25 +238,29 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
             'window.__VISER_EMBED_DATA__="' not in client
             and recording == (site / "task" / "recording.viser").read_bytes()
         )
-        pages = (
-            ("task/index.html", "viewer_task.png"),
-            ("rollout/index.html", "viewer_rollout.png"),
+        pages = (  # (page, its picture while playing, its picture paused at the clip's start)
+            ("task/index.html", "viewer_task.png", None),
+            ("rollout/index.html", "viewer_rollout.png", None),
             # playing, software WebGL draws the G1's meshes a few frames behind the skeleton's points:
-            # the README's picture of this mode is of one frame (README, "Look at it in the browser")
-            ("human/index.html", None),
+            # the README's picture of this mode is of one frame, paused
+            ("human/index.html", None, "viewer_skeleton.png"),
         )
-        for page_name, shot in pages:
-            page = browser.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
-            page.goto(f"http://127.0.0.1:{port}/{page_name}")
+        for page_name, shot, paused_shot in pages:
+            page = open_page(browser, f"http://127.0.0.1:{port}/{page_name}")
             mask = wait_for_pixels(page, tmp_path / "a.png")
             assert mask.sum() > 300, f"{page_name}: the G1 is not on the canvas"
             if shot:
                 keep(tmp_path / "a.png", shot)
             # the recording plays: two pictures a few seconds apart show the G1 in another pose
             page.wait_for_timeout(3000)
+            check_no_notice(page)
             page.screenshot(path=tmp_path / "b.png", timeout=120_000)
             later = robot_mask(tmp_path / "b.png")
             assert (mask ^ later).sum() > 200, f"{page_name}: the timeline does not play"
+            if paused_shot:
+                seek_to_start(page)
+                assert wait_for_pixels(page, tmp_path / "c.png").sum() > 300, f"{page_name}: no G1 at the start"
+                keep(tmp_path / "c.png", paused_shot)
             page.close()
     finally:
         server.terminate()

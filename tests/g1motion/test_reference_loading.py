@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
-from egohtr_rl.motion import reference as ref_mod
-from egohtr_rl.motion.reference import converted_path, load_reference
-from egohtr_rl.motion.robot_io import read_npz, write_lafan_csv, write_npz
+from egohtr_rl.g1motion import reference as ref_mod
+from egohtr_rl.g1motion.reference import converted_path, load_reference
+from egohtr_rl.g1motion.robot_io import read_npz, write_lafan_csv, write_npz
 from egohtr_rl.tasks import load_task
 
 DEMO = Path(__file__).resolve().parents[2] / "assets" / "demo"

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.convert import convert_g1_motion, detect_format
-from egohtr_rl.motion.robot_io import read_npz, write_lafan_csv, write_npz
+from egohtr_rl.g1motion.convert import convert_g1_motion
+from egohtr_rl.g1motion.detect import detect_format
+from egohtr_rl.g1motion.robot_io import read_npz, write_lafan_csv, write_npz
 from egohtr_rl.robot import g1
 
 DEMO = Path(__file__).resolve().parents[2] / "assets" / "demo" / "climb_box_up_g1.npz"

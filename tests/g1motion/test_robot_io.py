@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.errors import InputError
-from egohtr_rl.motion.robot_io import read_lafan_csv, read_npz, write_lafan_csv, write_npz
+from egohtr_rl.g1motion.robot_io import read_lafan_csv, read_npz, write_lafan_csv, write_npz
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import motion_from_qpos
 

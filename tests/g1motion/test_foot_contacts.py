@@ -3,8 +3,8 @@ from pathlib import Path
 
 import numpy as np
 
-from egohtr_rl.motion.foot_contacts import derive_foot_contacts
-from egohtr_rl.motion.robot_io import read_npz
+from egohtr_rl.g1motion.foot_contacts import derive_foot_contacts
+from egohtr_rl.g1motion.robot_io import read_npz
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import motion_from_qpos
 from egohtr_rl.scene.mesh import load_mesh

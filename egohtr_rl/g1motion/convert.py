@@ -1,7 +1,7 @@
 """Any G1 motion file -> this project's ``RobotMotion`` at the training rate.
 
-Layouts, detected from the contents: this project's npz, holosoma/OmniRetarget npz, GMR pickle and
-LAFAN1-G1 CSV. Bodies and velocities come from MuJoCo FK after resampling; contact labels missing
+Layouts, detected from the contents (``detect``): this project's npz, holosoma/OmniRetarget npz, GMR
+pickle and LAFAN1-G1 CSV. Bodies and velocities come from MuJoCo FK after resampling; contact labels missing
 from the file are derived from the feet (``foot_contacts``).
 """
 
@@ -14,31 +14,22 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from egohtr_rl.errors import InputError
-from egohtr_rl.motion.foot_contacts import derive_foot_contacts
-from egohtr_rl.motion.kinds import HUMAN_KINDS, kind_of, not_robot_motion
-from egohtr_rl.motion.peer_formats import gmr_from_bytes, holosoma_qpos, is_holosoma_npz
+from egohtr_rl.g1motion.detect import G1File, read_g1_file
+from egohtr_rl.g1motion.foot_contacts import derive_foot_contacts
+from egohtr_rl.g1motion.peer_formats import gmr_from_bytes, holosoma_qpos
+from egohtr_rl.g1motion.robot_io import lafan_from_bytes, motion_from_npz_arrays
 from egohtr_rl.motion.resample import resample_qpos, sample_times
-from egohtr_rl.motion.robot_io import lafan_from_bytes, motion_from_npz_arrays
 from egohtr_rl.motion.types import RobotMotion
-from egohtr_rl.readers import ZIP_MAGIC, npz_arrays, read_bytes
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import motion_from_qpos, qpos_from_motion
 
 TRAIN_FPS = 50.0
-PICKLE_MAGIC = b"\x80"
-FORMATS = {
-    "project_npz": "this project's G1 npz",
-    "holosoma_npz": "holosoma/OmniRetarget npz",
-    "gmr_pickle": "GMR pickle",
-    "lafan_csv": "LAFAN1-G1 CSV",
-}
 
 
 @dataclass(frozen=True)
 class Converted:
     motion: RobotMotion
-    format: str  # a key of FORMATS
+    format: str  # a key of detect.FORMATS
     contacts_derived: bool  # the file had no contact labels
     has_terrain_transform: bool  # the file carried terrain_transform_w (else identity)
 
@@ -51,45 +42,6 @@ def warn_identity_transform(command: str, motion_path: str | Path, mesh_path: st
         f"{mesh_path}",
         file=sys.stderr,
     )
-
-
-@dataclass(frozen=True)
-class G1File:
-    """A G1 motion file read once: its layout, its bytes and, for an npz, its arrays."""
-
-    path: Path
-    format: str  # a key of FORMATS
-    data: bytes
-    arrays: dict[str, np.ndarray] | None  # npz layouts only
-
-
-def read_g1_file(path: str | Path, command: str = "convert") -> G1File:
-    """The file at ``path`` and its layout, from its bytes and array shapes; a human or unknown file is
-    an ``InputError`` (naming ``command``)."""
-    path = Path(path)
-    data = read_bytes(path, "G1 motion file")
-    if data.startswith(PICKLE_MAGIC):
-        return G1File(path, "gmr_pickle", data, None)
-    arrays = npz_arrays(data, path, "G1 motion npz") if data.startswith(ZIP_MAGIC) else None
-    kind = kind_of(data[:16], None if arrays is None else set(arrays))
-    if kind in HUMAN_KINDS:
-        raise InputError(path, None, not_robot_motion(path, kind, command))
-    if arrays is None:
-        return G1File(path, "lafan_csv", data, None)
-    if is_holosoma_npz(arrays):
-        return G1File(path, "holosoma_npz", data, arrays)
-    if "joint_pos" in arrays and "body_pos_w" in arrays:
-        return G1File(path, "project_npz", data, arrays)
-    raise InputError(
-        path,
-        "joint_pos",
-        f"expected joint_pos of 29 (this project) or 7 + 29 (holosoma) columns; arrays {sorted(arrays)}",
-    )
-
-
-def detect_format(path: str | Path) -> str:
-    """A key of ``FORMATS`` (see ``read_g1_file``)."""
-    return read_g1_file(path).format
 
 
 def _qpos(f: G1File, fps: float | None) -> tuple[np.ndarray, float, RobotMotion | None]:

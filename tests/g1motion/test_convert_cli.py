@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 
 from egohtr_rl.cli import main
-from egohtr_rl.motion.robot_io import read_npz, write_lafan_csv
+from egohtr_rl.g1motion.robot_io import read_npz, write_lafan_csv
 
 DEMO = Path(__file__).resolve().parents[2] / "assets" / "demo"
 

@@ -11,8 +11,9 @@ import hashlib
 from pathlib import Path
 
 from egohtr_rl.cache import cache_base
-from egohtr_rl.motion.convert import FORMATS, TRAIN_FPS, convert_g1_motion, read_g1_file, warn_identity_transform
-from egohtr_rl.motion.robot_io import motion_from_npz_arrays, read_npz, write_npz
+from egohtr_rl.g1motion.convert import TRAIN_FPS, convert_g1_motion, warn_identity_transform
+from egohtr_rl.g1motion.detect import FORMATS, read_g1_file
+from egohtr_rl.g1motion.robot_io import motion_from_npz_arrays, read_npz, write_npz
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.scene.mesh import load_mesh
 

@@ -1,7 +1,7 @@
 """Other tools' G1 motion files -> qpos: holosoma/OmniRetarget npz and GMR pickles.
 
 Both carry the root pose and 29 joint angles; bodies and velocities are recomputed by FK
-(``motion.convert``). Joints are looked up by name where the file names them, else Unitree SDK order.
+(``g1motion.convert``). Joints are looked up by name where the file names them, else Unitree SDK order.
 """
 
 from __future__ import annotations
