@@ -379,9 +379,10 @@ def build_cached(
     if hit:
         terrain = load_terrain(key_dir)
     else:
-        terrain = build_terrain(load_mesh(mesh_path, transform=transform), footprint, options, progress)
+        built = build_terrain(load_mesh(mesh_path, transform=transform), footprint, options, progress)
         key_dir.parent.mkdir(parents=True, exist_ok=True)
-        save_terrain(terrain, key_dir)
+        save_terrain(built, key_dir)
+        terrain = load_terrain(key_dir)  # as every later hit reads it: a cold and a warm cache give equal terrains
     if terrain.report["volume_iou"] < min_volume_iou:
         raise LowFidelityError(mesh_path, terrain, min_volume_iou)
     return terrain, hit, key_dir

@@ -207,3 +207,37 @@ def test_episodes_restart_from_the_pool_on_warp(warp_env):
     assert np.isfinite(np.asarray(state.reward)).all() and np.asarray(state.metrics["physics_overflow"]).sum() == 0
     fresh = np.asarray(state.pipeline_state.qpos[:, 2])
     assert (fresh > 0.5).all()  # every env stands again (pelvis height), restarted or still upright
+
+
+def test_warp_solver_cap_bits_are_mujoco_warps():
+    pytest.importorskip("warp", reason="the Warp implementation needs warp-lang: pip install -e .[dev,warp]")
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType
+
+    from egohtr_rl.envs.physics import WARP_SOLVER_CAP_BITS
+
+    assert WARP_SOLVER_CAP_BITS == int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+
+
+@pytest.mark.parametrize("contacts_per_env, code", [(0, 0), (1, 2)], ids=["sized-from-the-task", "one-contact"])
+def test_a_warp_training_counts_solver_caps_and_stops_on_dropped_contacts(warp_env, tmp_path, contacts_per_env, code):
+    """6,144 env steps of the flat clip on Warp (on the CPU): with buffers sized from the task the run
+    completes and its metrics count the solver's capped steps (no per-step prints in the log); with one
+    contact per env the dropped contacts stop it with exit 2."""
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", str(REPO / "tasks" / "flat_cmu_01_01.toml")]
+    cmd += ["--set", 'env.physics="warp"', "--set", f"env.warp_contacts_per_env={contacts_per_env}"]
+    cmd += ["--num-envs", "64", "--steps", "6144", "--set", "ppo.num_evals=2", "--set", "ppo.eval_envs=8"]
+    cmd += ["--set", "ppo.policy_hidden=[32, 32]", "--set", "ppo.value_hidden=[32, 32]", "--out", str(run)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=3000)
+    assert done.returncode == code, done.stderr[-3000:]
+    assert "linesearch iterations limit reached" not in done.stdout + done.stderr
+    if code:
+        assert "Warp's contact or constraint buffers overflowed" in done.stderr.strip().splitlines()[-1]
+        return
+    from egohtr_rl.train.metrics_file import read_metrics
+
+    last = read_metrics(run)[-1]
+    assert int(last["env_steps"]) == 6144 and 0.0 <= float(last["solver_cap_per_step"]) <= 1.0

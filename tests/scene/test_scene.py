@@ -100,10 +100,12 @@ def test_non_convex_piece_goes_through_coacd():
 
 def test_cache_hit_miss_and_rebuild(tmp_path, monkeypatch, demo_boxes_path):
     monkeypatch.setenv("EGOHTR_RL_CACHE", str(tmp_path / "cache"))
-    _, hit, key_dir = build_cached(demo_boxes_path, options=FAST)
+    built, hit, key_dir = build_cached(demo_boxes_path, options=FAST)
     assert not hit and (key_dir / "heightmap.npz").is_file() and (key_dir / "scene.xml").is_file()
     terrain, hit, again = build_cached(demo_boxes_path, options=FAST)
     assert hit and again == key_dir and len(terrain.boxes) == 3
+    # a cold cache gives the terrain a warm one reads, to the bit
+    np.testing.assert_array_equal(built.heightmap.heights_m, terrain.heightmap.heights_m)
     _, hit, _ = build_cached(demo_boxes_path, options=FAST, rebuild=True)
     assert not hit
     _, hit, other = build_cached(
