@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cache import enable_jax_compilation_cache
+from tests.ray_cluster import LocalRayCluster
 
 # MJX compiles slowly on CPU: keep compiled programs across runs, outside the repository.
 enable_jax_compilation_cache()
@@ -32,3 +33,19 @@ def write_bvh(path: Path, hierarchy: str, frames: np.ndarray, frame_time: float 
     lines += [" ".join(f"{v:.6f}" for v in row) for row in frames]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A real Ray cluster on loopback for the queue tests: a head with no CPU (it schedules, never trains)
+    and two 1-CPU workers; one per test module, stopped also on failure."""
+    with LocalRayCluster(head_cpus=0, workers=(1, 1)) as cluster:
+        yield cluster
+
+
+def pytest_collection_modifyitems(config, items):
+    """Modules holding slow tests run first, each in its collected order: xdist's workers (``-n``, one
+    module at a time, in this order with ``--no-loadscope-reorder``) start the long ones early instead of
+    one of them ending the run alone."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)
