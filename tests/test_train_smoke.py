@@ -32,7 +32,7 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
         "-m",
         "egohtr_rl.cli",
         "train",
-        str(REPO / "tasks" / "climb_box_up.toml"),
+        str(REPO / "tasks" / "flat_cmu_01_01.toml"),  # flat ground: MJX's part (below) compiles fastest
         "--smoke",
         "--out",
         str(run),
