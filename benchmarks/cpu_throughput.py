@@ -73,10 +73,11 @@ class Bench:
         self.device = cpu_name()
         print(f"CPU: {self.device}; jax {jax.__version__} ({jax.default_backend()}), mujoco {mujoco.__version__}")
 
-    def env(self, physics: str, threads: int = 1, **changes) -> TrackingEnv:
+    def env(self, physics: str, threads: int = 1, num_worlds: int = 1, **changes) -> TrackingEnv:
+        """``num_worlds``: the batch it steps (Warp sizes its contact buffers for all of them)."""
         cfg = replace(self.cfg.env, physics=physics, native_threads=threads, **changes)
         p = self.parts
-        return TrackingEnv(p.model, p.motion, p.heightmap, p.valid_start, cfg, num_worlds=1)
+        return TrackingEnv(p.model, p.motion, p.heightmap, p.valid_start, cfg, num_worlds=num_worlds)
 
     def record(self, kind: str, physics: str, envs: int, threads: int | None, sps: float, note: str = "") -> None:
         row = {
@@ -194,7 +195,7 @@ class Bench:
         return replace(self.cfg.ppo, **{k: tuple(v) if isinstance(v, list) else v for k, v in sizes.items()})
 
     def ppo(self, physics: str, n: int, threads: int, iterations: int, breakdown: bool) -> None:
-        env = self.env(physics, threads)
+        env = self.env(physics, threads, num_worlds=n)
         ppo = self.ppo_config(n)
         wrapped = AdaptiveStartWrapper(env)
         learner = Learner(wrapped, ppo, 1)
