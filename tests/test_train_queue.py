@@ -10,7 +10,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from egohtr_rl.runner.results import run_result
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.suite.summary import write_summary
 from tests.conftest import DEMO
-from tests.queue_helpers import starts, write_task
+from tests.queue_helpers import cli, starts, write_task
 
 SMOKE_STEPS = 2048
 
@@ -134,7 +133,7 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
         str(write_task(tmp_path / f"{n}.toml", n)) for n in ("a", "b", "c")
     ]  # one clip: one set of compiled programs
     out = tmp_path / "queue"
-    cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", *tasks, "--smoke", "--out", str(out)]
+    cmd = cli("train", *tasks, "--smoke", "--out", str(out))
     env = dict(
         os.environ, CUDA_VISIBLE_DEVICES="0,1", PYTHONUNBUFFERED="1"
     )  # two fake devices (JAX on CPU ignores the pin)
