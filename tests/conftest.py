@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,12 @@ from tests.ray_cluster import LocalRayCluster
 
 # MJX compiles slowly on CPU: keep compiled programs across runs, outside the repository.
 enable_jax_compilation_cache()
+# ... and compile them without LLVM's optimisation passes (XLA reads the flag when its CPU client starts;
+# the CLI runs the tests start inherit it). The programs the tests run are small and short, so the slower
+# code costs less than the compile time it saves, and the cache keys of these programs differ from those
+# of optimised ones: a user's training never loads them. Native-physics programs (a host callback) are
+# never cached, so every training process of the suite compiles them again.
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=0".strip()
 
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "assets" / "demo"
@@ -49,3 +56,10 @@ def pytest_collection_modifyitems(config, items):
     one of them ending the run alone."""
     slow = {item.path for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.path not in slow)
+
+
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: one worker more than the cores this process may use (at most ``--maxprocesses``).
+    Much of a worker's time is spent waiting on what it started (a CLI training, a Ray cluster, the
+    browser), so a spare worker keeps the cores busy."""
+    return len(os.sched_getaffinity(0)) + 1

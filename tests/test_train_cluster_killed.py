@@ -1,5 +1,5 @@
 """The queue on a real three-node Ray cluster on loopback, one of whose workers is killed mid-run: the
-run resumes from its checkpoint on a retry, the others train once, and the table has the rows and keys a
+run resumes from its checkpoint on a retry, the other trains once, and the table has the rows and keys a
 local queue writes."""
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from tests.queue_helpers import cli, gone, run_processes, starts, write_task
 # Long enough that a mid-run checkpoint (every 2048 steps) leaves time to kill the run before it ends.
 CLUSTER_STEPS = 8192
 CLUSTER_EVALS = 4
+# One run per worker node: one is killed and retried, the other trains once beside it.
+NAMES = ("a", "b")
 
 
 def _checkpoint_steps(run_dir: Path) -> list[int]:
@@ -30,7 +32,7 @@ def _checkpoint_steps(run_dir: Path) -> list[int]:
 
 def _mid_run(out: Path) -> tuple[str, int] | None:
     """A run past its first checkpoint after step 0 and not finished, and the pid of its Ray worker."""
-    for name in "abc":
+    for name in NAMES:
         run_dir = out / name
         if (run_dir / "eval.json").exists() or not (run_dir / "checkpoints").is_dir():
             continue
@@ -65,7 +67,7 @@ def _stopped_mid_run(out: Path) -> tuple[str, int, int] | None:
 
 @pytest.mark.slow
 def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
-    tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in "abc"]  # one clip: one set of compiled programs
+    tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in NAMES]  # one clip: one set of compiled programs
     out, store = tmp_path / "queue", tmp_path / "store"
     cmd = cli("train", *tasks, "--smoke", "--steps", str(CLUSTER_STEPS), "--set", f"ppo.num_evals={CLUSTER_EVALS}")
     cmd += ["--out", str(out), "--store", str(store), "--ray-address", ray_cluster.address, "--gpus-per-run", "0"]
@@ -88,7 +90,7 @@ def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
         if proc.poll() is None:
             proc.kill()
     driver = (tmp_path / "driver.log").read_text()
-    print(f"cluster queue: {time.time() - t0:.0f} s for 3 runs of {CLUSTER_STEPS} env steps, {name} killed")
+    print(f"cluster queue: {time.time() - t0:.0f} s for {len(NAMES)} runs of {CLUSTER_STEPS} env steps, {name} killed")
     assert "Ray cluster at 127.0.0.1:" in driver and "3 nodes; each run asks for 1 CPU, 0 GPU" in driver
     # the killed run started twice and its second start resumed from the checkpoint it had written
     sessions = starts(out / name)
@@ -107,7 +109,7 @@ def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
         if row["task"] != name:
             assert len(starts(out / row["task"])) == 1  # trained once
     # the rows a local queue writes (runner.results.RunResult, test_train_queue.py), in queue order
-    assert [r["task"] for r in summary["tasks"]] == ["a", "b", "c"] and summary["pending"] == []
+    assert [r["task"] for r in summary["tasks"]] == list(NAMES) and summary["pending"] == []
     fields = sorted(f.name for f in dataclasses.fields(RunResult))
     assert all(sorted(r) == fields for r in summary["tasks"])
-    assert sorted(p.name for p in (store / "runs").iterdir()) == [f"{n}.{e}" for n in "abc" for e in ("csv", "json")]
+    assert sorted(p.name for p in (store / "runs").iterdir()) == [f"{n}.{e}" for n in NAMES for e in ("csv", "json")]

@@ -224,10 +224,11 @@ def _window(task: Table) -> tuple[float, float] | None:
     return float(value[0]), float(value[1])
 
 
-def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> RunConfig:
+def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_inputs: bool = True) -> RunConfig:
     """The configuration a run trained with, from its config.json alone (the task file may have
-    changed or gone since). An input file whose bytes changed since training is an ``InputError``
-    unless ``allow_changed_reference``."""
+    changed or gone since). An input file that is missing, or whose bytes changed since training, is an
+    ``InputError`` (the latter unless ``allow_changed_reference``); ``check_inputs=False`` reads the
+    record only (a resume compares the recorded hashes with its own task's inputs)."""
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
@@ -254,7 +255,7 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False) -> Run
     )
     ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
     inputs = raw.table("inputs")
-    for name in inputs.keys():
+    for name in inputs.keys() if check_inputs else ():
         entry = inputs.table(name).only(("path", "sha256"))
         path, digest = Path(entry.string("path")), entry.string("sha256")
         if not path.is_file():

@@ -28,6 +28,7 @@ from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import (
+    INPUT_FIELDS,
     RESUMABLE,
     RunConfig,
     config_differences,
@@ -189,18 +190,28 @@ def train(
     return final
 
 
+# Task keys naming where a file lives; the recorded inputs' hashes stand for the hashed ones, and the task
+# file's own options are all in the run's configuration.
+WHERE_FILES_LIVE = ("task.path", "task.motion_source") + tuple(f"task.{name}" for name in INPUT_FIELDS)
+
+
 def check_resume(run_dir: Path, cfg: RunConfig) -> None:
     """A run directory holding a checkpoint resumes only with the configuration it started with, up to
     ``config.RESUMABLE`` (step goal, evaluation count) and the budget; anything else is an ``InputError``
     listing the keys that differ."""
     if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
         return
-    stored = read_run_config(run_dir, allow_changed_reference=True)
-    changed = [k for k in config_differences(options_dict(stored), options_dict(cfg)) if k not in RESUMABLE]
+    stored = read_run_config(run_dir, check_inputs=False)
     recorded = json.loads((run_dir / "config.json").read_text()).get("inputs")  # absent before the hashes were recorded
+    # where the files live is not configuration: with their hashes recorded, the inputs compare by
+    # content, so a checkout elsewhere (or a relative task path) resumes a committed run
+    moved = () if recorded is None else WHERE_FILES_LIVE
+    changed = [k for k in config_differences(options_dict(stored), options_dict(cfg)) if k not in RESUMABLE + moved]
     if recorded is not None:
         now = input_records(cfg.task)
-        changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now)) if recorded.get(k) != now.get(k)]
+        was = {k: (v or {}).get("sha256") for k, v in recorded.items()}
+        now_sha = {k: v["sha256"] for k, v in now.items()}
+        changed += [f"inputs.{k}" for k in sorted(set(was) | set(now_sha)) if was.get(k) != now_sha.get(k)]
     if changed:
         raise InputError(
             run_dir / "config.json",

@@ -74,7 +74,7 @@ def test_a_resume_with_another_configuration_is_refused(tmp_path):
     clean = dataclasses.replace(
         cfg, task=dataclasses.replace(cfg.task, reference=FLAT.parent / "../assets/demo/flat_cmu_01_01_g1.npz")
     )
-    with pytest.raises(InputError, match="task.reference"):
+    with pytest.raises(InputError, match=r"\(inputs\.reference differs\)"):  # other bytes
         check_resume(run, clean)
 
 
@@ -109,3 +109,24 @@ def test_eval_of_a_noisy_run_scores_the_noisy_clip_as_training_did(tmp_path):
     for key in ("success_rate", "success_noise_free", "body_pos_error_mm", "mean_end_frame"):
         assert result[key] == pytest.approx(float(in_training[key]), rel=1e-6), key
     assert result["checkpoint_step"] == step
+
+
+def test_a_run_moved_to_another_checkout_resumes_when_its_inputs_are_the_same_bytes(tmp_path, monkeypatch):
+    """A committed run (docs/results/cpu_expert) resumes in a clone at another path, with the task
+    named relatively: the inputs compare by their recorded hashes, not by where they live."""
+    run, cfg = noisy_run_dir(tmp_path)
+    (run / "checkpoints").mkdir()
+    (run / "checkpoints" / "step_000000000008.msgpack").write_bytes(b"x")
+    clone = tmp_path / "elsewhere"
+    (clone / "tasks").mkdir(parents=True)
+    (clone / "tasks" / FLAT.name).write_bytes(FLAT.read_bytes())
+    moved_noisy, moved_clean = clone / "reference_noisy.npz", clone / "flat_g1.npz"
+    moved_noisy.write_bytes(cfg.task.reference.read_bytes())
+    moved_clean.write_bytes(cfg.task.world_reference.read_bytes())
+    monkeypatch.chdir(clone)
+    task = dataclasses.replace(cfg.task, path=f"tasks/{FLAT.name}", reference=moved_noisy, world_reference=moved_clean)
+    (run / "reference_noisy.npz").unlink()  # the recorded paths need not exist where it resumes
+    check_resume(run, dataclasses.replace(cfg, task=task))
+    write_npz(moved_noisy, noisy_reference(read_npz(moved_clean), 0.01, "iid", seed=4))  # other bytes
+    with pytest.raises(InputError, match=r"\(inputs\.reference differs\)"):
+        check_resume(run, dataclasses.replace(cfg, task=task))
