@@ -59,6 +59,7 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert steps == [TOTAL_STEPS]  # only the newest checkpoint is kept
     rows = read_metrics(run)
     assert list(rows[0])[0] == "env_steps" and rows[-1]["env_steps"] == str(TOTAL_STEPS)
+    assert all(0.0 <= float(r["nonfinite_per_step"]) <= 1.0 for r in rows[1:])  # counted once episodes end
     wall_s = [float(r["wall_s"]) for r in rows]
     assert wall_s == sorted(wall_s) and wall_s[-1] > wall_s[-2] > 0  # summed over the killed and resumed sessions
     final = json.loads((run / "eval.json").read_text())

@@ -14,6 +14,10 @@ Each env's warmstart travels with its state, so the solver starts where the env'
 those ``MjData`` holds after ``mj_step``: kinematics, velocities and sensors of the last substep's
 ``mj_forward``, i.e. before that substep integrated (MJX's ``data`` after ``mjx.step`` holds the same).
 
+An env whose state or accelerations blow up (MuJoCo's own checks in ``mj_step`` reset its data to the
+model's defaults and warn) comes back non-finite, as from MJX, so the env ends its episode and counts it
+in ``nonfinite``; MuJoCo's instability warnings go to no MUJOCO_LOG.TXT (:func:`mujoco_warning`).
+
 The hardware variant: the PD gains are scaled per substep by :func:`egohtr_rl.envs.actuation.pd_command`
 (the same function the MJX path uses), and the sliding friction drawn per episode is written into the
 stepping thread's own copy of the model before each env's step (the model is otherwise shared).
@@ -25,6 +29,7 @@ import copy
 import itertools
 import os
 import threading
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -48,6 +53,21 @@ STATE_SPEC = int(
     | mujoco.mjtState.mjSTATE_XFRC_APPLIED
 )
 OUTPUT_FIELDS = ("xpos", "xquat", "cvel", "subtree_com", "sensordata")
+# mj_step's checks of the state it starts from and of the accelerations it computes: on a bad value it
+# resets the data to the model's defaults and warns
+BAD_STATE = tuple(
+    int(w)
+    for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+)
+UNSTABLE = "The simulation is unstable"
+
+
+def mujoco_warning(message: str) -> None:
+    """MuJoCo's warning handler while native physics steps (MuJoCo's own writes MUJOCO_LOG.TXT into the
+    working directory): an unstable env is reported through its state (``NativeSim._work``) and counted by
+    the env's ``nonfinite`` metric; any other warning becomes a Python ``RuntimeWarning``."""
+    if UNSTABLE not in message:
+        warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
 
 
 @flax.struct.dataclass
@@ -125,6 +145,7 @@ class NativeSim:
         self._datas = [mujoco.MjData(m) for m in self._models]
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="mujoco") if threads > 1 else None
         self._lock = threading.Lock()  # one batch at a time: the threads' MjData are scratch space
+        mujoco.set_mju_user_warning(mujoco_warning)
 
     # ------------------------------------------------------------------ JAX side
 
@@ -189,6 +210,7 @@ class NativeSim:
             if i >= n:
                 return
             mujoco.mj_setState(model, data, src[i], STATE_SPEC)
+            warned = [data.warning[w].number for w in BAD_STATE]
             if control is None:
                 mujoco.mj_forward(model, data)
             elif not act.gains:
@@ -207,6 +229,13 @@ class NativeSim:
             mujoco.mj_getState(model, data, state[i], STATE_SPEC)
             for array, name in results:
                 array[i] = getattr(data, name)
+            if [data.warning[w].number for w in BAD_STATE] != warned:
+                # the state or its accelerations blew up and MuJoCo reset this env's data to the model's
+                # defaults (mj_checkPos/Vel/Acc): report it as MJX's step would, with a non-finite state,
+                # so that the env ends the episode and counts it (``nonfinite``), not go on from the origin
+                state[i] = np.nan
+                for array, _ in results:
+                    array[i] = np.nan
 
     def close(self) -> None:
         if self._pool is not None:

@@ -26,6 +26,7 @@ CSV_FIELDS = (
     "noise_free_end_frame",
     "episode_reward",
     "episode_length",
+    "nonfinite_per_step",  # the fraction of env steps whose physics blew up (each ends its episode)
     "solver_cap_per_step",  # Warp only: the fraction of env steps whose solver stopped at its iteration cap
 )
 

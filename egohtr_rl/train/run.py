@@ -133,6 +133,8 @@ def train(
             episode_reward=train_metrics.get("episode/sum_reward", float("nan")),
             episode_length=train_metrics.get("episode/length", float("nan")),
         )
+        if "episode/nonfinite" in train_metrics:  # env steps whose physics blew up (each ends its episode)
+            row["nonfinite_per_step"] = round(train_metrics["episode/nonfinite"], 6)
         if "episode/solver_iteration_cap" in train_metrics:  # Warp: env steps whose solver stopped at its cap
             row["solver_cap_per_step"] = round(train_metrics["episode/solver_iteration_cap"], 5)
         append_metrics(run_dir, row)

@@ -73,6 +73,27 @@ def test_a_control_step_is_four_plain_mujoco_steps_and_keeps_the_warmstart(flat)
         np.testing.assert_allclose(got.sensordata, data.sensordata, rtol=2e-3, atol=0.5)
 
 
+def test_an_env_whose_physics_blows_up_ends_its_episode_as_on_mjx(flat, tmp_path, monkeypatch):
+    """MuJoCo resets a diverged MjData to the model's defaults and logs to MUJOCO_LOG.TXT in the working
+    directory; the native stepper reports the env as non-finite instead: that env's episode ends
+    (``nonfinite``, done, no reward) on its last finite state, the others step on, nothing is written."""
+    monkeypatch.chdir(tmp_path)
+    cfg, parts = flat
+    env = native_env(cfg, parts, native_threads=2)
+    reset = jax.vmap(lambda k, f: env.reset_at(k, f, noise_scale=0.0, hardware_scale=0.0, push_scale=0.0))
+    state = reset(jax.random.split(jax.random.PRNGKey(0), 3), jnp.array([10, 120, 300]))
+    blown = state.pipeline_state.replace(qvel=state.pipeline_state.qvel.at[1].set(1e30))  # past mjMAXVAL
+    after = jax.device_get(jax.vmap(env.step)(state.replace(pipeline_state=blown), jnp.zeros((3, env.action_size))))
+    np.testing.assert_array_equal(after.metrics["nonfinite"], [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(after.done, [0.0, 1.0, 0.0])
+    assert after.reward[1] == 0.0 and np.all(after.reward[[0, 2]] > 0)
+    before = np.asarray(state.pipeline_state.qpos)
+    np.testing.assert_array_equal(after.pipeline_state.qpos[1], before[1])
+    moved = np.abs(after.pipeline_state.qpos[[0, 2]] - before[[0, 2]]).max()
+    assert np.all(np.isfinite(after.pipeline_state.qpos)) and moved > 1e-4
+    assert not list(tmp_path.iterdir())
+
+
 def test_thread_count_does_not_change_the_result(flat):
     cfg, parts = flat
     frames = jnp.arange(0, 400, 50)
