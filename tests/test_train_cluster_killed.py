@@ -19,9 +19,10 @@ import pytest
 from egohtr_rl.runner.results import RunResult
 from tests.queue_helpers import cli, gone, run_processes, starts, write_task
 
-# Long enough that a mid-run checkpoint (every 2048 steps) leaves time to kill the run before it ends.
-CLUSTER_STEPS = 8192
-CLUSTER_EVALS = 4
+# A checkpoint halfway: the run is stopped (SIGSTOP) once it is written, so it cannot end before its
+# worker is killed, and a second half of 32 PPO iterations leaves the polling loop time to see it.
+CLUSTER_STEPS = 4096
+CLUSTER_EVALS = 3  # at 0, 2048 and 4096 steps
 # One run per worker node: one is killed and retried, the other trains once beside it.
 NAMES = ("a", "b")
 

@@ -87,13 +87,15 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert not [p.name for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left behind
     # the smoke trains on native physics; the run goes on with MJX's JAX implementation (as a CPU run
     # continues on a GPU), and config.json lists each session's physics
-    more = cmd + ["--steps", str(TOTAL_STEPS + 1024), "--set", 'env.physics="jax"']
+    # (one PPO iteration and the final evaluation: MJX's programs compile for minutes on this CPU)
+    iteration = SMOKE["ppo"]["num_envs"] * SMOKE["ppo"]["unroll_length"]
+    more = cmd + ["--steps", str(TOTAL_STEPS + iteration), "--set", 'env.physics="jax"', "--set", "ppo.num_evals=1"]
     switched = subprocess.run(more, env=env, capture_output=True, text=True, timeout=1500)
     assert switched.returncode == 0, switched.stderr[-2000:]
     segments = json.loads((run / "config.json").read_text())["segments"]
     assert [(s["start_step"], s["physics"]) for s in segments] == [(0, "native"), (1024, "native"), (2048, "jax")]
     assert segments[0]["native_threads"] >= 1 and "native_threads" not in segments[-1] and segments[-1]["device"]
-    assert json.loads((run / "eval.json").read_text())["env_steps"] == TOTAL_STEPS + 1024
+    assert json.loads((run / "eval.json").read_text())["env_steps"] == TOTAL_STEPS + iteration
     # a checkpoint of other networks than the recorded configuration's: one line, exit 2, nothing written
     record = json.loads((run / "config.json").read_text())
     record["ppo"]["policy_hidden"] = [16, 16]

@@ -120,6 +120,7 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
         terminations=replace(NEVER_FALLS, anchor_height_m=1.5),
         reset_noise=ResetNoise(pos_z_m=4.0),
         max_episode_s=1.0,
+        physics="native",  # the evaluation's accounting is under test, not MJX
     )
     env = TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
     result = jax.device_get(make_eval_fn(env, zero_policy, 2 * NOISY_EPISODES)(None, jax.random.PRNGKey(0)))
