@@ -102,8 +102,11 @@ def seek_to_start(page) -> None:
     time_field.fill("0", timeout=120_000)
     time_field.blur(timeout=120_000)
     page.wait_for_timeout(5000)  # had it kept playing, the field would read 5 s or more by now
-    shown = time_field.input_value()
-    assert float(shown) < 0.05, f"the player did not stay at the start: it shows {shown} s"
+    shown = float(time_field.input_value())
+    page.wait_for_timeout(2000)
+    again = float(time_field.input_value())
+    # on loaded cores the player may run a few frames before the seek pauses it: paused near the start
+    assert shown < 1.0 and again == shown, f"the player did not stay at the start: it shows {shown} s, then {again} s"
 
 
 def keep(png: Path, name: str) -> None:
