@@ -108,6 +108,9 @@ def load_run_config(
 
 # The run's input files, recorded with their content hashes in config.json.
 INPUT_FIELDS = ("reference", "world_reference", "terrain_mesh")
+# Task keys naming where a file lives: a resume compares the inputs by their recorded hashes instead (the
+# task file's own options are all in the run's configuration), so a run resumes in another checkout.
+WHERE_FILES_LIVE = ("task.path", "task.motion_source") + tuple(f"task.{name}" for name in INPUT_FIELDS)
 # What a resumed run may change: how far and how often (the wall-clock budget is not configuration),
 # how many envs it steps, and where its physics runs (the policy and learner state depend on neither:
 # a run started on a CPU with native physics goes on with MJX on a GPU). config.json's ``segments``

@@ -28,8 +28,8 @@ from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import (
-    INPUT_FIELDS,
     RESUMABLE,
+    WHERE_FILES_LIVE,
     RunConfig,
     config_differences,
     input_records,
@@ -190,11 +190,6 @@ def train(
     if writer is not None:
         writer.close()
     return final
-
-
-# Task keys naming where a file lives; the recorded inputs' hashes stand for the hashed ones, and the task
-# file's own options are all in the run's configuration.
-WHERE_FILES_LIVE = ("task.path", "task.motion_source") + tuple(f"task.{name}" for name in INPUT_FIELDS)
 
 
 def check_resume(run_dir: Path, cfg: RunConfig) -> None:
