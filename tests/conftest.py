@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,11 @@ os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_opti
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "assets" / "demo"
 SHARED_BVH = REPO.parent / "shared" / "data" / "cmu_01_01.bvh"
+
+
+def cli(*args: str) -> list[str]:
+    """``egohtr-rl ARGS`` as a subprocess command, run by this interpreter."""
+    return [sys.executable, "-m", "egohtr_rl.cli", *args]
 
 
 @pytest.fixture(scope="session")

@@ -3,11 +3,10 @@ subprocess command, and the run processes training in a run directory."""
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-from tests.conftest import DEMO
+from tests.conftest import DEMO, cli  # noqa: F401  (the queue tests import cli from here)
 
 
 def write_task(path: Path, name: str, mesh: str | None = None) -> Path:
@@ -18,10 +17,6 @@ def write_task(path: Path, name: str, mesh: str | None = None) -> Path:
 
 def starts(run_dir: Path) -> list[str]:
     return [line for line in (run_dir / "log.txt").read_text().splitlines() if line.startswith("--- ")]
-
-
-def cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "egohtr_rl.cli", *args]
 
 
 def run_processes(run_dir: Path) -> set[int]:

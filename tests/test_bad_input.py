@@ -12,7 +12,6 @@ import json
 import os
 import pickle
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -23,7 +22,7 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
-from tests.conftest import DEMO, REPO, write_bvh
+from tests.conftest import DEMO, REPO, cli, write_bvh
 
 HOLOSOMA_MAP = REPO / "egohtr_rl" / "skeletons" / "holosoma_mocap.toml"
 FLAT_TASK = REPO / "tasks" / "flat_cmu_01_01.toml"
@@ -789,7 +788,7 @@ def test_missing_renderer_is_named(f, tmp_path):
     env = os.environ | {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     video = tmp_path / "v.mp4"
     done = subprocess.run(
-        [sys.executable, "-m", "egohtr_rl.cli", "view", str(f.g1), "--video", str(video)],
+        cli("view", str(f.g1), "--video", str(video)),
         env=env,
         capture_output=True,
         text=True,

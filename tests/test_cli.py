@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from egohtr_rl.cli import main
-from tests.conftest import REPO, write_bvh
+from tests.conftest import REPO, cli, write_bvh
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "egohtr_rl.cli", *args], capture_output=True, text=True)
+    return subprocess.run(cli(*args), capture_output=True, text=True)
 
 
 @pytest.mark.parametrize(

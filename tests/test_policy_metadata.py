@@ -5,7 +5,6 @@ missing or does not parse ends ``play`` and ``view`` with exit 2 and one line na
 from __future__ import annotations
 
 import subprocess
-import sys
 
 import numpy as np
 import onnx
@@ -15,7 +14,7 @@ from egohtr_rl.cli import main
 from egohtr_rl.export.policy_file import OPTIONAL, REQUIRED, TEXT, parse_metadata, read_metadata
 from egohtr_rl.export.sim2sim import load_onnx_policy
 from egohtr_rl.robot import g1
-from tests.conftest import REPO
+from tests.conftest import REPO, cli
 from tests.viewer.policies import small_policy_bytes
 
 FLAT_TASK = REPO / "tasks" / "flat_cmu_01_01.toml"
@@ -198,7 +197,7 @@ def test_a_layout_without_sizes_gives_no_traceback_from_the_command(tmp_path):
     meta = with_field("observation_names", csv(n for n, _ in LAYOUT))
     bad.write_bytes(small_policy_bytes(meta, N_OBS, FRAMES))
     run = subprocess.run(
-        [sys.executable, "-m", "egohtr_rl.cli", "play", str(bad), "--task", str(FLAT_TASK)],
+        cli("play", str(bad), "--task", str(FLAT_TASK)),
         capture_output=True,
         text=True,
         timeout=300,

@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import flax.serialization
@@ -19,7 +18,7 @@ from egohtr_rl.train.checkpoint import load_checkpoint
 from egohtr_rl.train.learner import episode_means, episode_sums, steps_per_epoch
 from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import SMOKE
-from tests.conftest import REPO
+from tests.conftest import REPO, cli
 
 TOTAL_STEPS = 2048
 
@@ -27,16 +26,8 @@ TOTAL_STEPS = 2048
 @pytest.mark.slow
 def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     run = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        "-m",
-        "egohtr_rl.cli",
-        "train",
-        str(REPO / "tasks" / "flat_cmu_01_01.toml"),  # flat ground: MJX's part (below) compiles fastest
-        "--smoke",
-        "--out",
-        str(run),
-    ]
+    # flat ground: MJX's part (below) compiles fastest
+    cmd = cli("train", str(REPO / "tasks" / "flat_cmu_01_01.toml"), "--smoke", "--out", str(run))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 1500

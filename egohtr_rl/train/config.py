@@ -227,6 +227,26 @@ def _window(task: Table) -> tuple[float, float] | None:
     return float(value[0]), float(value[1])
 
 
+def _recorded_inputs(raw: Table) -> dict[str, tuple[Path, str]] | None:
+    """config.json's ``inputs``: each input's recorded path and SHA-256 (None for a run from before the
+    hashes were recorded); a malformed entry is an ``InputError`` naming it."""
+    if raw.raw.get("inputs") is None:
+        return None
+    inputs = raw.table("inputs")
+    out = {}
+    for name in inputs.keys():
+        entry = inputs.table(name).only(("path", "sha256"))
+        out[name] = (Path(entry.string("path")), entry.string("sha256"))
+    return out
+
+
+def recorded_input_hashes(run_dir: Path) -> dict[str, str] | None:
+    """The SHA-256 of each input a run recorded in its config.json, by input name (None before the
+    hashes were recorded): what a resume compares with its own task's inputs."""
+    found = _recorded_inputs(load_json_object(run_dir / "config.json", "run config"))
+    return None if found is None else {name: digest for name, (_, digest) in found.items()}
+
+
 def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_inputs: bool = True) -> RunConfig:
     """The configuration a run trained with, from its config.json alone (the task file may have
     changed or gone since). An input file that is missing, or whose bytes changed since training, is an
@@ -257,10 +277,7 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_
         str(cfg_path),
     )
     ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
-    inputs = raw.table("inputs")
-    for name in inputs.keys() if check_inputs else ():
-        entry = inputs.table(name).only(("path", "sha256"))
-        path, digest = Path(entry.string("path")), entry.string("sha256")
+    for name, (path, digest) in (_recorded_inputs(raw) or {}).items() if check_inputs else ():
         if not path.is_file():
             raise InputError(path, None, f"the run's {name.replace('_', ' ')} (recorded in {cfg_path}) is missing")
         if not allow_changed_reference and file_sha256(path) != digest:

@@ -11,7 +11,6 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import datetime
-import json
 import math
 import time
 from pathlib import Path
@@ -35,6 +34,7 @@ from egohtr_rl.train.config import (
     input_records,
     options_dict,
     read_run_config,
+    recorded_input_hashes,
     recorded_segments,
     segment_record,
     to_dict,
@@ -199,16 +199,15 @@ def check_resume(run_dir: Path, cfg: RunConfig) -> None:
     if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
         return
     stored = read_run_config(run_dir, check_inputs=False)
-    recorded = json.loads((run_dir / "config.json").read_text()).get("inputs")  # absent before the hashes were recorded
+    recorded = recorded_input_hashes(run_dir)  # None before the hashes were recorded
     # where the files live is not configuration: with their hashes recorded, the inputs compare by
     # content, so a checkout elsewhere (or a relative task path) resumes a committed run
     moved = () if recorded is None else WHERE_FILES_LIVE
     changed = [k for k in config_differences(options_dict(stored), options_dict(cfg)) if k not in RESUMABLE + moved]
     if recorded is not None:
         now = input_records(cfg.task)
-        was = {k: (v or {}).get("sha256") for k, v in recorded.items()}
         now_sha = {k: v["sha256"] for k, v in now.items()}
-        changed += [f"inputs.{k}" for k in sorted(set(was) | set(now_sha)) if was.get(k) != now_sha.get(k)]
+        changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now_sha)) if recorded.get(k) != now_sha.get(k)]
     if changed:
         raise InputError(
             run_dir / "config.json",

@@ -19,7 +19,7 @@ from egohtr_rl.export.sim2sim import foot_forces_n
 from egohtr_rl.robot import g1
 from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.train.config import load_run_config
-from tests.conftest import REPO
+from tests.conftest import REPO, cli
 
 pytestmark = pytest.mark.slow
 
@@ -224,10 +224,9 @@ def test_a_warp_training_counts_solver_caps_and_stops_on_dropped_contacts(warp_e
     completes and its metrics count the solver's capped steps (no per-step prints in the log); with one
     contact per env the dropped contacts stop it with exit 2."""
     import subprocess
-    import sys
 
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "egohtr_rl.cli", "train", str(REPO / "tasks" / "flat_cmu_01_01.toml")]
+    cmd = cli("train", str(REPO / "tasks" / "flat_cmu_01_01.toml"))
     cmd += ["--set", 'env.physics="warp"', "--set", f"env.warp_contacts_per_env={contacts_per_env}"]
     cmd += ["--num-envs", "64", "--steps", "6144", "--set", "ppo.num_evals=2", "--set", "ppo.eval_envs=8"]
     cmd += ["--set", "ppo.policy_hidden=[32, 32]", "--set", "ppo.value_hidden=[32, 32]", "--out", str(run)]

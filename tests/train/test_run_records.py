@@ -130,3 +130,21 @@ def test_a_run_moved_to_another_checkout_resumes_when_its_inputs_are_the_same_by
     write_npz(moved_noisy, noisy_reference(read_npz(moved_clean), 0.01, "iid", seed=4))  # other bytes
     with pytest.raises(InputError, match=r"\(inputs\.reference differs\)"):
         check_resume(run, dataclasses.replace(cfg, task=task))
+
+
+def test_a_resume_of_a_run_whose_recorded_inputs_are_malformed_names_the_field(tmp_path):
+    """A hand-edited config.json whose ``inputs`` entry lost its hash is an ``InputError`` naming the
+    file and the field, not a KeyError from deep inside the comparison."""
+    run, cfg = noisy_run_dir(tmp_path)
+    (run / "checkpoints").mkdir()
+    (run / "checkpoints" / "step_000000000008.msgpack").write_bytes(b"x")
+    record = json.loads((run / "config.json").read_text())
+    del record["inputs"]["reference"]["sha256"]
+    (run / "config.json").write_text(json.dumps(record))
+    with pytest.raises(InputError, match=r"config\.json.*inputs\.reference\.sha256") as err:
+        check_resume(run, cfg)
+    record["inputs"]["reference"] = "abc"
+    (run / "config.json").write_text(json.dumps(record))
+    with pytest.raises(InputError, match=r"config\.json.*inputs\.reference"):
+        check_resume(run, cfg)
+    assert "KeyError" not in str(err.value)
