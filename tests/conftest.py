@@ -56,12 +56,22 @@ def ray_cluster():
         yield cluster
 
 
+def suite_seconds(item) -> float:
+    """A slow test's ``@pytest.mark.slow(suite_s=S)``: about how long it takes in the whole suite on a
+    2-core machine (0 when not given)."""
+    marker = item.get_closest_marker("slow")
+    return float(marker.kwargs.get("suite_s", 0.0)) if marker else 0.0
+
+
 def pytest_collection_modifyitems(config, items):
-    """Modules holding slow tests run first, each in its collected order: xdist's workers (``-n``, one
-    module at a time, in this order with ``--no-loadscope-reorder``) start the long ones early instead of
-    one of them ending the run alone."""
+    """Modules holding slow tests run first, the longest (the sum of their tests' ``suite_s``) first, the
+    rest in collected order: xdist's workers (``-n``, one module at a time, in this order with
+    ``--no-loadscope-reorder``) start the long ones at once instead of one of them ending the run alone."""
     slow = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow)
+    module_s: dict = {}
+    for item in items:
+        module_s[item.path] = module_s.get(item.path, 0.0) + suite_seconds(item)
+    items.sort(key=lambda item: (item.path not in slow, -module_s[item.path]))
 
 
 def pytest_xdist_auto_num_workers(config):

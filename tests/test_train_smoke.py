@@ -23,7 +23,7 @@ from tests.conftest import REPO, cli
 TOTAL_STEPS = 2048
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=500)
 def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     run = tmp_path / "run"
     # flat ground: MJX's part (below) compiles fastest

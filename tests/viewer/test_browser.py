@@ -21,7 +21,7 @@ import pytest
 
 from tests.conftest import DEMO, REPO
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(suite_s=100)  # each of its tests
 VIEWPORT = (960, 600)
 
 
