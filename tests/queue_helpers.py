@@ -1,12 +1,12 @@
-"""What the queue tests share: a task file over the flat demo clip, a run's session starts, the CLI as a
-subprocess command, and the run processes training in a run directory."""
+"""What the queue tests share: a task file over the flat demo clip, a run's session starts, and the run
+processes training in a run directory (the CLI command: ``tests.conftest.cli``)."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from tests.conftest import DEMO, cli  # noqa: F401  (the queue tests import cli from here)
+from tests.conftest import DEMO
 
 
 def write_task(path: Path, name: str, mesh: str | None = None) -> Path:

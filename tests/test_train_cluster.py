@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import DEMO
-from tests.queue_helpers import cli, gone, run_processes, starts, write_task
+from tests.conftest import DEMO, cli
+from tests.queue_helpers import gone, run_processes, starts, write_task
 
 
 @pytest.mark.slow

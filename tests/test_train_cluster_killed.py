@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from egohtr_rl.runner.results import RunResult
-from tests.queue_helpers import cli, gone, run_processes, starts, write_task
+from tests.conftest import cli
+from tests.queue_helpers import gone, run_processes, starts, write_task
 
 # A checkpoint halfway: the run is stopped (SIGSTOP) once it is written, so it cannot end before its
 # worker is killed, and a second half of 32 PPO iterations leaves the polling loop time to see it.

@@ -18,8 +18,8 @@ import pytest
 from egohtr_rl.runner.results import run_result
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.suite.summary import write_summary
-from tests.conftest import DEMO
-from tests.queue_helpers import cli, starts, write_task
+from tests.conftest import DEMO, cli
+from tests.queue_helpers import starts, write_task
 
 SMOKE_STEPS = 2048
 
