@@ -31,6 +31,7 @@ import numpy as np
 from brax.training import acting
 from mujoco import rollout
 
+from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.envs.native import INPUT_FIELDS, usable_cores
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.envs.tracking import TrackingEnv
@@ -291,6 +292,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3, help="timed PPO iterations per figure")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
+    enable_jax_compilation_cache()
     for n in args.threads + args.envs + args.mjx_envs:
         if n < 1:
             parser.error(f"counts must be >= 1, got {n}")

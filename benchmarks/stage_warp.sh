@@ -3,11 +3,13 @@
 # which reaches no package registry and takes at most 64 MiB per call. The manylinux wheel is
 # ~149 MB (warp.so ~298 MB unpacked); packed with xz -9e it is cut into parts that travel one per
 # call to a warm machine and wait there in .warp-stage/ (ignored by git, kept between calls), until
-# `install` joins them into the device's site directory.
+# `install` joins them into the device's site directory. The 64 MiB of a call hold the tracked tree
+# too (~29 MB in 2026-12), so a part is 30 MiB (PART_MB), and the parts live outside .device/ so that
+# carry [".device"] stays under the limit.
 #
-#   bash benchmarks/stage_warp.sh pack               # here: .device/warp/part-00, part-01, ... + SHA256SUMS
+#   bash benchmarks/stage_warp.sh pack               # here: .warp-parts/part-00, part-01, ... + SHA256SUMS
 #   # device call k (warm machine, a call soon after the last: idle machines go back after ~30 s):
-#   #   carry [".device/warp/part-0k", ".device/warp/SHA256SUMS"], command
+#   #   carry [".warp-parts/part-0k", ".warp-parts/SHA256SUMS"], command
 #   bash benchmarks/stage_warp.sh receive            # device: moves the carried part into .warp-stage/
 #   bash benchmarks/stage_warp.sh install [SITE]     # device: all parts there? check, join, unpack into SITE
 #                                                    # (default /tmp/site, where gpu_session.sh puts the rest)
@@ -15,7 +17,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `warp` extra
-PART_MB=${PART_MB:-60}
+PART_MB=${PART_MB:-30}
+parts=.warp-parts
 stage=.warp-stage
 case ${1:-} in
   pack)
@@ -25,18 +28,18 @@ case ${1:-} in
       -d "$work" "warp-lang==$VERSION" 2>&1 | grep -v "^WARNING: Location" || true
     mkdir -p "$work/site"
     python3 -m zipfile -e "$work"/warp_lang-*.whl "$work/site"
-    mkdir -p .device/warp
-    rm -f .device/warp/part-*
-    tar -C "$work/site" -cf - . | xz -9e -T1 | split -b "${PART_MB}m" -d - .device/warp/part-
-    (cd .device/warp && sha256sum part-* > SHA256SUMS)
-    ls -l .device/warp
+    mkdir -p "$parts"
+    rm -f "$parts"/part-*
+    tar -C "$work/site" -cf - . | xz -9e -T1 | split -b "${PART_MB}m" -d - "$parts"/part-
+    (cd "$parts" && sha256sum part-* > SHA256SUMS)
+    ls -l "$parts"
     ;;
   receive)
     mkdir -p "$stage"
-    for part in .device/warp/part-*; do
+    for part in "$parts"/part-*; do
       [[ -f $part ]] && mv "$part" "$stage/"
     done
-    [[ -f .device/warp/SHA256SUMS ]] && cp .device/warp/SHA256SUMS "$stage/"
+    [[ -f $parts/SHA256SUMS ]] && cp "$parts"/SHA256SUMS "$stage/"
     echo "staged: $(ls "$stage" | grep -c '^part-') part(s) of $(wc -l < "$stage/SHA256SUMS" 2>/dev/null || echo '?')"
     ;;
   install)
@@ -49,7 +52,7 @@ case ${1:-} in
     echo "unpacked in $(( $(date +%s) - start )) s"
     ;;
   *)
-    sed -n '2,16p' "$0"
+    sed -n '2,18p' "$0"
     exit 2
     ;;
 esac

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import jax
 
+from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.train.config import load_run_config
@@ -106,7 +107,7 @@ def main() -> None:
     parser.add_argument(
         "--envs", type=int, nargs="*", default=[1024, 4096, 8192, 16384], help="env-only batch sizes (none: skip)"
     )
-    parser.add_argument("--ppo-envs", type=int, default=8192)
+    parser.add_argument("--ppo-envs", type=int, nargs="+", default=[8192], help="full-PPO batch sizes")
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument(
@@ -133,7 +134,8 @@ def main() -> None:
         help="also write every figure to this JSON file and a Markdown table beside it (.md)",
     )
     args = parser.parse_args()
-    for n in args.envs + [args.ppo_envs]:
+    enable_jax_compilation_cache()  # a second device call loads the programs the first compiled
+    for n in args.envs + args.ppo_envs:
         if n < 1:
             parser.error(f"env counts must be >= 1, got {n}")
     dev = jax.devices()[0]
@@ -181,8 +183,9 @@ def main() -> None:
             if args.skip_ppo:
                 continue
             for variant in ppo_variants:
-                sps = full_ppo(task, overrides(variant, physics), args.ppo_envs, args.ppo_steps)
-                record("full PPO", name, label(variant, physics), args.ppo_envs, sps)
+                for n in args.ppo_envs:
+                    sps = full_ppo(task, overrides(variant, physics), n, args.ppo_steps)
+                    record("full PPO", name, label(variant, physics), n, sps)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import os
 import platform
+import sys
 from pathlib import Path
 
 
@@ -51,7 +52,13 @@ def enable_jax_compilation_cache() -> None:
 
     The directory is keyed by the host CPU (``cpu_key``): XLA:CPU executables are built for the
     compiling machine's instruction set and may crash (SIGILL) on another. Sets JAX's own environment
-    variables, so call it before JAX is imported; a value the user set wins.
+    variables (a value the user set wins) and, where JAX is imported already (its config read the
+    environment then), its config too: call it before the first compilation.
     """
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(jax_cache_dir()))
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    jax = sys.modules.get("jax")
+    if jax is not None:
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        min_s = float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", min_s)

@@ -29,6 +29,24 @@ def test_cli_points_jax_at_the_shared_cache(tmp_path):
     assert out[0] == str(tmp_path / "mine")
 
 
+def test_cache_is_enabled_when_jax_was_imported_first(tmp_path):
+    """The benchmarks import JAX at module level and enable the cache in main(): JAX has read its
+    environment by then, so the function must set JAX's config, and a compiled program must land there."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")} | {"EGOHTR_RL_CACHE": str(tmp_path)}
+    code = (
+        "import jax, jax.numpy as jnp\n"
+        "from egohtr_rl.cache import enable_jax_compilation_cache; enable_jax_compilation_cache()\n"
+        "print(jax.config.jax_compilation_cache_dir); print(jax.config.jax_persistent_cache_min_compile_time_secs)\n"
+        "jax.jit(lambda x: jnp.sin(x) * 3.0)(jnp.ones(7)).block_until_ready()"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    jax_dir = tmp_path / "jax" / f"cpu-{cpu_key()}"
+    assert out == [str(jax_dir), "0.0"]
+    assert any(jax_dir.iterdir()), "the jitted program was not written to the cache"
+
+
 def test_cache_of_one_cpu_is_never_read_on_another():
     info = "processor\t: {}\nvendor_id\t: GenuineIntel\nmodel name\t: Xeon\nflags\t\t: {}\n\n"
     one = info.format(0, "fpu sse2 avx2") + info.format(1, "fpu sse2 avx2")
