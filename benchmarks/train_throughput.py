@@ -5,7 +5,9 @@ for the default env and for variants of it measured in the same run (a baseline 
 Env-only: the batched training wrapper stepped with random actions in a jitted scan, in PPO-sized
 iterations (``begin_iteration``, then ``unroll_length`` steps: adaptive starts, the reset pool).
 Full PPO: a short `egohtr_rl.train.run.train`, counted over the iterations between two evaluations
-(compile excluded). Prints the accelerator, its peak memory and the figures.
+(compile excluded). Physics alone (``--physics-alone``): the same batch and steps through the
+physics of a control step only, so that env-only minus physics is the env's own share (its terms,
+observations, resets). Prints the accelerator, its peak memory and the figures.
 
 Variants: ``default`` (reset pool, solver 10 / 20 iterations as mjlab's tracking task),
 ``every-step-resets`` (a reset computed for every env at every step, kept where an episode ended:
@@ -69,6 +71,29 @@ def env_only(env, num_envs: int, iterations: int = 5) -> float:
     return num_envs * UNROLL * iterations / (time.perf_counter() - t)
 
 
+def physics_alone(env, num_envs: int, iterations: int = 5) -> float:
+    """Env steps/s of the physics of ``env`` alone (``advance_physics``: the substeps of a control step,
+    no rewards, observations or resets) over the same batch and steps as ``env_only``. Without resets
+    the robots fall and lie on the ground, so it is the physics' cost, not the env's."""
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    advance = jax.vmap(env.advance_physics)
+
+    @jax.jit
+    def rollout(state, key):
+        def body(s, k):
+            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)
+            return s.replace(pipeline_state=advance(s, a)), ()
+
+        return jax.lax.scan(body, state, jax.random.split(key, UNROLL * iterations))[0]
+
+    state = rollout(state, jax.random.PRNGKey(1))
+    jax.block_until_ready(state.pipeline_state.qpos)
+    t = time.perf_counter()
+    state = rollout(state, jax.random.PRNGKey(2))
+    jax.block_until_ready(state.pipeline_state.qpos)
+    return num_envs * UNROLL * iterations / (time.perf_counter() - t)
+
+
 def full_ppo(task: Path, overrides: dict, num_envs: int, steps: int) -> float:
     ppo = {"num_timesteps": steps, "num_envs": num_envs, "num_evals": 3, "eval_envs": 64}
     cfg = load_run_config(task, merge(overrides, {"ppo": ppo}))
@@ -110,6 +135,11 @@ def main() -> None:
     parser.add_argument("--ppo-envs", type=int, nargs="+", default=[8192], help="full-PPO batch sizes")
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
     parser.add_argument("--skip-ppo", action="store_true")
+    parser.add_argument(
+        "--physics-alone",
+        action="store_true",
+        help="also time the physics alone at each --envs size (what of the env step is physics)",
+    )
     parser.add_argument(
         "--variants", nargs="+", choices=list(VARIANTS), default=["default"], help="env variants, each measured in turn"
     )
@@ -180,6 +210,8 @@ def main() -> None:
                 env = make_env(cfg.task, cfg.env, num_worlds=max(args.envs))
                 for n in args.envs:
                     record("env-only", name, label(variant, physics), n, env_only(env, n))
+                    if args.physics_alone:
+                        record("physics", name, label(variant, physics), n, physics_alone(env, n))
             if args.skip_ppo:
                 continue
             for variant in ppo_variants:

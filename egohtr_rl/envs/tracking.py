@@ -236,8 +236,13 @@ class TrackingEnv(Env):
     # ------------------------------------------------------------------ step
 
     def step(self, state: State, action: jax.Array) -> State:
+        return self.after_physics(state, action, self.advance_physics(state, action))
+
+    def advance_physics(self, state: State, action: jax.Array):
+        """The physics state after one control step of ``action`` from ``state``, nothing else: the
+        physics share of ``step`` (benchmarks time it alone)."""
         data0, target = self.physics_inputs(state, action)
-        return self.after_physics(state, action, self._advance(data0, target, state.info["dr"]))
+        return self._advance(data0, target, state.info["dr"])
 
     def physics_inputs(self, state: State, action: jax.Array):
         """(physics state to step from, joint target): what a control step hands the physics."""
