@@ -46,6 +46,16 @@ def peak_memory_gb() -> float:
     return stats.get("peak_bytes_in_use", 0) / 2**30
 
 
+def timed_steps_per_s(rollout, state, env_steps: int) -> float:
+    """Env steps/s of the jitted ``rollout(state, key)`` of ``env_steps`` env steps: a first call compiles
+    it and warms the state, the second is timed."""
+    state = rollout(state, jax.random.PRNGKey(1))
+    jax.block_until_ready(state)
+    t = time.perf_counter()
+    jax.block_until_ready(rollout(state, jax.random.PRNGKey(2)))
+    return env_steps / (time.perf_counter() - t)
+
+
 def env_only(env, num_envs: int, iterations: int = 5) -> float:
     wrapped = AdaptiveStartWrapper(env)
     state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
@@ -63,12 +73,7 @@ def env_only(env, num_envs: int, iterations: int = 5) -> float:
 
         return jax.lax.scan(iteration, state, jax.random.split(key, iterations))[0]
 
-    state = rollout(state, jax.random.PRNGKey(1))
-    jax.block_until_ready(state.reward)
-    t = time.perf_counter()
-    state = rollout(state, jax.random.PRNGKey(2))
-    jax.block_until_ready(state.reward)
-    return num_envs * UNROLL * iterations / (time.perf_counter() - t)
+    return timed_steps_per_s(rollout, state, num_envs * UNROLL * iterations)
 
 
 def physics_alone(env, num_envs: int, iterations: int = 5) -> float:
@@ -86,12 +91,7 @@ def physics_alone(env, num_envs: int, iterations: int = 5) -> float:
 
         return jax.lax.scan(body, state, jax.random.split(key, UNROLL * iterations))[0]
 
-    state = rollout(state, jax.random.PRNGKey(1))
-    jax.block_until_ready(state.pipeline_state.qpos)
-    t = time.perf_counter()
-    state = rollout(state, jax.random.PRNGKey(2))
-    jax.block_until_ready(state.pipeline_state.qpos)
-    return num_envs * UNROLL * iterations / (time.perf_counter() - t)
+    return timed_steps_per_s(rollout, state, num_envs * UNROLL * iterations)
 
 
 def full_ppo(task: Path, overrides: dict, num_envs: int, steps: int) -> float:
