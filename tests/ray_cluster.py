@@ -70,6 +70,10 @@ class LocalRayCluster:
             os.environ,
             RAY_AUTH_TOKEN=secrets.token_hex(32),
             RAY_USAGE_STATS_ENABLED="0",
+            # Ray starts its workers at nice 15 (its `worker_niceness`) so that its own daemons stay responsive:
+            # the runs they start then wait behind the suite's other workers (the cluster tests took 10-15x
+            # their time alone on two loaded cores). At 0 they share the cores as every other test does.
+            RAY_worker_niceness="0",
             PYTHONUNBUFFERED="1",
         )
         self.address = ""
