@@ -43,7 +43,7 @@ def test_human_input_gives_the_shipped_demo_task(tmp_path, capsys):
     assert (tmp_path / "tasks" / "climb_g1.report.json").is_file()
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=60)
 def test_the_task_made_from_human_input_passes_the_smoke_training(tmp_path, capsys):
     out = new_climb_task(tmp_path)
     run = tmp_path / "run"
@@ -62,7 +62,7 @@ def test_existing_files_and_bad_names_are_refused_and_nothing_is_written(tmp_pat
     assert "NAME" in capsys.readouterr().err and not out.exists()
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=60)
 def test_a_converted_g1_csv_task_passes_the_smoke_training(tmp_path, walk_csv, capsys):
     out = tmp_path / "tasks" / "walk.toml"
     assert main(["task", "new", "walk", "--motion", str(walk_csv), "--out", str(out)]) == 0

@@ -19,7 +19,7 @@ from tests.conftest import DEMO, cli
 from tests.queue_helpers import gone, run_processes, starts, write_task
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=20)
 def test_a_run_asking_for_a_gpu_is_refused_by_a_cpu_only_cluster(tmp_path, ray_cluster):
     task = write_task(tmp_path / "a.toml", "a")
     out = tmp_path / "q"
@@ -34,7 +34,7 @@ def test_a_run_asking_for_a_gpu_is_refused_by_a_cpu_only_cluster(tmp_path, ray_c
     assert sorted(tmp_path.iterdir()) == [task]  # nothing written: no --out, no log, nothing in the cwd
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=20)
 def test_every_node_must_read_the_runs_inputs(tmp_path, ray_cluster):
     """The storage check's probes run on each node that can hold a run; a file one node cannot read is
     named with that node, and the sentinels are cleaned up either way."""
@@ -67,7 +67,7 @@ except InputError as err:
     assert list(tmp_path.iterdir()) == []  # the sentinel and the nodes' answers removed
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=20)
 def test_a_cluster_run_failing_on_its_input_is_not_retried(tmp_path, ray_cluster):
     (tmp_path / "broken.obj").write_text("not a mesh\n")  # read by the run on its node, not by the driver
     task = write_task(tmp_path / "d.toml", "d", mesh="broken.obj")
@@ -114,7 +114,7 @@ def _ignores_sigint(pid: int) -> bool:
     return bool(int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1)))
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=20)
 def test_ctrl_c_on_the_driver_cancels_the_clusters_runs(tmp_path, ray_cluster):
     tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in "ef"]
     out = tmp_path / "q"

@@ -67,7 +67,7 @@ def _stopped_mid_run(out: Path) -> tuple[str, int, int] | None:
     return name, worker_pid, child
 
 
-@pytest.mark.slow(suite_s=700)
+@pytest.mark.slow(suite_s=250)
 def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
     tasks = [str(write_task(tmp_path / f"{n}.toml", n)) for n in NAMES]  # one clip: one set of compiled programs
     out, store = tmp_path / "queue", tmp_path / "store"

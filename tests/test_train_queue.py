@@ -127,7 +127,7 @@ def test_a_resumed_run_keeps_one_curve_row_per_step(tmp_path):
     assert [(int(r["env_steps"]), float(r["success_rate"])) for r in rows] == [(0, 0.1), (1024, 0.2)]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=100)
 def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
     tasks = [
         str(write_task(tmp_path / f"{n}.toml", n)) for n in ("a", "b", "c")

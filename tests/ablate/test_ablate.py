@@ -235,7 +235,7 @@ def test_store_keys_runs_by_their_arguments(tmp_path):
     assert store.get(spec) is None and [p.name for p in store.legacy_rows()] == ["sigma_0.1__seed2.json"]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=100)
 def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path, monkeypatch):
     from egohtr_rl.cli import main
 

@@ -23,6 +23,9 @@ from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.train.config import load_run_config
 from tests.conftest import REPO
 
+# its parity fixture compiles MJX on the flat clip and on the demo boxes
+pytestmark = pytest.mark.slow(suite_s=20)  # each of its tests
+
 FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
 DEMO = REPO / "tasks" / "climb_box_up.toml"
 NUM_ENVS = 6

@@ -21,7 +21,7 @@ from egohtr_rl.robot.fk import qpos_from_motion
 from egohtr_rl.train.config import load_run_config
 from tests.conftest import REPO, cli
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(suite_s=5)  # each of its tests
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from egohtr_rl.robot import g1
 from egohtr_rl.tasks import load_task
 from tests.conftest import REPO
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(suite_s=15)  # each of its tests
 
 if "test_pelvis_height_m" not in T.OBSERVATIONS:
 

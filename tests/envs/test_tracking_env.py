@@ -14,7 +14,7 @@ from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.tasks import load_task
 from tests.conftest import REPO
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(suite_s=25)  # each of its tests
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +30,18 @@ def env(parts):
 @pytest.fixture(scope="module")
 def fns(env):
     return jax.jit(env.reset_at), jax.jit(env.step)
+
+
+@pytest.fixture(scope="module")
+def hw(parts):
+    """The hardware variant, and its ``reset_at`` compiled once: every test calls it with all five
+    arguments (key, frame, noise, hardware and push scales), so they share one program."""
+    from egohtr_rl.envs.config import HardwareConfig
+
+    env = TrackingEnv(
+        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
+    )
+    return env, jax.jit(env.reset_at)
 
 
 def test_observation_layout(env, fns):
@@ -171,14 +183,10 @@ def parts_env_default_model_is_shared(parts) -> bool:
     return env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
 
 
-def test_evaluation_randomisation_scales(parts):
+def test_evaluation_randomisation_scales(hw):
     """hardware_scale 0 is the nominal robot with clean observations; push_scale 0 removes only the
     pushes (evaluation); the default keeps the training draw."""
-    from egohtr_rl.envs.config import HardwareConfig
-
-    hw = TrackingEnv(
-        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
-    )
+    hw, reset_at = hw
     key = jax.random.PRNGKey(9)
     train, evaluation, nominal = (hw._draw_randomisation(key, h, p) for h, p in ((1.0, 1.0), (1.0, 0.0), (0.0, 0.0)))
     assert float(jnp.abs(train["push_n"]).min()) > 0 and float(jnp.abs(evaluation["push_n"]).max()) == 0.0
@@ -188,20 +196,16 @@ def test_evaluation_randomisation_scales(parts):
     np.testing.assert_array_equal(np.asarray(nominal["kp"]), 1.0)
     assert float(nominal["mass_kg"]) == 0.0 and float(nominal["friction"]) == 1.0
     # clean observations: two nominal resets with different keys observe the same state
-    s1, s2 = (jax.jit(hw.reset_at)(jax.random.PRNGKey(k), 10, 0.0, 0.0, 0.0) for k in (1, 2))
+    s1, s2 = (reset_at(jax.random.PRNGKey(k), 10, 0.0, 0.0, 0.0) for k in (1, 2))
     np.testing.assert_array_equal(np.asarray(s1.obs["state"]), np.asarray(s2.obs["state"]))
     assert hw._sim_model(nominal).geom_friction[:, 0].tolist() == np.asarray(hw.mx.geom_friction[:, 0]).tolist()
 
 
-def test_hardware_variant_randomises_and_hides_base_velocity(parts):
-    from egohtr_rl.envs.config import HardwareConfig
-
-    hw = TrackingEnv(
-        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
-    )
+def test_hardware_variant_randomises_and_hides_base_velocity(parts, hw):
+    hw, reset_at = hw
     names = dict(hw.observation_names())
     assert "base_lin_vel_b" not in names
-    s = jax.jit(hw.reset_at)(jax.random.PRNGKey(4), 10)
+    s = reset_at(jax.random.PRNGKey(4), 10, 1.0, 1.0, 1.0)  # a training draw
     dr = s.info["dr"]
     assert 0.9 <= float(dr["kp"].min()) and float(dr["kp"].max()) <= 1.1 and float(jnp.abs(dr["kp"] - 1).max()) > 0
     # the gain emulation: Kp' (target - q) == Kp (ctrl' - q) with ctrl' = q + s (target - q)

@@ -42,7 +42,7 @@ def test_cpu_mujoco_lands_on_the_box(model):
     assert data.qpos[2] > BOX_TOP_M + 0.5  # still standing, pelvis well above the box
 
 
-@pytest.mark.slow
+@pytest.mark.slow(suite_s=45)
 def test_mjx_jitted_loop_lands_on_the_box(model):
     import jax
     from mujoco import mjx
