@@ -33,7 +33,7 @@ def fns(env):
 
 
 @pytest.fixture(scope="module")
-def hw(parts):
+def hardware(parts):
     """The hardware variant, and its ``reset_at`` compiled once: every test calls it with all five
     arguments (key, frame, noise, hardware and push scales), so they share one program."""
     from egohtr_rl.envs.config import HardwareConfig
@@ -183,10 +183,10 @@ def parts_env_default_model_is_shared(parts) -> bool:
     return env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
 
 
-def test_evaluation_randomisation_scales(hw):
+def test_evaluation_randomisation_scales(hardware):
     """hardware_scale 0 is the nominal robot with clean observations; push_scale 0 removes only the
     pushes (evaluation); the default keeps the training draw."""
-    hw, reset_at = hw
+    hw, reset_at = hardware
     key = jax.random.PRNGKey(9)
     train, evaluation, nominal = (hw._draw_randomisation(key, h, p) for h, p in ((1.0, 1.0), (1.0, 0.0), (0.0, 0.0)))
     assert float(jnp.abs(train["push_n"]).min()) > 0 and float(jnp.abs(evaluation["push_n"]).max()) == 0.0
@@ -201,8 +201,8 @@ def test_evaluation_randomisation_scales(hw):
     assert hw._sim_model(nominal).geom_friction[:, 0].tolist() == np.asarray(hw.mx.geom_friction[:, 0]).tolist()
 
 
-def test_hardware_variant_randomises_and_hides_base_velocity(parts, hw):
-    hw, reset_at = hw
+def test_hardware_variant_randomises_and_hides_base_velocity(parts, hardware):
+    hw, reset_at = hardware
     names = dict(hw.observation_names())
     assert "base_lin_vel_b" not in names
     s = reset_at(jax.random.PRNGKey(4), 10, 1.0, 1.0, 1.0)  # a training draw
