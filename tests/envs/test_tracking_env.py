@@ -178,11 +178,6 @@ def parts_heightmap(env):
     return Heightmap(np.asarray(env.heights, np.float64), np.asarray(env.hm_origin, np.float64), env.hm_res)
 
 
-def parts_env_default_model_is_shared(parts) -> bool:
-    env = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig())
-    return env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
-
-
 def test_evaluation_randomisation_scales(hardware):
     """hardware_scale 0 is the nominal robot with clean observations; push_scale 0 removes only the
     pushes (evaluation); the default keeps the training draw."""
@@ -201,7 +196,7 @@ def test_evaluation_randomisation_scales(hardware):
     assert hw._sim_model(nominal).geom_friction[:, 0].tolist() == np.asarray(hw.mx.geom_friction[:, 0]).tolist()
 
 
-def test_hardware_variant_randomises_and_hides_base_velocity(parts, hardware):
+def test_hardware_variant_randomises_and_hides_base_velocity(env, hardware):
     hw, reset_at = hardware
     names = dict(hw.observation_names())
     assert "base_lin_vel_b" not in names
@@ -220,6 +215,7 @@ def test_hardware_variant_randomises_and_hides_base_velocity(parts, hardware):
     assert hw.mx.pair_friction.shape[0] > 0  # the robot-terrain pairs
     np.testing.assert_allclose(np.asarray(mx.pair_friction[:, 0:2]), float(dr["friction"]))
     np.testing.assert_array_equal(np.asarray(mx.pair_friction[:, 2:]), np.asarray(hw.mx.pair_friction[:, 2:]))
-    assert parts_env_default_model_is_shared(parts)
+    # without the hardware variant every episode steps the one shared model
+    assert env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
     s2 = jax.jit(hw.step)(s, jnp.zeros(29))
     assert s2.obs["state"].shape == (sum(names.values()),) and float(s2.metrics["nonfinite"]) == 0.0
