@@ -118,6 +118,11 @@ class TrackingEnv(Env):
             config.hardware.enabled,
         )
         self.mx = self.physics.put_model(self.mj_model, actuation)
+        # The physics of a reset and of a control step, each traced once per process: every program that
+        # uses them (the learner's iteration, its resets, the evaluation) takes the same jaxpr from a nested
+        # jit (XLA inlines it), where MJX's Python would be traced again for each program and argument form.
+        self._forward = jax.jit(lambda data: self.physics.forward(self.mx, data))
+        self._step_physics = jax.jit(self._advance)
         self.foot_body_ids = [mj_model.body(b).id for b in g1.FOOT_BODIES]
         lower, upper = g1.soft_joint_limits(mj_model, self.joint_names)
         self.soft_lower, self.soft_upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
@@ -216,7 +221,7 @@ class TrackingEnv(Env):
             .set(self.ref.joint_vel[frame])
         )
         data = self.physics.make_data(self.mx, self.mj_model).replace(qpos=qpos, qvel=qvel, ctrl=self.default_joint_pos)
-        data = self.physics.forward(self.mx, data)
+        data = self._forward(data)
         info = {
             "dr": self._draw_randomisation(keys[7], hardware_scale, push_scale),
             "rng": keys[5],
@@ -242,7 +247,7 @@ class TrackingEnv(Env):
         """The physics state after one control step of ``action`` from ``state``, nothing else: the
         physics share of ``step`` (benchmarks time it alone)."""
         data0, target = self.physics_inputs(state, action)
-        return self._advance(data0, target, state.info["dr"])
+        return self._step_physics(data0, target, state.info["dr"])
 
     def physics_inputs(self, state: State, action: jax.Array):
         """(physics state to step from, joint target): what a control step hands the physics."""

@@ -77,36 +77,59 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
         k_reset, k_run = jax.random.split(rng)
         reset = jax.vmap(lambda k, f, s: env.reset_at(k, f, noise_scale=s, hardware_scale=s, push_scale=0.0))
         state = reset(jax.random.split(k_reset, n), starts, jnp.asarray(scale))
+        keys = jax.random.split(k_run, horizon)
 
-        def body(carry, key):
-            state, alive, success, end_frame = carry
-            action, _ = policy(state.obs, key)
+        # a while loop, not a scan over the whole horizon: it stops once every episode has ended (early in
+        # training most end within a second), with the same sums as the scan of every step would give
+        def running(carry):
+            t, _, alive = carry[:3]
+            return (t < horizon) & jnp.any(alive)
+
+        def body(carry):
+            t, state, alive, success, end_frame, sums, qpos = carry
+            action, _ = policy(state.obs, keys[t])
             nstate = jax.vmap(env.step)(state, action)
             term = nstate.info["terminated"] > 0
             frame = nstate.info["frame"]
             reached = alive & ~term & (frame >= last_frame)
-            out = {
-                "alive": alive,
-                "body_err": nstate.metrics["body_pos_error_m"],
-                "contact": nstate.metrics["contact_agreement"],
-                "qpos_noise_free": nstate.pipeline_state.qpos[-1],
+            w = (alive & first).astype(jnp.float32)  # first-frame episodes still running at this step
+            sums = {
+                "body_err": sums["body_err"] + jnp.sum(nstate.metrics["body_pos_error_m"] * w),
+                "contact": sums["contact"] + jnp.sum(nstate.metrics["contact_agreement"] * w),
+                "weight": sums["weight"] + jnp.sum(w),
+                "alive_steps": sums["alive_steps"] + alive,
             }
+            qpos = qpos.at[t].set(nstate.pipeline_state.qpos[-1])
             end_frame = jnp.where(alive & term, frame, end_frame)
             alive = alive & ~term & (frame < last_frame)
-            return (nstate, alive, success | reached, end_frame), out
+            return t + 1, nstate, alive, success | reached, end_frame, sums, qpos
 
-        carry = (state, jnp.ones(n, bool), jnp.zeros(n, bool), jnp.full(n, last_frame))
-        (_, _, success, end_frame), out = jax.lax.scan(body, carry, jax.random.split(k_run, horizon))
-        w = out["alive"] & jnp.asarray(first)[None]
-        denom = jnp.maximum(w.sum(), 1)
-        fraction = out["alive"].sum(0) / jnp.maximum(steps_needed, 1.0)
+        sums = {
+            "body_err": jnp.zeros(()),
+            "contact": jnp.zeros(()),
+            "weight": jnp.zeros(()),
+            "alive_steps": jnp.zeros(n, jnp.int32),
+        }
+        qpos = jnp.zeros((horizon, env.mj_model.nq), state.pipeline_state.qpos.dtype)
+        carry = (
+            jnp.zeros((), jnp.int32),
+            state,
+            jnp.ones(n, bool),
+            jnp.zeros(n, bool),
+            jnp.full(n, last_frame, jnp.int32),
+            sums,
+            qpos,
+        )
+        steps, _, _, success, end_frame, sums, qpos = jax.lax.while_loop(running, body, carry)
+        denom = jnp.maximum(sums["weight"], 1.0)
+        fraction = sums["alive_steps"] / jnp.maximum(steps_needed, 1.0)
         s = success.astype(jnp.float32)
         return {
             "success_rate": jnp.mean(s[first]),
             "success_noise_free": s[-1],
             "success_rate_all_bins": jnp.mean(s[in_bins]) if in_bins.any() else jnp.mean(s[first]),
-            "body_pos_error_mm": 1e3 * jnp.sum(out["body_err"] * w) / denom,
-            "contact_agreement_pct": 100.0 * jnp.sum(out["contact"] * w) / denom,
+            "body_pos_error_mm": 1e3 * sums["body_err"] / denom,
+            "contact_agreement_pct": 100.0 * sums["contact"] / denom,
             "mean_episode_fraction": jnp.mean(fraction[first]),
             "mean_end_frame": jnp.mean(end_frame[first].astype(jnp.float32)),
             "noise_free_end_frame": end_frame[-1].astype(jnp.float32),
@@ -114,10 +137,17 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             "bin_end_frame": jnp.where(
                 per_bin > 0, end_frame.astype(jnp.float32) @ onehot / jnp.maximum(per_bin, 1.0), jnp.nan
             ),
-            "qpos_noise_free": out["qpos_noise_free"],
+            "rollout_steps": steps,
+            "qpos_noise_free": qpos,
         }
 
     return jax.jit(run)
+
+
+def noise_free_rollout(result: dict) -> np.ndarray:
+    """The noise-free episode's qpos at each control step the evaluation ran (``rollout_steps`` rows:
+    until every episode had ended or the clip's last frame), for its video and ``eval_qpos.npy``."""
+    return np.asarray(result["qpos_noise_free"])[: int(result["rollout_steps"])]
 
 
 def bin_table(result: dict, frame_bins: np.ndarray, fps: float) -> list[dict]:

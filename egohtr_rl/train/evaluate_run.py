@@ -14,7 +14,7 @@ from egohtr_rl.render import render_qpos
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
 from egohtr_rl.train.config import read_run_config
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
+from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import make_networks
 
 
@@ -57,7 +57,7 @@ def evaluate_run(
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
     out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
     if video is not None:
-        render_rollout(env, np.asarray(result["qpos_noise_free"]), video)
+        render_rollout(env, noise_free_rollout(result), video)
         out["video"] = str(video)
     return out
 

@@ -109,7 +109,9 @@ class Learner:
         self.cfg = ppo
         self.steps_per_epoch = steps_per_epoch
         self.env_steps_per_epoch = steps_per_epoch * ppo.env_steps_per_iteration
-        obs = jax.eval_shape(env.reset, jax.random.split(jax.random.PRNGKey(0), ppo.num_envs)).obs
+        self.reset = jax.jit(env.reset)
+        # the shapes from the jitted reset's own trace, which its first call reuses (one trace, not two)
+        obs = jax.eval_shape(self.reset, jax.random.split(jax.random.PRNGKey(0), ppo.num_envs)).obs
         self.obs_size = jax.tree_util.tree_map(lambda x: x.shape[-1:], obs)
         self.network = make_networks(ppo, self.obs_size, env.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
@@ -132,7 +134,6 @@ class Learner:
         )
         self._loss_and_grad = jax.value_and_grad(loss, has_aux=True)
         self.iterate = jax.jit(self._one_iteration, donate_argnums=(0, 1))
-        self.reset = jax.jit(env.reset)
 
     def init(self, seed: int) -> LearnerState:
         key_policy, key_value, key = jax.random.split(jax.random.PRNGKey(seed), 3)

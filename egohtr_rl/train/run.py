@@ -40,7 +40,7 @@ from egohtr_rl.train.config import (
     to_dict,
 )
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
+from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 from egohtr_rl.train.metrics_file import append_metrics, write_curve
 from egohtr_rl.train.progress import progress_lines
@@ -140,7 +140,7 @@ def train(
         append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
         save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)
-        np.save(run_dir / "eval_qpos.npy", np.asarray(result["qpos_noise_free"]))
+        np.save(run_dir / "eval_qpos.npy", noise_free_rollout(result))
         terms = {
             k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}"
             for k in MAIN_TERMS

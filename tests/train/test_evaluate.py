@@ -16,7 +16,7 @@ from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.tasks import load_task
-from egohtr_rl.train.evaluate import bin_table, eval_starts, make_eval_fn
+from egohtr_rl.train.evaluate import bin_table, eval_starts, make_eval_fn, noise_free_rollout
 from tests.conftest import REPO
 
 FRAMES = 151  # bins of 50 frames: 0, 1, 2 and bin 3 holding only the last frame (never a valid start)
@@ -71,7 +71,8 @@ def test_nothing_terminates_gives_success_over_the_whole_clip(flat_parts):
     result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS)(None, jax.random.PRNGKey(0)))
     assert result["success_rate"] == 1.0 and result["success_rate_all_bins"] == 1.0
     assert result["mean_episode_fraction"] == pytest.approx(1.0)
-    assert result["qpos_noise_free"].shape[0] == FRAMES - 1  # the noise-free episode ran to the last frame
+    assert result["rollout_steps"] == FRAMES - 1  # every episode, the noise-free one too, ran to the last frame
+    assert noise_free_rollout(result).shape == (FRAMES - 1, env.mj_model.nq)
     rows = bin_table(result, np.asarray(env.frame_bins), 50.0)
     assert [r["bin"] for r in rows] == [0, 1, 2]  # bin 3 (only the last frame) is never scored
     assert all(r["success_rate"] == 1.0 for r in rows)
@@ -92,6 +93,12 @@ def test_reference_out_of_reach_fails_every_episode_that_meets_it(flat_parts):
     assert expected[0] == 0.0 and expected[2] == 1.0 and 0.0 < expected[1] < 1.0
     rows = {r["bin"]: r["success_rate"] for r in bin_table(result, np.asarray(env.frame_bins), 50.0)}
     assert rows == pytest.approx(expected)
+    # the rollout stops when its last episode ends: one started before the jump ends on reaching it, one
+    # after it at the clip's last frame (no start falls inside the jump)
+    assert not any(JUMP.start <= s < JUMP.stop for s in starts)
+    ends = [JUMP.start - s if s < JUMP.start else FRAMES - 1 - s for s in starts]
+    assert result["rollout_steps"] == max(ends) < FRAMES - 1
+    assert noise_free_rollout(result).shape == (JUMP.start, env.mj_model.nq)  # it started at frame 0
 
 
 @pytest.mark.slow

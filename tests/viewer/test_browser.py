@@ -97,10 +97,16 @@ def check_no_notice(page) -> None:
 
 def seek_to_start(page) -> None:
     """Type 0 into the player's time field: viser's player jumps to the recording's start and pauses
-    (``FilePlayback.tsx``); then give software WebGL a few seconds to draw that frame."""
+    (``FilePlayback.tsx``); then give software WebGL a few seconds to draw that frame.
+
+    Typed twice: while the recording plays, the player rewrites the field 120 times a second, and a
+    rewrite between Playwright's select-all and its typing can leave the 0 after the shown time (a
+    suite run on 2026-12-22 stayed paused at 1.0 s: most likely "1.0" became "1.00"). Any typed time
+    pauses the player, so the second 0 goes into a field nothing rewrites."""
     time_field = page.locator("input.mantine-NumberInput-input").first
-    time_field.fill("0", timeout=120_000)
-    time_field.blur(timeout=120_000)
+    for _ in range(2):
+        time_field.fill("0", timeout=120_000)
+        time_field.blur(timeout=120_000)
     page.wait_for_timeout(5000)  # had it kept playing, the field would read 5 s or more by now
     shown = float(time_field.input_value())
     page.wait_for_timeout(2000)
