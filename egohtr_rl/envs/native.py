@@ -87,6 +87,13 @@ class NativeData:
     sensordata: jax.Array
 
 
+def get_data_into(data: mujoco.MjData, native: NativeData) -> None:
+    """Write one env's ``native`` state (no batch axis) into MuJoCo's ``data``: its state, the solver
+    warmstart and the poses, velocities and sensors the step left (as ``mjx.get_data_into`` does for MJX)."""
+    for name in NativeData.__dataclass_fields__:
+        getattr(data, name)[...] = np.asarray(getattr(native, name), np.float64).reshape(getattr(data, name).shape)
+
+
 def usable_cores() -> int:
     """The cores this process may run on (its CPU affinity), the default of ``env.native_threads``."""
     try:

@@ -11,10 +11,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from egohtr_rl.envs import terms as T
 from egohtr_rl.envs.config import EnvConfig, RewardConfig
+from egohtr_rl.envs.native import get_data_into
 from egohtr_rl.envs.setup import build_parts
 from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.robot import g1
@@ -43,6 +43,7 @@ class TestRewards(RewardConfig):
 CFG = EnvConfig(
     observations=(*EnvConfig().observations[:3], "test_pelvis_height_m", *EnvConfig().observations[3:]),
     rewards=TestRewards(terms=(*RewardConfig().terms, "test_upright")),
+    physics="native",  # the terms' plumbing is under test, not MJX (tests/envs/test_native.py compares the two)
 )
 
 
@@ -122,6 +123,6 @@ def test_onnx_metadata_and_the_sim2sim_observer_follow(env, stepped, tmp_path):
     observer = Observer(env.mj_model, policy, heightmap, ScanPattern(CFG.scan_size_m, CFG.scan_spacing_m))
     _, s = stepped
     data = mujoco.MjData(env.mj_model)
-    mjx.get_data_into(data, env.mj_model, s.pipeline_state)  # body poses as the step left them (as mj_step does)
+    get_data_into(data, s.pipeline_state)  # body poses as the step left them (as mj_step does)
     ours = observer(data, int(s.info["frame"]), np.asarray(s.info["last_action"]))
     np.testing.assert_allclose(ours, np.asarray(s.obs["state"]), atol=2e-4)

@@ -159,6 +159,20 @@ def wait_for_pixels(page, path: Path, min_pixels: int = 300, timeout_s: float = 
         page.wait_for_timeout(2000)
 
 
+def other_pose_shows(page, mask: np.ndarray, path: Path, tries: int = 6) -> bool:
+    """Whether a screenshot within ``tries`` steps of 1.3 s shows the G1 other than in ``mask``. Not one
+    picture after a fixed wait: a suite run on 2026-12-22 took two identical pictures of the task page
+    3 s apart. Its 2 s recording loops, so a wait and a screenshot that take a multiple of 2 s find the
+    same pose, and software WebGL on two loaded cores can go seconds without drawing a frame."""
+    for _ in range(tries):
+        page.wait_for_timeout(1300)
+        check_no_notice(page)
+        page.screenshot(path=path, timeout=120_000)
+        if (mask ^ robot_mask(path)).sum() > 200:
+            return True
+    return False
+
+
 def check_pelvis_pixel(mask: np.ndarray, pelvis_w, position, look_at, fov) -> np.ndarray:
     """The pelvis projects inside the G1's silhouette (2nd-98th percentiles: a few anti-aliased edges
     of the page's blues pass the colour test), near its horizontal middle; returns that pixel."""
@@ -260,12 +274,8 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
             assert mask.sum() > 300, f"{page_name}: the G1 is not on the canvas"
             if shot:
                 keep(tmp_path / "a.png", shot)
-            # the recording plays: two pictures a few seconds apart show the G1 in another pose
-            page.wait_for_timeout(3000)
-            check_no_notice(page)
-            page.screenshot(path=tmp_path / "b.png", timeout=120_000)
-            later = robot_mask(tmp_path / "b.png")
-            assert (mask ^ later).sum() > 200, f"{page_name}: the timeline does not play"
+            # the recording plays: a picture a little later shows the G1 in another pose
+            assert other_pose_shows(page, mask, tmp_path / "b.png"), f"{page_name}: the timeline does not play"
             if paused_shot:
                 seek_to_start(page)
                 assert wait_for_pixels(page, tmp_path / "c.png").sum() > 300, f"{page_name}: no G1 at the start"
