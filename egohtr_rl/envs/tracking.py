@@ -147,6 +147,7 @@ class TrackingEnv(Env):
             {t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values()
         )  # each computed once
         self.reward_terms = T.active_rewards(config.rewards)
+        self._reset_shape = None
         self._obs_sizes = None
         self._term_sizes = None
 
@@ -159,9 +160,15 @@ class TrackingEnv(Env):
     @property
     def observation_size(self):
         if self._obs_sizes is None:
-            obs = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)).obs)
-            self._obs_sizes = {k: v.shape for k, v in obs.items()}
+            self._obs_sizes = {k: v.shape for k, v in self._reset_spec().obs.items()}
         return self._obs_sizes
+
+    def _reset_spec(self) -> State:
+        """Shapes and dtypes of one env's reset state, traced once for ``observation_size`` and
+        ``observation_names``."""
+        if self._reset_shape is None:
+            self._reset_shape = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)))
+        return self._reset_shape
 
     @property
     def backend(self) -> str:
@@ -476,7 +483,7 @@ class TrackingEnv(Env):
     def observation_names(self) -> list[tuple[str, int]]:
         """Actor observation terms and sizes, in order (for export): sizes from the terms' outputs."""
         if self._term_sizes is None:
-            state = jax.eval_shape(lambda: self.reset(jax.random.PRNGKey(0)))
+            state = self._reset_spec()
             shapes = jax.eval_shape(
                 lambda s: {t.name: t.fn(self._obs_inputs(s.pipeline_state, s.info)) for t in self.actor_terms}, state
             )
