@@ -60,9 +60,10 @@ def free_port_range(n: int) -> int:
 
 
 class LocalRayCluster:
-    """``with LocalRayCluster(head_cpus=0, workers=[1, 1]) as c:`` ... ``c.address``, ``c.env``."""
+    """``with LocalRayCluster(head_cpus=0, workers=[1, 1]) as c:`` ... ``c.address``, ``c.env`` (``env``: extra
+    variables for the nodes and so for the runs they start)."""
 
-    def __init__(self, head_cpus: float = 0, workers: tuple[float, ...] = (1, 1)):
+    def __init__(self, head_cpus: float = 0, workers: tuple[float, ...] = (1, 1), env: dict | None = None):
         self.head_cpus, self.workers = head_cpus, workers
         # short: Ray's socket paths under it must stay within the 107 bytes of a unix socket name
         self.temp_dir = Path(tempfile.mkdtemp(prefix="egr-ray-", dir="/tmp"))
@@ -76,6 +77,7 @@ class LocalRayCluster:
             RAY_worker_niceness="0",
             PYTHONUNBUFFERED="1",
         )
+        self.env.update(env or {})  # e.g. a test's halt (tests/halt.py), seen by every run the nodes start
         self.address = ""
 
     def _start(self, args: list[str]) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -50,13 +52,25 @@ def test_native_stderr_filter_drops_only_the_aot_false_alarm():
 
 
 def test_progress_bar_updates_are_not_held_back():
-    """A partial line that is not the start of an XLA log line is passed on before its newline."""
+    """A partial line that is not the start of an XLA log line is passed on before its newline: the child
+    writes one and waits; the test reads it (within 60 s) and only then lets the child exit without flushing."""
     code = (
-        "import os, sys, time; from egohtr_rl.quiet import filter_fd2; filter_fd2()\n"
-        "os.write(2, b'\\rtrain 50%'); time.sleep(1.0); os._exit(0)\n"  # no newline, no atexit flush
+        "import os, sys; from egohtr_rl.quiet import filter_fd2; filter_fd2()\n"
+        "os.write(2, b'\\rtrain 50%'); sys.stdin.readline(); os._exit(0)\n"  # no newline, no atexit flush
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
-    assert done.stderr == b"\rtrain 50%"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        seen = b""
+        while seen != b"\rtrain 50%" and select.select([proc.stderr], [], [], 60)[0]:
+            chunk = os.read(proc.stderr.fileno(), 100)
+            if not chunk:
+                break
+            seen += chunk
+        assert seen == b"\rtrain 50%"
+        proc.communicate(b"go\n", timeout=60)
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 def test_train_py_runs_the_command_as_a_program_with_the_filter():

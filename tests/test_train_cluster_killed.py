@@ -18,53 +18,27 @@ import pytest
 
 from egohtr_rl.runner.results import RunResult
 from tests.conftest import cli
+from tests.halt import halt_env, wait_stopped
 from tests.queue_helpers import gone, run_processes, starts, write_task
+from tests.ray_cluster import LocalRayCluster
 
-# A checkpoint halfway: the run is stopped (SIGSTOP) once it is written, so it cannot end before its
-# worker is killed, and a second half of 32 PPO iterations leaves the polling loop time to see it.
 CLUSTER_STEPS = 4096
 CLUSTER_EVALS = 3  # at 0, 2048 and 4096 steps
 # One run per worker node: one is killed and retried, the other trains once beside it.
 NAMES = ("a", "b")
+# Run a stops itself right after its halfway checkpoint (tests/halt.py): its worker is killed there.
+VICTIM, KILLED_AT = "a", 2048
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """The conftest's cluster, its nodes told to halt run a at its halfway checkpoint."""
+    with LocalRayCluster(head_cpus=0, workers=(1, 1), env=halt_env({}, KILLED_AT, VICTIM)) as cluster:
+        yield cluster
 
 
 def _checkpoint_steps(run_dir: Path) -> list[int]:
     return sorted(int(p.name.split("_")[1].split(".")[0]) for p in (run_dir / "checkpoints").glob("step_*"))
-
-
-def _mid_run(out: Path) -> tuple[str, int] | None:
-    """A run past its first checkpoint after step 0 and not finished, and the pid of its Ray worker."""
-    for name in NAMES:
-        run_dir = out / name
-        if (run_dir / "eval.json").exists() or not (run_dir / "checkpoints").is_dir():
-            continue
-        if any(0 < s < CLUSTER_STEPS for s in _checkpoint_steps(run_dir)):
-            pid = re.findall(r"Ray worker pid (\d+)", (run_dir / "log.txt").read_text())[-1]
-            return name, int(pid)
-    return None
-
-
-def _stopped_mid_run(out: Path) -> tuple[str, int, int] | None:
-    """A run seen mid-way (``_mid_run``) and then stopped (SIGSTOP), so that it cannot finish before its
-    worker is killed: its name, its worker's pid and its own pid. None if it ended in between (it is then
-    let go on)."""
-    seen = _mid_run(out)
-    if seen is None:
-        return None
-    name, worker_pid = seen
-    children = run_processes(out / name)
-    if len(children) != 1:
-        return None
-    (child,) = children
-    try:
-        os.kill(child, signal.SIGSTOP)
-    except ProcessLookupError:
-        return None
-    if (out / name / "eval.json").exists() or not Path(f"/proc/{child}").exists():
-        if Path(f"/proc/{child}").exists():
-            os.kill(child, signal.SIGCONT)
-        return None
-    return name, worker_pid, child
 
 
 @pytest.mark.slow(suite_s=250)
@@ -77,14 +51,12 @@ def test_cluster_queue_survives_a_killed_worker(tmp_path, ray_cluster):
     t0 = time.time()
     proc = subprocess.Popen(cmd + ["--max-retries", "2"], env=ray_cluster.env, stdout=log, stderr=subprocess.STDOUT)
     try:
-        victim = None
-        while victim is None and proc.poll() is None and time.time() - t0 < 1200:
-            victim = _stopped_mid_run(out)
-            time.sleep(0.2)
-        assert victim is not None, (tmp_path / "driver.log").read_text()[-3000:]
-        name, worker_pid, child = victim
+        child = wait_stopped(lambda: run_processes(out / VICTIM), 1200, alive=lambda: proc.poll() is None)
+        assert child is not None, (tmp_path / "driver.log").read_text()[-3000:]
+        name = VICTIM
+        worker_pid = int(re.findall(r"Ray worker pid (\d+)", (out / name / "log.txt").read_text())[-1])
         killed_at = _checkpoint_steps(out / name)[-1]
-        assert 0 < killed_at < CLUSTER_STEPS and not (out / name / "eval.json").exists()
+        assert killed_at == KILLED_AT and not (out / name / "eval.json").exists()
         os.kill(worker_pid, signal.SIGKILL)  # the Ray worker running the task; its (stopped) run dies with it
         assert gone({child}, 10.0)
         assert proc.wait(timeout=1500) == 0, (tmp_path / "driver.log").read_text()[-3000:]

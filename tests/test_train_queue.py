@@ -4,13 +4,13 @@ resumed. The same queue on a Ray cluster: test_train_cluster.py and test_train_c
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
 import shutil
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +19,8 @@ from egohtr_rl.runner.results import run_result
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.suite.summary import write_summary
 from tests.conftest import DEMO, cli
-from tests.queue_helpers import starts, write_task
+from tests.halt import halt_env, wait_stopped
+from tests.queue_helpers import run_processes, starts, write_task
 
 SMOKE_STEPS = 2048
 
@@ -137,13 +138,17 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
     env = dict(
         os.environ, CUDA_VISIBLE_DEVICES="0,1", PYTHONUNBUFFERED="1"
     )  # two fake devices (JAX on CPU ignores the pin)
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.time() + 1500
-    while time.time() < deadline and proc.poll() is None and not (out / "c" / "log.txt").is_file():
-        time.sleep(0.2)  # c starts when a or b has finished; it imports JAX and compiles for seconds before training
-    assert proc.poll() is None, proc.stderr.read().decode()[-3000:]
-    os.killpg(proc.pid, signal.SIGKILL)  # the queue and its runs, mid-way
-    proc.wait()
+    # c starts when a or b has finished and stops itself after its first checkpoint (tests/halt.py): the
+    # queue is killed there, with c mid-way, however fast the machine
+    halting = halt_env(env, 0, "c")
+    proc = subprocess.Popen(cmd, env=halting, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        stopped = wait_stopped(lambda: run_processes(out / "c"), 1500, alive=lambda: proc.poll() is None)
+        assert stopped is not None, proc.stderr.read().decode()[-3000:] if proc.poll() is not None else "timed out"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # the queue and its runs, mid-way
+        proc.wait()
     finished = [n for n in "ab" if (out / n / "eval.json").is_file()]
     assert len(finished) >= 1 and not (out / "c" / "eval.json").exists()
     first_log = {n: (out / n / "log.txt").read_text() for n in finished}

@@ -4,11 +4,11 @@ the learner's episode statistics and epoch arithmetic."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
-import time
 
 import flax.serialization
 import numpy as np
@@ -19,6 +19,7 @@ from egohtr_rl.train.learner import episode_means, episode_sums, steps_per_epoch
 from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import SMOKE
 from tests.conftest import REPO, cli
+from tests.halt import halt_env, wait_stopped
 
 TOTAL_STEPS = 2048
 
@@ -29,15 +30,17 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     # flat ground: MJX's part (below) compiles fastest
     cmd = cli("train", str(REPO / "tasks" / "flat_cmu_01_01.toml"), "--smoke", "--out", str(run))
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.time() + 1500
-    while time.time() < deadline and proc.poll() is None:
-        if (run / "checkpoints" / "step_000000001024.msgpack").is_file():
-            break
-        time.sleep(1)
-    assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    # the run stops itself right after its halfway checkpoint (tests/halt.py): killed there, whatever the speed
+    halting = halt_env(env, TOTAL_STEPS // 2)
+    proc = subprocess.Popen(cmd, env=halting, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        stopped = wait_stopped(lambda: [proc.pid], 1500, alive=lambda: proc.poll() is None)
+        assert stopped == proc.pid, proc.stderr.read().decode()[-2000:] if proc.poll() is not None else "timed out"
+        assert [p.name for p in (run / "checkpoints").iterdir()] == ["step_000000001024.msgpack"]
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
     assert not (run / "eval.json").exists()  # killed before the end
     halfway = flax.serialization.msgpack_restore((run / "checkpoints" / "step_000000001024.msgpack").read_bytes())
     # a time budget already spent starts no new epoch: the run stays at its checkpoint and says so

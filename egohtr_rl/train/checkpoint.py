@@ -6,6 +6,10 @@ one, so a resumed run continues the same optimisation), the adaptive-start ``bin
 evaluation row ``metrics``. Reading one builds nothing but arrays and dicts, so evaluating or
 exporting a run directory someone shared runs none of its content.
 
+A result folder commits its checkpoint xz-compressed beside its config.json (``step_<N>.msgpack.xz``,
+or split into ``.part0``, ``.part1``, ... where one file would be too large): such a folder, or a copy
+of it, is read and resumed as it is; new checkpoints go to ``checkpoints/``.
+
 Checkpoints written before this format (``step_<N>.pkl``) are still read for one release, through an
 unpickler that admits only the classes such checkpoints hold (NumPy and JAX arrays, brax's
 normaliser state and network parameters, optax's Adam states, this project's learner state).
@@ -13,6 +17,10 @@ normaliser state and network parameters, optax's Adam states, this project's lea
 
 from __future__ import annotations
 
+import lzma
+import os
+import re
+import signal
 from pathlib import Path
 
 import flax.serialization
@@ -25,8 +33,15 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.readers import DATA_GLOBALS, read_bytes, restricted_pickle
 
 FORMAT = "egohtr-rl checkpoint 1"
+# Test-only: "STEP" or "STEP@RUN" makes a run (every run, or the one whose directory is named RUN) stop
+# itself (SIGSTOP) right after writing the checkpoint of STEP, so that a test kills it at a known point.
+HALT_ENV = "EGOHTR_RL_TEST_HALT_AFTER_CHECKPOINT"
 SUFFIX = ".msgpack"
 LEGACY_SUFFIX = ".pkl"
+# A checkpoint's file name: step_<N><format>, the compressed one optionally as the first of its parts.
+_NAME = re.compile(r"^step_(\d+)(\.msgpack|\.msgpack\.xz|\.msgpack\.xz\.part0|\.pkl)$")
+# Of two checkpoints of one step, the one read: the plain file over the compressed one over the legacy one.
+_PREFERENCE = (".pkl", ".msgpack.xz.part0", ".msgpack.xz", ".msgpack")
 # what a legacy checkpoint pickle may reconstruct (module, name)
 _LEGACY_GLOBALS = DATA_GLOBALS | {
     ("jax._src.array", "_reconstruct_array"),
@@ -43,13 +58,19 @@ _LEGACY_GLOBALS = DATA_GLOBALS | {
 
 
 def checkpoint_step(path: Path) -> int:
-    return int(path.stem.split("_")[1])
+    return int(Path(path).name.split("_")[1].split(".")[0])
+
+
+def _format(path: Path) -> str:
+    return _NAME.match(path.name).group(2)
 
 
 def all_checkpoints(run_dir: Path) -> list[Path]:
-    """The run's checkpoints, oldest first (both formats)."""
-    found = [p for suffix in (SUFFIX, LEGACY_SUFFIX) for p in (run_dir / "checkpoints").glob(f"step_*{suffix}")]
-    return sorted(found, key=lambda p: (checkpoint_step(p), p.suffix == SUFFIX))
+    """The run's checkpoints, oldest first: those in ``checkpoints/`` (every format) and a result folder's
+    compressed one beside config.json."""
+    found = [p for p in (run_dir / "checkpoints").glob("step_*") if _NAME.match(p.name)]
+    found += [p for p in run_dir.glob("step_*.msgpack.xz*") if _NAME.match(p.name)]
+    return sorted(found, key=lambda p: (checkpoint_step(p), _PREFERENCE.index(_format(p))))
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
@@ -73,15 +94,28 @@ def save_checkpoint(
     with atomic_open(path) as f:
         f.write(flax.serialization.msgpack_serialize(content))
     for old in all_checkpoints(run_dir)[:-keep] if keep > 0 else []:
-        old.unlink(missing_ok=True)
+        if old.parent == path.parent:  # a result folder's committed checkpoint stays
+            old.unlink(missing_ok=True)
+    halt_if_asked(run_dir, step)
     return path
+
+
+def halt_if_asked(run_dir: Path, step: int) -> None:
+    """Stop this process (SIGSTOP) when ``HALT_ENV`` names ``step`` (and this run); a test then kills it."""
+    want = os.environ.get(HALT_ENV)
+    if not want:
+        return
+    at, _, name = want.partition("@")
+    if int(at) == int(step) and name in ("", Path(run_dir).name):
+        os.kill(os.getpid(), signal.SIGSTOP)
 
 
 def load_checkpoint(path: Path, learner_template=None) -> dict:
     """``step``, ``params`` (normaliser, policy, value), ``bin_failures``, ``metrics`` and, given
     ``learner_template`` (a freshly initialised learner state), ``learner``. A file that is not an
     egohtr-rl checkpoint is an ``InputError`` naming it."""
-    data = read_bytes(path, "checkpoint")
+    path = Path(path)
+    data = _checkpoint_bytes(path)
     raw = _legacy(data, path) if path.suffix == LEGACY_SUFFIX else _restore(data, path)
     if not isinstance(raw, dict) or "params" not in raw or "step" not in raw:
         raise InputError(path, None, "not an egohtr-rl checkpoint (expected 'step' and 'params')")
@@ -120,6 +154,21 @@ def _check_shapes(path: Path, template, restored) -> None:
                 f"expected {list(np.shape(want))}; resume with the networks it was trained with or train into a "
                 "new --out",
             )
+
+
+def _checkpoint_bytes(path: Path) -> bytes:
+    """The checkpoint's msgpack (or pickle) bytes: an ``.xz`` file decompressed, its parts joined first."""
+    if not path.name.endswith((".xz", ".part0")):
+        return read_bytes(path, "checkpoint")
+    parts = [path]
+    if path.name.endswith(".part0"):
+        stem = path.name.removesuffix("0")
+        while (nxt := path.with_name(f"{stem}{len(parts)}")).is_file():
+            parts.append(nxt)
+    try:
+        return lzma.decompress(b"".join(read_bytes(p, "checkpoint") for p in parts))
+    except lzma.LZMAError as err:
+        raise InputError(path, None, f"corrupt or truncated xz checkpoint ({len(parts)} files): {err}") from None
 
 
 def _restore(data: bytes, path: Path) -> dict:

@@ -3,7 +3,10 @@ only the newest are kept, and an old pickle is read only through the allowlist."
 
 from __future__ import annotations
 
+import os
 import pickle
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -62,3 +65,52 @@ def test_an_old_pickled_checkpoint_is_read_through_the_allowlist(learner, tmp_pa
     old.write_bytes(pickle.dumps({"step": 7, "params": Other()}))
     with pytest.raises(InputError, match="refusing to load .*Other"):
         load_checkpoint(old)
+
+
+def test_the_test_halt_stops_only_the_named_run_at_the_named_step(tmp_path):
+    """``HALT_ENV`` (tests/halt.py): the process stops itself after that step's checkpoint of that run only."""
+    from tests.halt import halt_env, wait_stopped
+
+    code = "import sys; from egohtr_rl.train.checkpoint import halt_if_asked as h; h(sys.argv[1], 5); print('went on')"
+    for halt, run, stops in (("5", "x/a", True), ("5@a", "x/a", True), ("5@b", "x/a", False), ("6", "x/a", False)):
+        env = halt_env(dict(os.environ), *halt.split("@"))
+        proc = subprocess.Popen([sys.executable, "-c", code, run], env=env, stdout=subprocess.PIPE, text=True)
+        try:
+            stopped = wait_stopped(lambda: [proc.pid], 60, alive=lambda: proc.poll() is None)
+            assert (stopped == proc.pid) == stops, halt
+            if not stops:
+                assert proc.wait(timeout=60) == 0 and proc.stdout.read() == "went on\n"
+        finally:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_result_folders_compressed_checkpoint_is_read_and_resumed_as_it_is(learner, tmp_path):  # noqa: F811
+    """A committed ``step_N.msgpack.xz`` beside config.json (or its ``.part0``, ``.part1``, ...) is the
+    run's checkpoint; a newer one goes to checkpoints/ and the committed file stays."""
+    import lzma
+
+    state = learner.init(seed=3)
+    params = learner.inference_params(state)
+    written = save_checkpoint(tmp_path / "made", 64, params, state, np.arange(2.0), {"wall_s": 5.0})
+    packed = lzma.compress(written.read_bytes())
+    folder = tmp_path / "result"
+    folder.mkdir()
+    (folder / "step_000000000064.msgpack.xz").write_bytes(packed)
+    assert latest_checkpoint(folder) == folder / "step_000000000064.msgpack.xz"
+    ckpt = load_checkpoint(latest_checkpoint(folder), learner_template=learner.init(seed=0))
+    assert ckpt["step"] == 64 and ckpt["metrics"] == {"wall_s": 5.0}
+    for a, b in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(ckpt["learner"]), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    save_checkpoint(folder, 128, params, state, np.arange(2.0), {}, keep=1)
+    assert latest_checkpoint(folder) == folder / "checkpoints" / "step_000000000128.msgpack"
+    assert (folder / "step_000000000064.msgpack.xz").is_file()
+    split = tmp_path / "split"  # a file too large for one commit, in parts
+    split.mkdir()
+    half = len(packed) // 2
+    (split / "step_000000000064.msgpack.xz.part0").write_bytes(packed[:half])
+    (split / "step_000000000064.msgpack.xz.part1").write_bytes(packed[half:])
+    assert load_checkpoint(latest_checkpoint(split))["step"] == 64
+    (split / "step_000000000064.msgpack.xz.part1").unlink()
+    with pytest.raises(InputError, match=r"part0: corrupt or truncated xz checkpoint \(1 files\)"):
+        load_checkpoint(latest_checkpoint(split))

@@ -31,6 +31,18 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def serving(port: int, server: subprocess.Popen, timeout_s: float = 60.0) -> bool:
+    """Whether ``server`` accepts connections on ``port`` within ``timeout_s`` (False once it has exited)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline and server.poll() is None:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            return True
+        except OSError:
+            time.sleep(0.1)
+    return False
+
+
 @pytest.fixture(scope="module")
 def chromium() -> str:
     """Debian's chromium, installed here if missing (as .ci/run does)."""
@@ -250,7 +262,7 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
         stderr=subprocess.DEVNULL,
     )
     try:
-        time.sleep(1.0)
+        assert serving(port, server), "the static server did not start"
         # the bare client that fetches recording.viser is served as it is (one page load per folder
         # keeps the test inside CI's time; both pages are viser's same player)
         import urllib.request
