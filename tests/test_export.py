@@ -3,6 +3,9 @@ time-step clamping at both ends, metadata, and a clear error for a run without a
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,7 +17,7 @@ from egohtr_rl.envs.config import EnvConfig, HardwareConfig
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, numpy_policy, weights_from_brax
 from egohtr_rl.train.config import PPOConfig
 from egohtr_rl.train.learner import make_networks
-from tests.conftest import REPO
+from tests.conftest import DEMO, REPO
 
 T_FRAMES = 7
 PRIV = 40
@@ -145,5 +148,8 @@ def test_metadata_parses_back_to_the_run_config():
     assert list(parsed.observations) == env.observation_names() and parsed.motion_frames == env.ref.num_frames
     assert parsed.command_frames == cfg.env.command_frames and parsed.control_dt_s == env.dt_s
     assert parsed.scan.size_m == tuple(cfg.env.scan_size_m) and parsed.scan.num_points == env.scan.num_points
-    assert parsed.task_file == (REPO / "tasks" / "climb_box_up.toml").resolve()
+    # named relative to the project, never by a path of the exporting machine; the hashes say which bytes
+    assert parsed.task_file == Path("tasks/climb_box_up.toml") and meta["motion"] == "assets/demo/climb_box_up_g1.npz"
+    assert meta["task_file_sha256"] == hashlib.sha256((REPO / "tasks" / "climb_box_up.toml").read_bytes()).hexdigest()
+    assert meta["motion_sha256"] == hashlib.sha256((DEMO / "climb_box_up_g1.npz").read_bytes()).hexdigest()
     np.testing.assert_allclose(parsed.action_scale, np.asarray(env.action_scale), rtol=1e-5)

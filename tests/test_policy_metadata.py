@@ -4,7 +4,9 @@ missing or does not parse ends ``play`` and ``view`` with exit 2 and one line na
 
 from __future__ import annotations
 
+import hashlib
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -55,8 +57,10 @@ def export_like_metadata() -> dict[str, str]:
         "command_frames": "1",
         "control_dt": "0.02",
         "task": "flat_cmu_01_01",
-        "task_file": str(FLAT_TASK.resolve()),
+        "task_file": "tasks/flat_cmu_01_01.toml",
+        "task_file_sha256": hashlib.sha256(FLAT_TASK.read_bytes()).hexdigest(),
         "motion": "assets/demo/flat_cmu_01_01_g1.npz",
+        "motion_sha256": "0" * 64,
         "motion_frames": str(FRAMES),
         "package": "egohtr-rl test",
         "height_scan_size_m": "1.6,1",
@@ -112,6 +116,8 @@ MALFORMED = [
     ("height_scan_spacing_m", None, "missing: height_scan_size_m is given"),
     ("height_scan_spacing_m", "0", "expected a finite spacing in metres > 0"),
     ("task_file", " ", "expected the path of a task file"),
+    ("task_file_sha256", "abc", "expected a SHA-256 of 64 hexadecimal digits"),
+    ("motion_sha256", "Z" * 64, "expected a SHA-256 of 64 hexadecimal digits"),
 ]
 IDS = [f"{key}-{'missing' if value is None else i}" for i, (key, value, _) in enumerate(MALFORMED)]
 
@@ -148,7 +154,7 @@ def test_a_good_file_parses_to_its_values(good):
     assert meta.observations == LAYOUT and meta.command_frames == 1 and meta.control_dt_s == 0.02
     assert meta.motion_frames == FRAMES == len(policy.reference["joint_pos"])
     assert meta.scan.size_m == (1.6, 1.0) and meta.scan.spacing_m == 0.1 and meta.scan.num_points == 187
-    assert meta.task_file == FLAT_TASK.resolve() and read_metadata(good).task_file == FLAT_TASK.resolve()
+    assert meta.task_file == Path("tasks/flat_cmu_01_01.toml") and read_metadata(good).task_file == meta.task_file
     assert meta.substeps(0.005, good) == 4
     with pytest.raises(ValueError, match="field 'metadata.control_dt': 0.02 s is shorter than the physics step"):
         meta.substeps(0.05, good)

@@ -18,7 +18,9 @@ from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.export.onnx_policy import REFERENCE_OUTPUTS, build_model, weights_from_brax
 from egohtr_rl.export.sim2sim import play
+from egohtr_rl.project import recorded_path
 from egohtr_rl.robot import g1
+from egohtr_rl.train.config import file_sha256
 from egohtr_rl.train.evaluate_run import load_run, make_inference
 
 PARITY_SAMPLES = 1000
@@ -27,6 +29,12 @@ PARITY_TOLERANCE = 1e-5
 
 def _csv(values) -> str:
     return ",".join(f"{v:.6g}" if isinstance(v, (float, np.floating)) else str(v) for v in values)
+
+
+def portable_name(path) -> str:
+    """A file as a policy file names it: relative to the project root when inside it, else its file name."""
+    recorded = recorded_path(path)
+    return Path(path).name if Path(recorded).is_absolute() else recorded
 
 
 def metadata(cfg, env) -> dict[str, str]:
@@ -44,8 +52,12 @@ def metadata(cfg, env) -> dict[str, str]:
         "command_frames": str(cfg.env.command_frames),
         "control_dt": f"{env.dt_s:g}",
         "task": cfg.task.name,
-        "task_file": str(Path(cfg.task.path).resolve()),  # what `play` and `view` use without --task
-        "motion": str(cfg.task.reference),
+        # what `play` and `view` use without --task: relative to the project root (or a file name), never a
+        # path of the exporting machine; the hashes say which bytes they were
+        "task_file": portable_name(cfg.task.path),
+        "task_file_sha256": file_sha256(cfg.task.path),
+        "motion": portable_name(cfg.task.reference),
+        "motion_sha256": file_sha256(cfg.task.reference),
         "motion_frames": str(env.ref.num_frames),
         "package": f"egohtr-rl {__version__}",
     }

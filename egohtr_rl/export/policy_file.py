@@ -9,6 +9,7 @@ metadata (observation size, joints, bodies, frames), before anything runs.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,8 @@ OPTIONAL = (
     "height_scan_size_m",
     "height_scan_spacing_m",
     "task_file",
+    "task_file_sha256",
+    "motion_sha256",
 )
 # Written for people and deployment code; any text is accepted.
 TEXT = ("task", "motion", "package", "height_scan")
@@ -60,7 +63,7 @@ class PolicyMetadata:
     control_dt_s: float
     motion_frames: int
     scan: ScanPattern | None  # the height-scan grid, when the file describes one
-    task_file: Path | None  # the task the policy was exported from (older files name none)
+    task_file: Path | None  # the task it was exported from, relative to the project root (older files: none)
     joint_names_sdk_order: tuple[str, ...] | None  # for deployment; not read by play
     joint_stiffness: np.ndarray | None  # (J,) N m / rad, for deployment
     joint_damping: np.ndarray | None  # (J,) N m s / rad, for deployment
@@ -208,10 +211,13 @@ def parse_metadata(raw: dict[str, str], path: str | Path | None = None) -> Polic
             "height_scan_size_m", "the policy observes a height scan but the file does not describe it; re-export it"
         )
     task_file = None
-    if "task_file" in raw:
+    if "task_file" in raw:  # relative to the project root (files before it: the exporting machine's path)
         if not raw["task_file"].strip():
             raise f.bad("task_file", "the path of a task file")
         task_file = Path(raw["task_file"])
+    for key in ("task_file_sha256", "motion_sha256"):
+        if key in raw and not re.fullmatch(r"[0-9a-f]{64}", raw[key]):
+            raise f.bad(key, "a SHA-256 of 64 hexadecimal digits")
     optional_numbers = {
         key: f.numbers(key, n, "values", 0.0) if key in raw else None for key in ("joint_stiffness", "joint_damping")
     }

@@ -26,6 +26,7 @@ from egohtr_rl.export.policy_file import (
 )
 from egohtr_rl.export.step_rewards import StepRewards, StepScorer, step_scorer
 from egohtr_rl.motion.rotations import matrix_from_quat
+from egohtr_rl.project import resolve_recorded, where_recorded
 from egohtr_rl.render import render_qpos
 from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
@@ -85,9 +86,10 @@ def task_of_policy(path: Path) -> Path:
         raise InputError(
             path, "metadata.task_file", "names no task file (exported before it was recorded); pass --task"
         )
-    if not task.is_file():
-        raise InputError(path, "metadata.task_file", f"{task} does not exist on this machine; pass --task")
-    return task
+    found = resolve_recorded(task)  # relative to the project root (older files: the exporting machine's path)
+    if not found.is_file():
+        raise InputError(path, "metadata.task_file", f"{where_recorded(task)} does not exist here; pass --task")
+    return found
 
 
 class Observer:

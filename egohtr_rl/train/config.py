@@ -11,6 +11,7 @@ from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.physics import PhysicsError, check_physics
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
+from egohtr_rl.project import recorded_path, resolve_recorded, where_recorded
 from egohtr_rl.schema import Table, load_json_object, load_toml, override_dataclass
 from egohtr_rl.tasks import DEFAULT_PAIR_MARGIN_M, TaskSpec, load_task
 
@@ -131,18 +132,22 @@ def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+# The task's keys that name a file: recorded relative to the project root when inside it (project.py).
+TASK_PATHS = ("path", "motion_source") + INPUT_FIELDS
+
+
 def options_dict(cfg: RunConfig) -> dict:
-    """The task, env and PPO options as JSON-ready dicts (paths as strings)."""
+    """The task, env and PPO options as JSON-ready dicts (file paths as ``project.recorded_path``)."""
     out = dataclasses.asdict(cfg)
-    out["task"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in out["task"].items()}
+    out["task"] = {k: (recorded_path(v) if k in TASK_PATHS and v is not None else v) for k, v in out["task"].items()}
     return out
 
 
 def input_records(task: TaskSpec) -> dict:
-    """Each input file of ``task`` that exists, with its SHA-256."""
+    """Each input file of ``task`` that exists, with its SHA-256 (paths as ``project.recorded_path``)."""
     paths = {name: getattr(task, name) for name in INPUT_FIELDS}
     return {
-        name: {"path": str(p), "sha256": file_sha256(p)}
+        name: {"path": recorded_path(p), "sha256": file_sha256(p)}
         for name, p in paths.items()
         if p is not None and Path(p).is_file()
     }
@@ -228,8 +233,9 @@ def _window(task: Table) -> tuple[float, float] | None:
 
 
 def _recorded_inputs(raw: Table) -> dict[str, tuple[Path, str]] | None:
-    """config.json's ``inputs``: each input's recorded path and SHA-256 (None for a run from before the
-    hashes were recorded); a malformed entry is an ``InputError`` naming it."""
+    """config.json's ``inputs``: each input's path as recorded (relative to the project root when it was
+    inside it) and SHA-256 (None for a run from before the hashes were recorded); a malformed entry is an
+    ``InputError`` naming it."""
     if raw.raw.get("inputs") is None:
         return None
     inputs = raw.table("inputs")
@@ -249,9 +255,11 @@ def recorded_input_hashes(run_dir: Path) -> dict[str, str] | None:
 
 def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_inputs: bool = True) -> RunConfig:
     """The configuration a run trained with, from its config.json alone (the task file may have
-    changed or gone since). An input file that is missing, or whose bytes changed since training, is an
-    ``InputError`` (the latter unless ``allow_changed_reference``); ``check_inputs=False`` reads the
-    record only (a resume compares the recorded hashes with its own task's inputs)."""
+    changed or gone since). Relative paths resolve against this checkout's root; each input is read from
+    its ``inputs.<name>.path`` (edit it to point the run at another copy). An input file that is missing,
+    or whose bytes changed since training, is an ``InputError`` (the latter unless
+    ``allow_changed_reference``); ``check_inputs=False`` reads the record only (a resume compares the
+    recorded hashes with its own task's inputs)."""
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
@@ -259,13 +267,13 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_
     known = ("task", "env", "ppo", "inputs", "terrain_key", "reference_origin", "reference_noise", "segments")
     raw = load_json_object(cfg_path, "run config").only(known)
     t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
-    path_or_none = lambda key: None if t.raw.get(key) is None else Path(t.string(key))  # noqa: E731
+    path_or_none = lambda key: None if t.raw.get(key) is None else resolve_recorded(t.string(key))  # noqa: E731
     task = TaskSpec(
         name=t.string("name"),
-        path=t.string("path"),
+        path=str(resolve_recorded(t.string("path"))),
         motion_source=path_or_none("motion_source"),
         skeleton=t.string("skeleton", "auto"),
-        reference=Path(t.string("reference")),
+        reference=resolve_recorded(t.string("reference")),
         terrain_mesh=path_or_none("terrain_mesh"),
         terrain_scale=t.string("terrain_scale", "scaled"),
         pair_margin_m=_margin(t),
@@ -277,9 +285,17 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_
         str(cfg_path),
     )
     ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
-    for name, (path, digest) in (_recorded_inputs(raw) or {}).items() if check_inputs else ():
+    inputs = _recorded_inputs(raw) or {}
+    task = dataclasses.replace(task, **{n: resolve_recorded(p) for n, (p, _) in inputs.items() if n in INPUT_FIELDS})
+    for name, (recorded, digest) in inputs.items() if check_inputs else ():
+        path = resolve_recorded(recorded)
         if not path.is_file():
-            raise InputError(path, None, f"the run's {name.replace('_', ' ')} (recorded in {cfg_path}) is missing")
+            raise InputError(
+                cfg_path,
+                f"inputs.{name}.path",
+                f"the run's {name.replace('_', ' ')} {where_recorded(recorded)} is missing here; put a copy there "
+                f"(sha256 {digest[:12]}...) or set inputs.{name}.path to a copy's path",
+            )
         if not allow_changed_reference and file_sha256(path) != digest:
             raise InputError(
                 path,

@@ -148,3 +148,36 @@ def test_a_resume_of_a_run_whose_recorded_inputs_are_malformed_names_the_field(t
     with pytest.raises(InputError, match=r"config\.json.*inputs\.reference"):
         check_resume(run, cfg)
     assert "KeyError" not in str(err.value)
+
+
+def test_inputs_are_recorded_relative_to_the_project_and_read_in_the_current_checkout(tmp_path, monkeypatch):
+    """config.json names the project's files relative to its root; another checkout (another root) reads
+    its own copies; a missing one names the field and how to point the run at another copy."""
+    import egohtr_rl.project
+
+    run, cfg = noisy_run_dir(tmp_path)
+    recorded = json.loads((run / "config.json").read_text())
+    clean = "assets/demo/flat_cmu_01_01_g1.npz"
+    assert recorded["task"]["path"] == "tasks/flat_cmu_01_01.toml" and recorded["task"]["world_reference"] == clean
+    assert recorded["inputs"]["world_reference"]["path"] == clean
+    assert recorded["inputs"]["reference"]["path"] == str(run / "reference_noisy.npz")  # outside: as given
+    clone = tmp_path / "clone"
+    (clone / "assets" / "demo").mkdir(parents=True)
+    (clone / "pyproject.toml").write_text("")
+    monkeypatch.setattr(egohtr_rl.project, "_CHECKOUT", clone)
+    with pytest.raises(InputError) as err:
+        read_run_config(run)
+    digest = recorded["inputs"]["world_reference"]["sha256"]
+    assert str(err.value) == (
+        f"{run / 'config.json'}: field 'inputs.world_reference.path': the run's world reference {clean} (relative "
+        f"to the project root {clone}) is missing here; put a copy there (sha256 {digest[:12]}...) or set "
+        "inputs.world_reference.path to a copy's path"
+    )
+    (clone / clean).write_bytes((REPO / clean).read_bytes())
+    back = read_run_config(run)
+    assert back.task.world_reference == clone / clean and back.task.path == str(clone / "tasks/flat_cmu_01_01.toml")
+    elsewhere = tmp_path / "copy.npz"  # pointed at another copy by hand
+    (clone / clean).rename(elsewhere)
+    recorded["inputs"]["world_reference"]["path"] = str(elsewhere)
+    (run / "config.json").write_text(json.dumps(recorded))
+    assert read_run_config(run).task.world_reference == elsewhere
