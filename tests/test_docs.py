@@ -241,10 +241,35 @@ def test_every_command_shown_exists(page, cli_parser):
 
 def test_the_readme_fits_on_a_few_screens_and_opens_with_the_two_commands():
     text = (REPO / "README.md").read_text()
-    assert len(text.splitlines()) <= 200
+    assert len(text.splitlines()) <= 150
     _, code = split_page(text.split("\n## ", 1)[0])
     assert code[:2] == [
         "pip install -e . && python train.py                 # main job on the shipped demo",
         'pip install -e ".[dev]" && pytest -q                # tests (.ci/run runs ruff check and ruff format --check'
         " first)",
     ]
+
+
+def section(text: str, heading: str) -> str:
+    """The body of the README's ``## heading`` section."""
+    return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_the_readme_status_is_one_short_row_per_stage():
+    """Each stage's state, headline figure (with its machine) and a link; no cell over 30 words."""
+    rows = [line for line in section((REPO / "README.md").read_text(), "Status").splitlines() if line.startswith("|")]
+    header = [c.strip() for c in rows[0].strip("|").split("|")]
+    assert header == ["stage", "state", "headline figure (machine)", "more"] and set(rows[1]) <= set("|-")
+    assert len(rows[2:]) >= 10
+    for row in rows[2:]:
+        cells = [c.strip() for c in CODE_SPAN.sub("code", row).strip("|").split(" | ")]
+        assert len(cells) == 4 and all(len(c.split()) <= 30 for c in cells), row
+        assert re.search(r"\((CPU|one (H100|H200)[^)]*)\)$", cells[2]), f"no machine named: {cells[2]}"
+        assert LINK.search(cells[3]), f"no link: {row}"
+
+
+def test_the_readme_tests_section_says_how_what_and_how_long():
+    tests = section((REPO / "README.md").read_text(), "Tests")
+    assert "pytest -q" in tests and "What they need" in tests and "chromium" in tests
+    assert re.search(r"\*\*Suite time:\*\* \d+ min \d+ s on this 2-core machine", tests), tests
+    assert len(tests.splitlines()) <= 20  # the history lives in docs/history.md
