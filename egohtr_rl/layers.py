@@ -11,7 +11,19 @@ from __future__ import annotations
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     (
         "foundation",
-        ("egohtr_rl", "errors", "atomic", "schema", "readers", "cache", "quiet", "plots", "outputs", "layers"),
+        (
+            "egohtr_rl",
+            "errors",
+            "atomic",
+            "schema",
+            "readers",
+            "cache",
+            "quiet",
+            "plots",
+            "outputs",
+            "layers",
+            "project",
+        ),
     ),
     (
         "human motion and the shared motion types",
