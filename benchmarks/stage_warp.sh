@@ -1,38 +1,51 @@
 #!/usr/bin/env bash
-# Gets warp-lang (MJX's Warp implementation, pyproject's `warp` extra) onto the device machine,
-# which reaches no package registry and takes at most 64 MiB per call. The manylinux wheel is
-# ~149 MB (warp.so ~298 MB unpacked); packed with xz -9e it is cut into parts that travel one per
-# call to a warm machine and wait there in .warp-stage/ (ignored by git, kept between calls), until
-# `install` joins them into the device's site directory. The 64 MiB of a call hold the tracked tree
-# too (~29 MB in 2026-12), so a part is 30 MiB (PART_MB), and the parts live outside .device/ so that
-# carry [".device"] stays under the limit.
+# Gets what the device machine lacks onto it in as few calls as the 64 MiB per call allow: the packed
+# site (../shared/device/pack-site.sh's .device/site.tar.xz), warp-lang (MJX's Warp implementation,
+# pyproject's `gpu` extra) and any extra files (a checkpoint to start from, the scene cache), as one
+# byte stream cut into parts. Each part travels alone beside the tracked tree, one per call to a warm
+# machine (idle machines go back after ~30 s), and waits there in .warp-stage/ (ignored by git, kept
+# between calls) until `install` joins them.
 #
-#   bash benchmarks/stage_warp.sh pack               # here: .warp-parts/part-00, part-01, ... + SHA256SUMS
-#   # device call k (warm machine, a call soon after the last: idle machines go back after ~30 s):
-#   #   carry [".warp-parts/part-0k", ".warp-parts/SHA256SUMS"], command
-#   bash benchmarks/stage_warp.sh receive            # device: moves the carried part into .warp-stage/
-#   bash benchmarks/stage_warp.sh install [SITE]     # device: all parts there? check, join, unpack into SITE
-#                                                    # (default /tmp/site, where gpu_session.sh puts the rest)
+# warp-lang's wheel is ~149 MB; the device runs CUDA kernels only, so the pack leaves out warp-clang.so
+# (LLVM for CPU kernels: Warp runs without it and reports no CPU device; warp/_src/context.py loads it
+# only if present), the examples and the tests: 79 MB with xz -9 (2026-12-22). The part size is what
+# 64 MiB leaves beside the tracked tree, less MARGIN_MB (the tree grows as results are committed).
+#
+#   bash benchmarks/stage_warp.sh pack [EXTRA_FILE ...]   # here: .warp-parts/part-00, ... + SHA256SUMS
+#   # device call k (carry [".warp-parts/part-0k", ".warp-parts/SHA256SUMS"]):
+#   bash benchmarks/stage_warp.sh receive                 # device: moves the carried part into .warp-stage/
+#   bash benchmarks/stage_warp.sh install [SITE]          # device, after the last part: check, join, unpack
+#                                                         # site and warp into SITE (default /tmp/site), the
+#                                                         # extra files into .warp-stage/extra/
 # Each call prints how many parts are staged, so a lost machine (a fresh one has none) shows at once.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `warp` extra
-PART_MB=${PART_MB:-30}
+VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `gpu` extra
+MARGIN_MB=${MARGIN_MB:-2}
 parts=.warp-parts
 stage=.warp-stage
 case ${1:-} in
   pack)
+    shift
+    [[ -f .device/site.tar.xz ]] || { echo "no .device/site.tar.xz: run ../shared/device/pack-site.sh first"; exit 1; }
     work=$(mktemp -d)
     trap 'rm -rf "$work"' EXIT
     pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 --python-version 3.12 \
       -d "$work" "warp-lang==$VERSION" 2>&1 | grep -v "^WARNING: Location" || true
-    mkdir -p "$work/site"
+    mkdir -p "$work/site" "$work/bundle/extra"
     python3 -m zipfile -e "$work"/warp_lang-*.whl "$work/site"
+    rm -rf "$work/site/warp/bin/warp-clang.so" "$work/site/warp/examples" "$work/site/warp/tests"
+    tar -C "$work/site" -cf - . | xz -9 -T0 > "$work/bundle/warp.tar.xz"
+    cp .device/site.tar.xz "$work/bundle/site.tar.xz"
+    for f in "$@"; do cp -r "$f" "$work/bundle/extra/"; done
+    tree=$(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+    part=$(( 64 * 1048576 - tree - MARGIN_MB * 1048576 ))
     mkdir -p "$parts"
     rm -f "$parts"/part-*
-    tar -C "$work/site" -cf - . | xz -9e -T1 | split -b "${PART_MB}m" -d - "$parts"/part-
+    tar -C "$work/bundle" -cf - . | split -b "$part" -d - "$parts"/part-
     (cd "$parts" && sha256sum part-* > SHA256SUMS)
     ls -l "$parts"
+    echo "tracked tree $((tree / 1048576)) MiB; parts of up to $((part / 1048576)) MiB"
     ;;
   receive)
     mkdir -p "$stage"
@@ -45,14 +58,17 @@ case ${1:-} in
   install)
     site=${2:-/tmp/site}
     (cd "$stage" && sha256sum -c --quiet SHA256SUMS) || { echo "missing or damaged parts in $stage"; exit 1; }
-    mkdir -p "$site"
+    mkdir -p "$site" "$stage/bundle"
     start=$(date +%s)
-    cat "$stage"/part-* | xz -d | tar -C "$site" -xf -
+    cat "$stage"/part-* | tar -C "$stage/bundle" -xf -
+    tar -xJf "$stage/bundle/site.tar.xz" -C "$site"
+    xz -dc "$stage/bundle/warp.tar.xz" | tar -C "$site" -xf -
+    rm -rf "$stage/extra" && mv "$stage/bundle/extra" "$stage/extra"
     PYTHONPATH=$site python3 -c "import warp; print('warp', warp.__version__, 'installed in $site')"
-    echo "unpacked in $(( $(date +%s) - start )) s"
+    echo "unpacked in $(( $(date +%s) - start )) s; extra files: $(ls "$stage/extra" | tr '\n' ' ')"
     ;;
   *)
-    sed -n '2,18p' "$0"
+    sed -n '2,22p' "$0"
     exit 2
     ;;
 esac

@@ -288,7 +288,7 @@ CASES = [
     _task_case("margin_neg", "terrain.pair_margin_m", ">= 0"),
     _task_case("threads_zero", "env.native_threads", "expected a thread count >= 1, got 0"),
     _task_case("warp_size_native", "env.warp_contacts_per_env", "physics = 'native' cannot honour it"),
-    _task_case("physics_typo", "env.physics", "expected one of jax, warp, native, got 'mujoco'"),
+    _task_case("physics_typo", "env.physics", "expected 'auto' or one of jax, warp, native, got 'mujoco'"),
     _task_case("window_reversed", "motion.window_s", "0 <= start < end"),
     _task_case("window_past_end", "motion.window_s", "after the clip's last frame (10 s)"),
     C("schema", "task_missing", lambda f, o: _train(f.root / "nope.toml", o), "nope.toml", "not found"),

@@ -33,6 +33,13 @@ def add_eval(sub) -> None:
             "use the run's input files even if their bytes changed since it trained (config.json records their sha256)"
         ),
     )
+    p.add_argument(
+        "--physics",
+        choices=("auto", "jax", "warp", "native"),
+        default=None,
+        help="evaluate on this physics instead of the run's own (auto: MJX-Warp on a GPU, MuJoCo C on a CPU), e.g. a "
+        "GPU run on a laptop",
+    )
     p.set_defaults(func=cmd_eval)
 
 
@@ -60,7 +67,12 @@ def cmd_eval(args) -> int:
         check_renderer()
     envs = args.envs if args.envs is not None else default_eval_envs()
     result = evaluate_run(
-        args.run, envs, args.video, noisy=not args.noise_free, allow_changed_reference=args.allow_changed_reference
+        args.run,
+        envs,
+        args.video,
+        noisy=not args.noise_free,
+        allow_changed_reference=args.allow_changed_reference,
+        physics=args.physics,
     )
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:

@@ -34,6 +34,14 @@ def add_train(sub) -> None:
     p.add_argument(
         "--num-envs", type=number(1, integer=True), default=None, help="parallel envs (overrides ppo.num_envs)"
     )
+    p.add_argument(
+        "--init-from",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT",
+        help="a new run starts from this checkpoint (step_*.msgpack of networks of the same shapes) under its own "
+        "task options: a fine-tune of another run's policy (a run with a checkpoint of its own resumes instead)",
+    )
     add_queue_options(p, "task", "queue: ", default_runs_per_device=None, store_example="docs/results/suite")
     p.set_defaults(func=cmd_train)
 
@@ -82,7 +90,7 @@ def cmd_train(args) -> int:
     cfg = cfgs[0]
     run_dir = args.out or Path("runs") / (cfg.task.name + ("_smoke" if args.smoke else ""))
     check_output_dir(run_dir, "--out")
-    final = train(cfg, run_dir, time_budget_s=budget_s)
+    final = train(cfg, run_dir, time_budget_s=budget_s, init_from=args.init_from)
     print(summary_line(run_dir, final))
     return 0
 
@@ -137,7 +145,13 @@ def train_queue(args, cfgs, overrides: dict, budget_s: float | None) -> int:
     cluster = connect_cluster(args)
     runs = [
         RunSpec(
-            cfg.task.name, cfg.ppo.seed, str(task.resolve()), overrides, time_budget_s=budget_s, run_name=cfg.task.name
+            cfg.task.name,
+            cfg.ppo.seed,
+            str(task.resolve()),
+            overrides,
+            time_budget_s=budget_s,
+            run_name=cfg.task.name,
+            init_from=None if getattr(args, "init_from", None) is None else str(args.init_from.resolve()),
         )
         for task, cfg in zip(args.tasks, cfgs)
     ]

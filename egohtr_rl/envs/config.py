@@ -31,6 +31,9 @@ class RewardConfig:
     contact: float = 0.5  # temporal foot-contact reward; 0 gives pi_0
     contact_window_steps: int = 3
     contact_load_fraction: float = 0.2  # of body weight: a foot carrying this much counts as loaded
+    # a loaded foot counts as in contact only within this distance (m, world frame) of its reference
+    # foothold, so that a foot pressed on a box's side 40 cm away earns nothing; 0: anywhere (the paper's)
+    contact_foothold_radius_m: float = 0.0
     action_rate: float = -0.1
     joint_limit: float = -10.0
     undesired_contacts: float = -0.1  # per touching body that the reference does not touch with
@@ -54,9 +57,15 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class TerminationConfig:
+    """When an episode fails (BeyondMimic's three, plus a foothold check); a threshold of 0 turns one off
+    (a negative one ends every episode at its first step)."""
+
     anchor_height_m: float = 0.25
     gravity_z: float = 0.8
     end_effector_height_m: float = 0.25
+    # a foot farther than this from its reference foothold in xy (world frame) ends the episode: the
+    # height check alone lets a foot hover 45 cm beside a box top (0: off)
+    foot_pos_xy_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,9 +137,10 @@ class EnvConfig:
     # MJX constraint solver caps as mjlab's tracking task sets them (MuJoCo's defaults: 100 and 50)
     solver_iterations: int = 10
     solver_ls_iterations: int = 20
-    # the physics: MJX's "jax" (default) or "warp" implementation (MuJoCo Warp; pip install -e .[warp]),
-    # or "native", MuJoCo's C library on native_threads CPU threads; egohtr_rl/envs/physics.py
-    physics: str = "jax"
+    # the physics: "auto" (MJX-Warp on a CUDA GPU with warp-lang, MuJoCo's C library without a GPU),
+    # MJX's "jax" or "warp" implementation (MuJoCo Warp; pip install -e .[gpu]), or "native", MuJoCo's C
+    # library on native_threads CPU threads; egohtr_rl/envs/physics.py
+    physics: str = "auto"
     native_threads: int = field(default_factory=usable_cores)  # default: the cores this process may use
     warp_contacts_per_env: int = 0  # 0: the task's contact pairs' most contacts x 1.5
     warp_constraint_rows_per_env: int = 0  # 0: 4 per contact + 2 per joint

@@ -24,6 +24,8 @@ Warp sizes its contact and constraint buffers up front (MJX passes them to ``mak
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import sys
 from dataclasses import dataclass
 
@@ -39,6 +41,11 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.robot import g1
 
 IMPLEMENTATIONS = ("jax", "warp", "native")
+AUTO = "auto"  # resolved by ``resolve_physics`` before anything is built
+WARP_MISSING_NOTE = (
+    "note: env.physics = 'auto' runs MJX's JAX implementation on this GPU: warp-lang is not installed "
+    "(pip install -e .[gpu] gives MJX-Warp, about 10x faster)"
+)
 # MuJoCo Warp's ``OverflowType`` bits that are solver caps, not dropped buffers: the solver or its line
 # search stopped at ``opt.iterations`` / ``opt.ls_iterations``, which the task sets on purpose (as
 # mjlab's tracking task does). Every other bit means contacts or constraint rows were dropped.
@@ -60,8 +67,48 @@ class PhysicsError(InputError):
         self.message = message
 
 
+def cuda_device_present() -> bool:
+    """Whether JAX's default backend is a CUDA GPU."""
+    return jax.default_backend() == "gpu"
+
+
+def warp_installed() -> bool:
+    try:
+        import warp  # noqa: F401  # lazy: only to see whether the Warp implementation can run
+    except ImportError:
+        return False
+    return True
+
+
+def resolve_physics(config, has_cuda=cuda_device_present, has_warp=warp_installed):
+    """``config`` with ``physics = "auto"`` replaced by the implementation that runs here: MJX-Warp on a
+    CUDA GPU when warp-lang imports (MJX-JAX for the hardware variant, which Warp does not run, or when
+    warp-lang is missing, with a note on stderr saying how to install it), and MuJoCo's C library
+    without a GPU. Any other setting is returned as it is."""
+    if config.physics != AUTO:
+        return config
+    if not has_cuda():
+        impl = "native"
+    elif config.hardware.enabled:
+        impl = "jax"
+    elif has_warp():
+        impl = "warp"
+    else:
+        _note_warp_missing()
+        impl = "jax"
+    return dataclasses.replace(config, physics=impl)
+
+
+@functools.cache
+def _note_warp_missing() -> None:
+    """The note, once per process (every config check resolves the setting again)."""
+    print(WARP_MISSING_NOTE, file=sys.stderr, flush=True)
+
+
 def check_physics(config) -> None:
-    """A ``PhysicsError`` for an ``EnvConfig`` setting the chosen implementation cannot run."""
+    """A ``PhysicsError`` for an ``EnvConfig`` setting the chosen implementation cannot run
+    (``physics = "auto"`` is checked as what it resolves to)."""
+    config = resolve_physics(config)
     Physics(config.physics)  # a known implementation
     if config.physics == "warp" and config.hardware.enabled:
         raise PhysicsError(
@@ -180,7 +227,9 @@ class Physics:
 
     def __post_init__(self):
         if self.impl not in IMPLEMENTATIONS:
-            raise PhysicsError("env.physics", f"expected one of {', '.join(IMPLEMENTATIONS)}, got {self.impl!r}")
+            raise PhysicsError(
+                "env.physics", f"expected {AUTO!r} or one of {', '.join(IMPLEMENTATIONS)}, got {self.impl!r}"
+            )
 
     def put_model(self, model: mujoco.MjModel, actuation: Actuation | None = None):
         """The implementation's model: MJX's on the device, or (native) the C stepper of ``actuation``.
@@ -290,6 +339,6 @@ def check_warp() -> None:
         import warp  # lazy: the optional Warp implementation only when asked for
     except ImportError:
         raise PhysicsError(
-            "env.physics", "'warp' needs the warp-lang package: pip install -e .[warp] (or set physics = 'jax')"
+            "env.physics", "'warp' needs the warp-lang package: pip install -e .[gpu] (or set physics = 'jax')"
         ) from None
     warp.config.quiet = True  # no start-up banner or per-kernel load lines between the progress lines

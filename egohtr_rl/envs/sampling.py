@@ -22,13 +22,39 @@ class SamplingConfig:
     # weigh (1 - smoothing)^k after k iterations (memory ~ 1 / smoothing = 10 iterations, 240 env steps)
     smoothing: float = 0.1
     kernel: tuple[float, ...] = (0.5, 0.3, 0.2)  # a failure in bin b counts for b, b-1, b-2 (its lead-up)
+    # which bin a failure counts for: "end", where the episode ended (BeyondMimic), or "start", where it
+    # began (a fall that long drift caused is charged to the starts that drifted, not to the fall's bin)
+    failure_bin: str = "end"
     # fresh start states computed once per iteration, as a fraction of the batch; finished episodes
     # take the next one (0: compute a reset for every env at every step and keep those that ended)
     reset_pool_fraction: float = 1.0
 
 
+FAILURE_BINS = ("end", "start")
+
+
+class SamplingError(ValueError):
+    """A sampling option out of range, at ``field`` of the env config."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}")
+        self.field, self.message = field, message
+
+
+def check_sampling(cfg: SamplingConfig) -> None:
+    if cfg.failure_bin not in FAILURE_BINS:
+        raise SamplingError(
+            "env.sampling.failure_bin", f"expected one of {', '.join(map(repr, FAILURE_BINS))}, got {cfg.failure_bin!r}"
+        )
+
+
 def bin_of_frames(num_frames: int, fps: float, bin_s: float) -> np.ndarray:
-    return (np.arange(num_frames) / fps // bin_s).astype(np.int32)
+    """The bin of each frame; a bin of a whole number of frames holds exactly that many (no float
+    rounding: at 50 fps, frame 3 / 50 // 0.02 would give bin 2, leaving a bin empty)."""
+    per_bin = fps * bin_s
+    if abs(per_bin - round(per_bin)) < 1e-6:
+        return (np.arange(num_frames) // max(round(per_bin), 1)).astype(np.int32)
+    return np.floor(np.arange(num_frames) / per_bin + 1e-9).astype(np.int32)
 
 
 def bin_bounds(frame_bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,8 +25,8 @@ from egohtr_rl.envs.actuation import pd_command
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.contacts import penalised_contacts
 from egohtr_rl.envs.native import Actuation
-from egohtr_rl.envs.physics import Physics, check_physics
-from egohtr_rl.envs.sampling import bin_of_frames
+from egohtr_rl.envs.physics import Physics, check_physics, resolve_physics
+from egohtr_rl.envs.sampling import bin_of_frames, check_sampling
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 from egohtr_rl.scene.heightmap import Heightmap
@@ -63,6 +63,18 @@ def reference_from_motion(motion: RobotMotion, joint_names: tuple[str, ...]) -> 
     )
 
 
+# The failure conditions, in the order eval.json counts them: TerminationConfig's thresholds (a threshold
+# of 0 turns its condition off), then a physics state that blew up.
+TERMINATIONS = ("anchor_height", "gravity", "end_effector_height", "foot_pos_xy", "nonfinite")
+_THRESHOLD = {
+    "anchor_height": "anchor_height_m",
+    "gravity": "gravity_z",
+    "end_effector_height": "end_effector_height_m",
+    "foot_pos_xy": "foot_pos_xy_m",
+}
+SIDES = ("left", "right")  # g1.FOOT_BODIES' order
+
+
 class TrackingEnv(Env):
     """One expert's environment: a G1 model with terrain geoms, a reference clip, a heightmap."""
 
@@ -76,8 +88,10 @@ class TrackingEnv(Env):
         num_worlds: int = 1,
     ):
         """``num_worlds``: the most envs stepped at once (Warp sizes its contact buffers for them)."""
+        config = resolve_physics(config)
         T.check_terms(config)
         check_physics(config)
+        check_sampling(config.sampling)
         self.cfg = config
         self.physics = Physics(
             config.physics,
@@ -147,6 +161,9 @@ class TrackingEnv(Env):
             {t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values()
         )  # each computed once
         self.reward_terms = T.active_rewards(config.rewards)
+        self.terminations = tuple(
+            n for n in TERMINATIONS if n == "nonfinite" or float(getattr(config.terminations, _THRESHOLD[n])) != 0
+        )
         self._reset_shape = None
         self._obs_sizes = None
         self._term_sizes = None
@@ -268,15 +285,16 @@ class TrackingEnv(Env):
         info = dict(state.info)
         rng, k_obs = jax.random.split(info["rng"])
         frame = jnp.minimum(info["frame"] + 1, self.ref.num_frames - 1)
-        loads = self._foot_loads(data)
-        loaded = (loads > self.cfg.rewards.contact_load_fraction * self.body_weight_n).astype(jnp.float32)
+        states = self._body_states(data)
+        loaded = self._loaded_feet(data, states[0], frame)
         history = jnp.concatenate([info["load_history"][1:], loaded[None]], axis=0)
-        inputs, quantities = self._reward_inputs(data, frame, action, info["last_action"], history)
+        inputs, quantities = self._reward_inputs(data, states, frame, action, info["last_action"], history)
         terms = {t.name: t.fn(inputs, self.cfg.rewards) for t in self.reward_terms}
         reward = sum(self._weight(k) * v for k, v in terms.items()) * self.dt_s
-        terminated = self._terminated(quantities)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-        terminated = jnp.where(finite, terminated, True)
+        # a blown-up state ends the episode as "nonfinite" alone (its other conditions read garbage)
+        causes = {k: v & finite for k, v in self._terminations(quantities).items()} | {"nonfinite": ~finite}
+        terminated = jnp.any(jnp.stack([causes[k] for k in self.terminations]))
         reward = jnp.where(finite & jnp.isfinite(reward), reward, 0.0)
         steps = info["steps"] + 1
         truncated = ((frame >= self.ref.num_frames - 1) | (steps >= self.max_episode_steps)) & ~terminated
@@ -300,6 +318,10 @@ class TrackingEnv(Env):
             contact_agreement=quantities["contact_agreement"],
             terminated=terminated.astype(jnp.float32),
             nonfinite=(~finite).astype(jnp.float32),
+            **{f"termination/{k}": causes[k].astype(jnp.float32) for k in self.terminations if k != "nonfinite"},
+            **{f"foot_xy_error_m/{side}": quantities["foot_xy_err_m"][i] for i, side in enumerate(SIDES)},
+            **{f"foot_z_error_m/{side}": quantities["foot_z_err_m"][i] for i, side in enumerate(SIDES)},
+            **{f"foot_loaded/{side}": loaded[i] for i, side in enumerate(SIDES)},
         )
         if self.physics.impl == "warp":  # contacts or constraint rows dropped: the buffers are too small
             metrics["physics_overflow"] = self.physics.overflowed(data).astype(jnp.float32)
@@ -311,6 +333,8 @@ class TrackingEnv(Env):
     def metric_names(self) -> list[str]:
         names = [f"reward/{k}" for k in self._term_names()]
         names += ["body_pos_error_m", "contact_agreement", "terminated", "nonfinite"]
+        names += [f"termination/{k}" for k in self.terminations if k != "nonfinite"]
+        names += [f"{q}/{side}" for q in ("foot_xy_error_m", "foot_z_error_m", "foot_loaded") for side in SIDES]
         return names + (["physics_overflow", "solver_iteration_cap"] if self.physics.impl == "warp" else [])
 
     def _term_names(self) -> list[str]:
@@ -390,14 +414,24 @@ class TrackingEnv(Env):
         """Vertical load (N) on each foot: summed normal forces of its active contacts."""
         return self.contacts.foot_loads_n(data)
 
+    def _loaded_feet(self, data, body_pos_w, frame) -> jnp.ndarray:
+        """(2,) 1.0 where a foot carries ``contact_load_fraction`` of the body weight and, with
+        ``contact_foothold_radius_m``, is that close to its reference foothold."""
+        c = self.cfg.rewards
+        loaded = self._foot_loads(data) > c.contact_load_fraction * self.body_weight_n
+        if c.contact_foothold_radius_m > 0:
+            feet = jnp.array(self.feet)
+            off_m = jnp.linalg.norm(body_pos_w[feet] - self.ref.body_pos_w[frame][feet], axis=-1)
+            loaded = loaded & (off_m <= c.contact_foothold_radius_m)
+        return loaded.astype(jnp.float32)
+
     def _undesired_contacts(self, data, frame) -> jnp.ndarray:
         """Penalised bodies touching the terrain that the reference does not touch it with at ``frame``."""
         return jnp.sum(self.contacts.touching(data) & ~self.reference_touch[frame])
 
-    def _reward_inputs(self, data, frame, action, last_action, history):
-        """What the reward terms read after a step at reference ``frame``, and the quantities that
-        terminations and metrics use."""
-        states = self._body_states(data)
+    def _reward_inputs(self, data, states, frame, action, last_action, history):
+        """What the reward terms read after a step at reference ``frame`` (``states``: the tracked
+        bodies' ``_body_states``), and the quantities that terminations and metrics use."""
         ref = self.ref
         ref_states = tuple(a[frame] for a in (ref.body_pos_w, ref.body_quat_w, ref.body_lin_vel_w, ref.body_ang_vel_w))
         load_fraction = history.mean(axis=0)
@@ -416,7 +450,10 @@ class TrackingEnv(Env):
             hands=self.hands,
         )
         pos, ref_pos = inputs.body_pos_w, inputs.ref_pos_w
+        feet = jnp.array(self.feet)
         quantities = {
+            "foot_xy_err_m": jnp.linalg.norm(pos[feet, :2] - ref_pos[feet, :2], axis=-1),
+            "foot_z_err_m": jnp.abs(pos[feet, 2] - ref_pos[feet, 2]),
             "pos": pos,
             "quat": inputs.body_quat_w,
             "ref_pos": ref_pos,
@@ -426,15 +463,21 @@ class TrackingEnv(Env):
         }
         return inputs, quantities
 
-    def _terminated(self, q) -> jnp.ndarray:
+    def _terminations(self, q) -> dict:
+        """Each enabled failure condition (``self.terminations`` but nonfinite) of a step's quantities."""
         t = self.cfg.terminations
         a = self.anchor
-        anchor_h = jnp.abs(q["pos"][a, 2] - q["ref_pos"][a, 2]) > t.anchor_height_m
         g_robot = jmath.quat_rotate_inv(q["quat"][a], T.GRAVITY_W)[2]
         g_ref = jmath.quat_rotate_inv(q["ref_quat"][a], T.GRAVITY_W)[2]
-        gravity = jnp.abs(g_robot - g_ref) > t.gravity_z
-        ee = jnp.any(jnp.abs(q["pos"][self.ee, 2] - q["ref_pos"][self.ee, 2]) > t.end_effector_height_m)
-        return anchor_h | gravity | ee
+        conditions = {
+            "anchor_height": lambda: jnp.abs(q["pos"][a, 2] - q["ref_pos"][a, 2]) > t.anchor_height_m,
+            "gravity": lambda: jnp.abs(g_robot - g_ref) > t.gravity_z,
+            "end_effector_height": lambda: jnp.any(
+                jnp.abs(q["pos"][self.ee, 2] - q["ref_pos"][self.ee, 2]) > t.end_effector_height_m
+            ),
+            "foot_pos_xy": lambda: jnp.any(q["foot_xy_err_m"] > t.foot_pos_xy_m),
+        }
+        return {k: conditions[k]() for k in self.terminations if k != "nonfinite"}
 
     # ------------------------------------------------------------------ observations
 

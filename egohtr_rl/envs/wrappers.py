@@ -102,9 +102,10 @@ class AdaptiveStartWrapper(Wrapper):
         nstate = jax.vmap(self.tenv.step)(inner, action)
         done = nstate.done > 0
         terminated = nstate.info["terminated"] > 0
-        # failures by the bin where the episode ended; they enter the distribution at the next iteration
+        # failures by the bin where the episode ended (or began); they enter the distribution at the next iteration
+        charged = nstate.info["start_frame" if self.tenv.cfg.sampling.failure_bin == "start" else "frame"]
         counts = kept["bin_fail_counts"] + bin_failure_counts(
-            self.tenv.frame_bins[nstate.info["frame"]], terminated, self.tenv.num_bins
+            self.tenv.frame_bins[charged], terminated, self.tenv.num_bins
         )
         rng, k_fresh = jax.random.split(kept["wrapper_rng"])
         pool_next = kept["pool_next"]

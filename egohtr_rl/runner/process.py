@@ -42,7 +42,9 @@ def child_env(env: dict, device: str, gpu_share: float = 1.0, node: str | None =
     GPUs are hidden, so that it never takes one of a GPU node's).
 
     ``gpu_share`` < 1 (several runs per GPU: ``--runs-per-device``, or ``--gpus-per-run 0.25`` on a
-    cluster) caps JAX's memory at that share of the 90 % it takes alone.
+    cluster) caps JAX's memory at that share of the 90 % it takes alone and has JAX allocate as it goes
+    rather than take its cap up front: MJX-Warp allocates outside JAX's pool, so five runs that each
+    preallocated 18 % of an H200 left the Warp buffers of four of them out of memory (2026-12-22).
     """
     env = dict(env)
     if device == "none":
@@ -52,6 +54,7 @@ def child_env(env: dict, device: str, gpu_share: float = 1.0, node: str | None =
         env["CUDA_VISIBLE_DEVICES"] = device
         if gpu_share < 1.0:
             env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{GPU_MEMORY_FRACTION * gpu_share:.3f}")
+            env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     if node is not None:
         env[NODE_ENV] = node
     return env

@@ -41,7 +41,12 @@ def run_spec(run_dir: Path, spec: RunSpec) -> Path:
             cfg, task=dataclasses.replace(task, reference=Path(spec.reference), world_reference=task.reference)
         )
     final = train(
-        cfg, run_dir, progress=False, time_budget_s=spec.time_budget_s, reference_origin=spec.reference_origin or None
+        cfg,
+        run_dir,
+        progress=False,
+        time_budget_s=spec.time_budget_s,
+        reference_origin=spec.reference_origin or None,
+        init_from=None if spec.init_from is None else Path(spec.init_from),
     )
     if spec.reference is not None:  # does the policy still do the task's own motion on its terrain?
         task_cfg = dataclasses.replace(cfg, task=task)

@@ -25,6 +25,7 @@ class RunSpec:
     num_timesteps: int | None = None  # None: the task's ppo.num_timesteps
     time_budget_s: float | None = None  # training wall-clock, summed over resumes
     run_name: str | None = None  # default "<arm>__seed<seed>"
+    init_from: str | None = None  # a checkpoint the run starts from (``train --init-from``)
 
     @property
     def name(self) -> str:

@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
-from egohtr_rl.envs.physics import PhysicsError, check_physics
+from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics
+from egohtr_rl.envs.sampling import SamplingError, check_sampling
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
 from egohtr_rl.project import recorded_path, resolve_recorded, where_recorded
@@ -83,7 +84,8 @@ def _check_env(env: EnvConfig, source: str) -> EnvConfig:
     try:
         check_terms(env)
         check_physics(env)
-    except (TermError, PhysicsError) as err:
+        check_sampling(env.sampling)
+    except (TermError, PhysicsError, SamplingError) as err:
         raise InputError(source, err.field, err.message) from None
     return env
 
@@ -104,7 +106,7 @@ def load_run_config(
     over = Table(overrides or {}, overrides_source).only(("env", "ppo"))
     env = _check_env(override_dataclass(env, over.table("env")), overrides_source)
     ppo = _check_ppo(override_dataclass(ppo, over.table("ppo")), overrides_source)
-    return RunConfig(task, env, ppo)
+    return RunConfig(task, resolve_physics(env), ppo)  # config.json names the physics that runs
 
 
 # The run's input files, recorded with their content hashes in config.json.
@@ -264,7 +266,17 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_
     if not cfg_path.is_file():
         raise InputError(run_dir, "config.json", "not a run directory (no config.json)")
     # "reference_noise": the name of "reference_origin" in runs before the one results vocabulary
-    known = ("task", "env", "ppo", "inputs", "terrain_key", "reference_origin", "reference_noise", "segments")
+    known = (
+        "task",
+        "env",
+        "ppo",
+        "inputs",
+        "terrain_key",
+        "reference_origin",
+        "reference_noise",
+        "segments",
+        "init_from",
+    )
     raw = load_json_object(cfg_path, "run config").only(known)
     t = raw.table("task", required=True).only([f.name for f in dataclasses.fields(TaskSpec)])
     path_or_none = lambda key: None if t.raw.get(key) is None else resolve_recorded(t.string(key))  # noqa: E731

@@ -1,4 +1,6 @@
-"""What an evaluation leaves in a run directory: eval.json, the per-bin table and its bar plot."""
+"""What an evaluation leaves in a run directory: eval.json (with each episode's end and cause), the
+per-bin table and its bar plot, and eval_steps.csv (the noise-free episode step by step: its feet
+against their footholds and what each reward term paid)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ import numpy as np
 
 from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.train.evaluate import bin_table
+from egohtr_rl.train.evaluate import EvalLayout, bin_table, episode_table, step_table, termination_counts
 
 BIN_FIELDS = ("bin", "start_s", "success_rate", "mean_end_frame")
 
@@ -19,18 +21,25 @@ def scalars(result: dict) -> dict:
 
 
 def write_eval_outputs(
-    run_dir: Path, result: dict, frame_bins: np.ndarray, fps: float, extra: dict | None = None
+    run_dir: Path,
+    result: dict,
+    frame_bins: np.ndarray,
+    fps: float,
+    layout: EvalLayout,
+    extra: dict | None = None,
 ) -> dict:
-    """eval.json (scalars, ``extra`` and the per-bin rows), eval_bins.csv and eval_bins.png, written together."""
+    """eval.json (scalars, ``extra``, what ended the first-frame episodes, the per-bin rows and every
+    episode's row), eval_bins.csv, eval_bins.png and eval_steps.csv, written together."""
     rows = bin_table(result, frame_bins, fps)
-    out = {**scalars(result), **(extra or {}), "bins": rows}
-    with atomic_paths(run_dir / "eval.json", run_dir / "eval_bins.csv", run_dir / "eval_bins.png") as (
-        json_tmp,
-        csv_tmp,
-        png_tmp,
-    ):
+    episodes = episode_table(result, layout.terminations)
+    out = {**scalars(result), **(extra or {}), "terminations_first_frame": termination_counts(episodes)}
+    out |= {"bins": rows, "episodes": episodes}
+    steps = step_table(result, layout)
+    paths = [run_dir / n for n in ("eval.json", "eval_bins.csv", "eval_bins.png", "eval_steps.csv")]
+    with atomic_paths(*paths) as (json_tmp, csv_tmp, png_tmp, steps_tmp):
         write_json(json_tmp, out)
         write_csv(csv_tmp, BIN_FIELDS, rows)
+        write_csv(steps_tmp, tuple(steps[0]) if steps else ("step", "frame"), steps)
         num_bins = int(np.max(frame_bins)) + 1
         plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin", num_bins)
     return out

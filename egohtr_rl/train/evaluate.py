@@ -11,16 +11,46 @@ noise-free episode (the reference state itself, nominal robot, clean observation
 Half the envs start at the first frame; the other half at evenly spaced valid frames of every bin that
 has one (a bin without a valid start is never scored), each running to the clip's end under the same
 noise, which gives the success rate per bin: where along the clip the policy fails.
+
+What makes the failures visible: each episode's start frame, end frame and the termination that ended
+it (``episode_table``), and, step by step, the noise-free episode's feet against their reference
+footholds and what each reward term paid it, with the feet of the first-frame episodes still running
+averaged beside (``EvalLayout.step_columns``, ``step_table``).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from egohtr_rl.envs.sampling import bin_bounds
-from egohtr_rl.envs.tracking import TrackingEnv
+from egohtr_rl.envs.tracking import SIDES, TrackingEnv
+
+# the noise-free episode's feet at each step: xy and height error to the reference foot (m), whether the
+# foot counts as loaded (``TrackingEnv``'s metrics of these names)
+FOOT_FIELDS = tuple(f"{q}/{side}" for q in ("foot_xy_error_m", "foot_z_error_m", "foot_loaded") for side in SIDES)
+
+
+@dataclass(frozen=True)
+class EvalLayout:
+    """How an env's evaluation result is laid out: its terminations (``episode_cause`` indexes them)
+    and the columns of ``steps_per_step``, in order."""
+
+    terminations: tuple[str, ...]
+    step_columns: tuple[str, ...]
+
+
+def eval_layout(env: TrackingEnv) -> EvalLayout:
+    """The noise-free episode's feet, the reference's contact labels at its frame, what each active
+    reward term paid it (weight x term, per second), then the first-frame episodes still running: the
+    sum of their feet's xy errors and their count."""
+    columns = FOOT_FIELDS + tuple(f"ref_contact/{side}" for side in SIDES)
+    columns += tuple(f"reward/{t.name}" for t in env.reward_terms)
+    columns += tuple(f"first_frame_sum_foot_xy_error_m/{side}" for side in SIDES) + ("first_frame_running",)
+    return EvalLayout(tuple(env.terminations), columns)
 
 
 def eval_starts(valid_start: np.ndarray, frame_bins: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
@@ -71,6 +101,7 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
     num_bins = env.num_bins
     onehot = jnp.asarray((groups_np[:, None] == np.arange(num_bins)[None]).astype(np.float32))  # (N, B)
     per_bin = onehot.sum(0)
+    columns = eval_layout(env).step_columns
 
     def run(params, rng):
         policy = make_policy(params, deterministic=True)
@@ -86,11 +117,13 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             return (t < horizon) & jnp.any(alive)
 
         def body(carry):
-            t, state, alive, success, end_frame, sums, qpos = carry
+            t, state, alive, success, end_frame, cause, sums, qpos, table = carry
             action, _ = policy(state.obs, keys[t])
             nstate = jax.vmap(env.step)(state, action)
             term = nstate.info["terminated"] > 0
             frame = nstate.info["frame"]
+            fired = jnp.stack([nstate.metrics[_cause_metric(k)] > 0 for k in env.terminations], axis=-1)  # (N, C)
+            cause = jnp.where(alive & term, jnp.argmax(fired, axis=-1).astype(jnp.int32), cause)
             reached = alive & ~term & (frame >= last_frame)
             w = (alive & first).astype(jnp.float32)  # first-frame episodes still running at this step
             sums = {
@@ -100,9 +133,11 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
                 "alive_steps": sums["alive_steps"] + alive,
             }
             qpos = qpos.at[t].set(nstate.pipeline_state.qpos[-1])
+            row = [_step_value(env, nstate, frame, w, c) for c in columns]
+            table = table.at[t].set(jnp.stack(row).astype(table.dtype))
             end_frame = jnp.where(alive & term, frame, end_frame)
             alive = alive & ~term & (frame < last_frame)
-            return t + 1, nstate, alive, success | reached, end_frame, sums, qpos
+            return t + 1, nstate, alive, success | reached, end_frame, cause, sums, qpos, table
 
         sums = {
             "body_err": jnp.zeros(()),
@@ -111,16 +146,19 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             "alive_steps": jnp.zeros(n, jnp.int32),
         }
         qpos = jnp.zeros((horizon, env.mj_model.nq), state.pipeline_state.qpos.dtype)
+        table = jnp.zeros((horizon, len(columns)), jnp.float32)
         carry = (
             jnp.zeros((), jnp.int32),
             state,
             jnp.ones(n, bool),
             jnp.zeros(n, bool),
             jnp.full(n, last_frame, jnp.int32),
+            jnp.full(n, -1, jnp.int32),
             sums,
             qpos,
+            table,
         )
-        steps, _, _, success, end_frame, sums, qpos = jax.lax.while_loop(running, body, carry)
+        steps, _, _, success, end_frame, cause, sums, qpos, table = jax.lax.while_loop(running, body, carry)
         denom = jnp.maximum(sums["weight"], 1.0)
         fraction = sums["alive_steps"] / jnp.maximum(steps_needed, 1.0)
         s = success.astype(jnp.float32)
@@ -139,9 +177,88 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             ),
             "rollout_steps": steps,
             "qpos_noise_free": qpos,
+            "episode_start_frame": starts,
+            "episode_end_frame": end_frame,
+            "episode_cause": cause,
+            "episode_group": jnp.asarray(groups_np),
+            "steps_per_step": table,
         }
 
     return jax.jit(run)
+
+
+def _step_value(env: TrackingEnv, nstate, frame, first_running, column: str):
+    """One ``EvalLayout.step_columns`` entry after a step (the noise-free episode is the batch's last)."""
+    if column.startswith("ref_contact/"):
+        return env.ref.contact[frame[-1], SIDES.index(column.split("/")[1])]
+    if column.startswith("reward/"):
+        return float(getattr(env.cfg.rewards, column.split("/")[1])) * nstate.metrics[column][-1]
+    if column.startswith("first_frame_sum_"):
+        return jnp.sum(nstate.metrics[column.removeprefix("first_frame_sum_")] * first_running)
+    if column == "first_frame_running":
+        return jnp.sum(first_running)
+    return nstate.metrics[column][-1]
+
+
+def _cause_metric(name: str) -> str:
+    return "nonfinite" if name == "nonfinite" else f"termination/{name}"
+
+
+def episode_table(result: dict, terminations: tuple[str, ...]) -> list[dict]:
+    """One row per evaluation episode: its group ("first_frame", "bin", "noise_free"), start and end
+    frame, and the termination that ended it (None: it reached the clip's last frame)."""
+    groups = {-2: "noise_free", -1: "first_frame"}
+    rows = []
+    for g, start, end, cause in zip(
+        *(np.asarray(result[k]) for k in ("episode_group", "episode_start_frame", "episode_end_frame", "episode_cause"))
+    ):
+        rows.append(
+            {
+                "group": groups.get(int(g), "bin"),
+                "start_frame": int(start),
+                "end_frame": int(end),
+                "termination": terminations[int(cause)] if cause >= 0 else None,
+            }
+        )
+    return rows
+
+
+def termination_counts(episodes: list[dict], group: str = "first_frame") -> dict:
+    """How many of ``group``'s episodes each termination ended (``reached_end``: none did)."""
+    out: dict[str, int] = {}
+    for e in episodes:
+        if e["group"] == group:
+            key = e["termination"] or "reached_end"
+            out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items()))
+
+
+def step_table(result: dict, layout: EvalLayout) -> list[dict]:
+    """One row per control step the evaluation ran: the noise-free episode's columns (empty once it
+    has ended), at its frame (its start + step), and the mean foot xy error over the first-frame
+    episodes still running."""
+    steps = int(result["rollout_steps"])
+    table = np.asarray(result["steps_per_step"])[:steps]
+    start = int(np.asarray(result["episode_start_frame"])[-1])
+    noise_free_end = int(result["noise_free_end_frame"])
+    col = {c: i for i, c in enumerate(layout.step_columns)}
+    rows = []
+    for t, values in enumerate(table):
+        frame = start + t + 1
+        ended = frame > noise_free_end  # the noise-free episode has ended: its columns stay empty
+        out = {"step": t + 1, "frame": frame}
+        for c in layout.step_columns:
+            if c.startswith("first_frame_"):
+                continue
+            v = float(values[col[c]])
+            out[c] = float("nan") if ended else (int(v) if c.startswith("ref_contact/") else round(v, 4))
+        running = float(values[col["first_frame_running"]])
+        for side in SIDES:
+            total = float(values[col[f"first_frame_sum_foot_xy_error_m/{side}"]])
+            out[f"first_frame_mean_foot_xy_error_m/{side}"] = round(total / running, 4) if running else float("nan")
+        out["first_frame_running"] = int(running)
+        rows.append(out)
+    return rows
 
 
 def noise_free_rollout(result: dict) -> np.ndarray:

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
 import numpy as np
 from brax.training.agents.ppo import networks as ppo_networks
 
+from egohtr_rl.envs.native import usable_cores
+from egohtr_rl.envs.physics import resolve_physics
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.errors import InputError
 from egohtr_rl.render import render_qpos
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
 from egohtr_rl.train.config import read_run_config
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
+from egohtr_rl.train.evaluate import eval_layout, evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import make_networks
 
 
@@ -44,18 +47,24 @@ def evaluate_run(
     video: Path | None = None,
     noisy: bool = True,
     allow_changed_reference: bool = False,
+    physics: str | None = None,
 ) -> dict:
-    """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``); writes eval.json,
-    eval_bins.csv and eval_bins.png into the run directory and returns eval.json's content."""
+    """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``) on the run's physics or
+    ``physics``; writes eval.json, eval_bins.csv, eval_bins.png and eval_steps.csv into the run
+    directory and returns eval.json's content."""
 
     cfg, ckpt = load_run(run_dir, allow_changed_reference)
+    if physics is not None:
+        env_cfg = dataclasses.replace(cfg.env, physics=physics, native_threads=usable_cores())  # this machine's
+        cfg = dataclasses.replace(cfg, env=resolve_physics(env_cfg))
     env = make_env(
         cfg.task, cfg.env, num_worlds=num_envs
     )  # the run's own reference (a noisy copy for a noise ablation)
     eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy)
     result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
-    out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
+    extra["physics"] = cfg.env.physics
+    out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)
     if video is not None:
         render_rollout(env, noise_free_rollout(result), video)
         out["video"] = str(video)

@@ -25,12 +25,14 @@ from egohtr_rl.envs.physics import PhysicsError
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
-from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from egohtr_rl.schema import load_json_object
+from egohtr_rl.train.checkpoint import checkpoint_step, latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import (
     RESUMABLE,
     WHERE_FILES_LIVE,
     RunConfig,
     config_differences,
+    file_sha256,
     input_records,
     options_dict,
     read_run_config,
@@ -40,7 +42,7 @@ from egohtr_rl.train.config import (
     to_dict,
 )
 from egohtr_rl.train.eval_report import write_eval_outputs
-from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
+from egohtr_rl.train.evaluate import eval_layout, evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 from egohtr_rl.train.metrics_file import append_metrics, write_curve
 from egohtr_rl.train.progress import progress_lines
@@ -62,6 +64,7 @@ def train(
     time_budget_s: float | None = None,
     keep_checkpoints: int = 1,
     reference_origin: dict | None = None,
+    init_from: Path | None = None,
 ) -> dict:
     """Train (or resume) the expert of ``cfg`` in ``run_dir``; returns the final evaluation.
 
@@ -75,6 +78,11 @@ def train(
 
     A resume must use the configuration the run started with (``check_resume``); config.json records
     it with the inputs' hashes, the terrain key and ``reference_origin`` (how a substitute clip was made).
+
+    ``init_from``: a checkpoint (of networks of the same shapes) that a run without one of its own starts
+    from, at that checkpoint's step, with its failure counts, under this run's configuration (a
+    fine-tune: the same policy with another reward or termination, say); config.json's ``init_from``
+    records it with its SHA-256.
     """
     check_resume(run_dir, cfg)
     terrain_key = None
@@ -87,18 +95,23 @@ def train(
     learner = Learner(batched, p, steps_per_epoch(p))
     ckpt_path = latest_checkpoint(run_dir)
     fresh = learner.init(p.seed)
-    ckpt = load_checkpoint(ckpt_path, learner_template=fresh) if ckpt_path else None
+    init_record = _init_record(run_dir, None if ckpt_path else init_from)
+    source = ckpt_path or (Path(init_from) if init_from is not None else None)
+    ckpt = load_checkpoint(source, learner_template=fresh) if source else None
     step = int(ckpt["step"]) if ckpt else 0
     state = strip_weak_types(jax.device_put(ckpt["learner"])) if ckpt else fresh
     env_state = learner.reset(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs))
     if ckpt:
         env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
-        print(f"{run_dir}: resuming from checkpoint {ckpt_path.name} at {step:,} env steps", flush=True)
+        how = f"resuming from checkpoint {ckpt_path.name}" if ckpt_path else f"starting from {init_from}"
+        print(f"{run_dir}: {how} at {step:,} env steps", flush=True)
+    print(start_summary(cfg, step), flush=True)
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     # the sessions that led to the checkpoint (one that saved nothing before this one started is dropped)
     segments = [s for s in recorded_segments(run_dir) if ckpt and s.get("start_step", 0) < step]
     segments.append(segment_record(cfg, step, jax.devices()[0].device_kind, started))
-    write_json(run_dir / "config.json", to_dict(cfg, terrain_key, reference_origin, segments))
+    record = to_dict(cfg, terrain_key, reference_origin, segments)
+    write_json(run_dir / "config.json", record | ({"init_from": init_record} if init_record else {}))
     eval_fn = make_eval_fn(env, learner.make_policy, p.eval_envs)
     writer = _tensorboard(run_dir)
     bar = tqdm(
@@ -111,7 +124,7 @@ def train(
     )
     lines = progress_lines(cfg.task.name, p.num_timesteps, step, progress)
     t0, offset = time.perf_counter(), step
-    final = (ckpt or {}).get("metrics", {})
+    final = (ckpt or {}).get("metrics", {}) if ckpt_path else {}  # a run started --init-from has no past of its own
     last_result = None
     wall0 = float(final.get("wall_s", 0.0))  # wall-clock of earlier sessions of this run
 
@@ -183,13 +196,39 @@ def train(
     device = {"device": jax.devices()[0].device_kind, "clip_s": round((env.ref.num_frames - 1) * env.dt_s, 3)}
     if last_result is not None:
         extra = {k: final[k] for k in ("env_steps", "wall_s") if k in final} | device
-        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, extra)
+        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)
     else:
         write_json(run_dir / "eval.json", final | device)
     write_curve(run_dir)
     if writer is not None:
         writer.close()
     return final
+
+
+def start_summary(cfg: RunConfig, step: int) -> str:
+    """The run's one start line: task, physics that runs (``auto`` resolved), device, batch, start step."""
+    threads = f" on {cfg.env.native_threads} threads" if cfg.env.physics == "native" else ""
+    return (
+        f"{cfg.task.name}: {PHYSICS_NAMES.get(cfg.env.physics, cfg.env.physics)} physics{threads} on "
+        f"{jax.devices()[0].device_kind}, {cfg.ppo.num_envs:,} envs, "
+        f"from env step {step:,} of {cfg.ppo.num_timesteps:,}"
+    )
+
+
+PHYSICS_NAMES = {"warp": "MJX-Warp", "jax": "MJX-JAX", "native": "MuJoCo C (native)"}
+
+
+def _init_record(run_dir: Path, init_from: Path | None) -> dict | None:
+    """config.json's ``init_from``: the checkpoint a new run starts from (path, SHA-256, step), or the one
+    an earlier session of this run recorded."""
+    if init_from is None:
+        path = run_dir / "config.json"
+        earlier = load_json_object(path, "run config").raw.get("init_from") if path.is_file() else None
+        return earlier if isinstance(earlier, dict) else None
+    init_from = Path(init_from)
+    if not init_from.is_file():
+        raise InputError(init_from, None, "the checkpoint given by --init-from is missing")
+    return {"path": str(init_from), "sha256": file_sha256(init_from), "step": checkpoint_step(init_from)}
 
 
 def check_resume(run_dir: Path, cfg: RunConfig) -> None:

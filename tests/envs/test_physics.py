@@ -128,7 +128,7 @@ def test_warp_buffers_are_sized_from_the_pairs_and_bad_settings_name_their_field
         1 if t == mujoco.mjtGeom.mjGEOM_SPHERE else 2 if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 8 for t in types
     )
     assert contact_capacity(model) == int(np.ceil(1.5 * most))
-    with pytest.raises(PhysicsError, match="expected one of jax, warp, native, got 'mujoco'") as err:
+    with pytest.raises(PhysicsError, match="expected 'auto' or one of jax, warp, native, got 'mujoco'") as err:
         Physics("mujoco")
     assert err.value.field == "env.physics"
     with pytest.raises(PhysicsError, match="'warp' does not run the hardware variant"):

@@ -24,7 +24,8 @@ def parts():
 
 @pytest.fixture(scope="module")
 def env(parts):
-    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig())
+    # MJX itself is under test here (EnvConfig's "auto" would pick MuJoCo's C library on this CPU)
+    return TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(physics="jax"))
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,11 @@ def hardware(parts):
     from egohtr_rl.envs.config import HardwareConfig
 
     env = TrackingEnv(
-        parts.model, parts.motion, parts.heightmap, parts.valid_start, EnvConfig(hardware=HardwareConfig(enabled=True))
+        parts.model,
+        parts.motion,
+        parts.heightmap,
+        parts.valid_start,
+        EnvConfig(hardware=HardwareConfig(enabled=True), physics="jax"),
     )
     return env, jax.jit(env.reset_at)
 

@@ -60,3 +60,32 @@ def test_ended_episodes_take_the_pool_in_order_and_failures_wait_for_the_iterati
     expected = update_failures(jnp.asarray(failures0), jnp.asarray(counts), w.tenv.cfg.sampling)
     np.testing.assert_allclose(np.asarray(s3.info["bin_failures"]), np.asarray(expected), rtol=1e-6)
     assert int(s3.info["pool_next"]) == 0 and not np.asarray(s3.info["bin_fail_counts"]).any()
+
+
+def test_failures_can_be_charged_to_the_bin_an_episode_started_in():
+    """With one frame per bin, an episode that ends at its first step ends in the bin after the one it
+    started in: ``failure_bin = "start"`` counts it for the start's bin, the default for the end's."""
+    task = load_task(REPO / "tasks" / "flat_cmu_01_01.toml")
+    counts = {}
+    for where in ("end", "start"):
+        cfg = EnvConfig(
+            terminations=TerminationConfig(anchor_height_m=-1.0),
+            sampling=SamplingConfig(bin_s=0.02, failure_bin=where),
+            physics="native",
+        )
+        w = AdaptiveStartWrapper(make_env(task, cfg))
+        s = w.begin_iteration(w.reset(jax.random.split(jax.random.PRNGKey(1), N)))
+        s1 = w.step(s, jnp.zeros((N, 29)))
+        start = np.asarray(s.info["start_frame"])
+        charged = start if where == "start" else start + 1
+        expected = np.bincount(np.asarray(w.tenv.frame_bins)[charged], minlength=w.tenv.num_bins)
+        np.testing.assert_array_equal(np.asarray(s1.info["bin_fail_counts"]), expected)
+        counts[where] = expected
+    assert not np.array_equal(counts["end"], counts["start"])
+
+
+def test_an_unknown_failure_bin_is_an_error_naming_the_field():
+    from egohtr_rl.envs.sampling import SamplingError, check_sampling
+
+    with pytest.raises(SamplingError, match=r"env.sampling.failure_bin: expected one of 'end', 'start', got 'middle'"):
+        check_sampling(SamplingConfig(failure_bin="middle"))

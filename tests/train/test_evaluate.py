@@ -4,19 +4,32 @@ the per-bin pattern, an unscorable last bin, and noise-free starts."""
 
 from __future__ import annotations
 
+import csv
 from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
 from egohtr_rl.envs.config import EnvConfig, ResetNoise, TerminationConfig
 from egohtr_rl.envs.setup import build_parts
-from egohtr_rl.envs.tracking import TrackingEnv
+from egohtr_rl.envs.tracking import SIDES, TrackingEnv
 from egohtr_rl.motion.types import RobotMotion
+from egohtr_rl.robot import g1
 from egohtr_rl.tasks import load_task
-from egohtr_rl.train.evaluate import bin_table, eval_starts, make_eval_fn, noise_free_rollout
+from egohtr_rl.train.eval_report import write_eval_outputs
+from egohtr_rl.train.evaluate import (
+    bin_table,
+    episode_table,
+    eval_layout,
+    eval_starts,
+    make_eval_fn,
+    noise_free_rollout,
+    step_table,
+    termination_counts,
+)
 from tests.conftest import REPO
 
 FRAMES = 151  # bins of 50 frames: 0, 1, 2 and bin 3 holding only the last frame (never a valid start)
@@ -99,6 +112,13 @@ def test_reference_out_of_reach_fails_every_episode_that_meets_it(flat_parts):
     ends = [JUMP.start - s if s < JUMP.start else FRAMES - 1 - s for s in starts]
     assert result["rollout_steps"] == max(ends) < FRAMES - 1
     assert noise_free_rollout(result).shape == (JUMP.start, env.mj_model.nq)  # it started at frame 0
+    # each episode's row: the ones that met the jump ended on it by the anchor height, the rest reached the end
+    rows = episode_table(result, env.terminations)
+    for row, start in zip(rows, np.append(starts, 0)):
+        met = start < JUMP.start
+        assert row["start_frame"] == start and row["end_frame"] == (JUMP.start if met else FRAMES - 1)
+        assert row["termination"] == ("anchor_height" if met else None)
+    assert termination_counts(rows) == {"anchor_height": int(np.sum(groups == -1))}
 
 
 @pytest.mark.slow
@@ -143,3 +163,100 @@ def test_a_run_recorded_before_the_declared_terms_still_loads():
         "rewards": {"body_pos": 1.0, "contact": 0.0}
     }
     assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True}
+
+
+SHIFT_M = 0.5  # the reference feet jump this far sideways over JUMP: off any foothold the robot holds
+
+
+STANDING = slice(15, 30)  # frames where the zero policy's robot still stands on both (loaded) feet
+
+
+def feet_shifted(motion: RobotMotion, frames: slice = JUMP) -> RobotMotion:
+    pos = motion.body_pos_w.copy()
+    for name in g1.FOOT_BODIES:
+        pos[frames, motion.body_index(name), 1] += SHIFT_M
+    return replace(motion, body_pos_w=pos)
+
+
+def robot_feet_w(env: TrackingEnv, qpos: np.ndarray) -> np.ndarray:
+    """(T, 2, 3) world positions of the feet bodies at each row of ``qpos``, by MuJoCo's kinematics."""
+    data = mujoco.MjData(env.mj_model)
+    ids = [env.mj_model.body(n).id for n in g1.FOOT_BODIES]
+    out = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(env.mj_model, data)
+        out.append(data.xpos[ids].copy())
+    return np.asarray(out)
+
+
+def ref_feet_w(motion: RobotMotion, frames: np.ndarray) -> np.ndarray:
+    return motion.body_pos_w[frames][:, [motion.body_index(n) for n in g1.FOOT_BODIES]]
+
+
+@pytest.mark.slow
+def test_a_foot_off_its_foothold_ends_the_episode_at_the_step_the_kinematics_say(flat_parts, tmp_path):
+    """``foot_pos_xy_m``: the noise-free episode ends, by that termination alone, at the first step where
+    a foot (MuJoCo's kinematics of the rollout) is farther than the threshold from the reference foot in
+    xy; eval.json and eval_steps.csv say so, and their foot errors are those distances."""
+    parts, motion, valid = flat_parts
+    shifted = feet_shifted(motion)
+    cfg = EnvConfig(terminations=replace(NEVER_FALLS, foot_pos_xy_m=0.2), max_episode_s=1.0, physics="native")
+    env = TrackingEnv(parts.model, shifted, parts.heightmap, valid, cfg)
+    assert env.terminations == ("anchor_height", "gravity", "end_effector_height", "foot_pos_xy", "nonfinite")
+    result = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS, noisy=False)(None, jax.random.PRNGKey(0)))
+    qpos = noise_free_rollout(result)
+    frames = np.arange(1, len(qpos) + 1)  # the noise-free episode starts at frame 0; row t is frame t + 1
+    err_xy = np.linalg.norm(robot_feet_w(env, qpos)[..., :2] - ref_feet_w(shifted, frames)[..., :2], axis=-1)
+    first = int(frames[np.argmax((err_xy > 0.2).any(axis=1))])
+    assert first <= JUMP.start and result["noise_free_end_frame"] == first
+    out = write_eval_outputs(tmp_path, result, np.asarray(env.frame_bins), 50.0, eval_layout(env))
+    noise_free = [e for e in out["episodes"] if e["group"] == "noise_free"]
+    assert noise_free == [{"group": "noise_free", "start_frame": 0, "end_frame": first, "termination": "foot_pos_xy"}]
+    with open(tmp_path / "eval_steps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == result["rollout_steps"]
+    # MuJoCo's body positions after a step are those of its last substep's start (mj_step integrates after
+    # the kinematics): up to a substep (5 ms) of foot motion from the kinematics of the step's qpos
+    for t in range(first):
+        for i, side in enumerate(SIDES):
+            assert float(rows[t][f"foot_xy_error_m/{side}"]) == pytest.approx(err_xy[t, i], abs=5e-3)
+    assert rows[-1]["foot_xy_error_m/left"] in ("", "nan") or int(rows[-1]["frame"]) <= first
+    assert {f"reward/{t.name}" for t in env.reward_terms} <= set(rows[0])
+
+
+@pytest.mark.slow
+def test_the_contact_reward_counts_a_loaded_foot_only_near_its_foothold(flat_parts):
+    """``contact_foothold_radius_m``: the same rollout (the zero policy ignores what it sees) gives the
+    same load flags, except where MuJoCo's kinematics put a foot farther than the radius from the
+    (shifted) reference foot: there a loaded foot no longer counts."""
+    parts, motion, valid = flat_parts
+    shifted = feet_shifted(motion, STANDING)
+    rows_shifted = slice(STANDING.start - 1, STANDING.stop - 1)  # row t is frame t + 1
+    flags = {}
+    for radius in (0.0, 0.15):
+        rewards = replace(EnvConfig().rewards, contact_foothold_radius_m=radius)
+        cfg = EnvConfig(terminations=NEVER_FALLS, rewards=rewards, max_episode_s=1.0, physics="native")
+        env = TrackingEnv(parts.model, shifted, parts.heightmap, valid, cfg)
+        result = jax.device_get(make_eval_fn(env, zero_policy, 2, noisy=False)(None, jax.random.PRNGKey(0)))
+        rows = step_table(result, eval_layout(env))
+        flags[radius] = np.array([[r[f"foot_loaded/{side}"] for side in SIDES] for r in rows])
+    qpos = noise_free_rollout(result)
+    frames = np.arange(1, len(qpos) + 1)
+    dist_m = np.linalg.norm(robot_feet_w(env, qpos) - ref_feet_w(shifted, frames), axis=-1)
+    assert flags[0.0][rows_shifted].all()  # both feet stand loaded while the reference feet are away
+    np.testing.assert_array_equal(flags[0.15], flags[0.0] * (dist_m <= 0.15))
+    assert not flags[0.15][rows_shifted].any() and flags[0.15][: rows_shifted.start].any()
+
+
+def test_episode_rows_and_termination_counts_from_a_result():
+    result = {
+        "episode_group": np.array([-1, -1, -1, 0, -2]),
+        "episode_start_frame": np.array([0, 0, 0, 40, 0]),
+        "episode_end_frame": np.array([60, 150, 61, 150, 60]),
+        "episode_cause": np.array([0, -1, 2, -1, 0]),
+    }
+    rows = episode_table(result, ("anchor_height", "gravity", "nonfinite"))
+    assert rows[2] == {"group": "first_frame", "start_frame": 0, "end_frame": 61, "termination": "nonfinite"}
+    assert rows[3]["group"] == "bin" and rows[3]["termination"] is None and rows[4]["group"] == "noise_free"
+    assert termination_counts(rows) == {"anchor_height": 1, "nonfinite": 1, "reached_end": 1}

@@ -1,0 +1,75 @@
+"""``train --init-from``: a new run starts from another run's checkpoint (its learner state, step and
+failure counts) under its own task options, records that checkpoint, and resumes from its own later."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+
+import pytest
+
+from egohtr_rl.errors import InputError
+from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
+from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.learner import Learner, adam_step_counts, steps_per_epoch
+from egohtr_rl.train.presets import SMOKE, merge
+from egohtr_rl.train.run import train
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow(suite_s=60)
+FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
+ITERATION = SMOKE["ppo"]["num_envs"] * SMOKE["ppo"]["unroll_length"]  # env steps of one PPO iteration
+
+
+def config(steps: int, **env):
+    return load_run_config(FLAT, merge(SMOKE, {"ppo": {"num_timesteps": steps, "num_evals": 1}, "env": env}))
+
+
+def updates(run_dir, cfg) -> list[int]:
+    """The Adam update counts of the run's newest checkpoint."""
+    from egohtr_rl.envs.setup import make_env
+    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+
+    learner = Learner(AdaptiveStartWrapper(make_env(cfg.task, cfg.env)), cfg.ppo, steps_per_epoch(cfg.ppo))
+    ckpt = load_checkpoint(latest_checkpoint(run_dir), learner_template=learner.init(0))
+    return adam_step_counts(ckpt["learner"].optimizer_state)
+
+
+def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_path):
+    first = config(ITERATION)
+    train(first, tmp_path / "a", progress=False)
+    source = latest_checkpoint(tmp_path / "a")
+    per_iteration = updates(tmp_path / "a", first)
+    assert min(per_iteration) > 0
+
+    tuned = config(2 * ITERATION, terminations={"foot_pos_xy_m": 0.3})
+    train(tuned, tmp_path / "b", progress=False, init_from=source)
+    record = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert record["init_from"] == {
+        "path": str(source),
+        "sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
+        "step": ITERATION,
+    }
+    assert record["env"]["terminations"]["foot_pos_xy_m"] == 0.3
+    assert record["segments"][0]["start_step"] == ITERATION
+    # one iteration on top of the source's: its optimiser went on from there, not from a fresh start
+    assert updates(tmp_path / "b", tuned) == [2 * n for n in per_iteration]
+    rows = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith(f"{2 * ITERATION},")  # no evaluation at the source's step
+
+    # a later session resumes from the run's own checkpoint and keeps the record
+    train(
+        dataclasses.replace(tuned, ppo=dataclasses.replace(tuned.ppo, num_timesteps=3 * ITERATION)),
+        tmp_path / "b",
+        progress=False,
+    )
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["init_from"] == record["init_from"]
+    assert updates(tmp_path / "b", tuned) == [3 * n for n in per_iteration]
+
+
+def test_a_missing_init_checkpoint_is_an_error_naming_it(tmp_path):
+    missing = tmp_path / "nowhere" / "step_000000000192.msgpack"
+    with pytest.raises(InputError, match="the checkpoint given by --init-from is missing") as err:
+        train(config(ITERATION), tmp_path / "c", progress=False, init_from=missing)
+    assert str(missing) in str(err.value)
