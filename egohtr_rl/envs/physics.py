@@ -99,6 +99,24 @@ def resolve_physics(config, has_cuda=cuda_device_present, has_warp=warp_installe
     return dataclasses.replace(config, physics=impl)
 
 
+def runnable_here(config, source: str | None, has_warp=warp_installed):
+    """A recorded ``config`` (a run trained elsewhere) with physics this machine runs: MJX-Warp without
+    warp-lang becomes what ``"auto"`` picks here (threads: this machine's cores), with a note on stderr
+    naming ``source`` (none without it), so that a GPU run is evaluated, exported or viewed on a laptop."""
+    if config.physics != "warp" or has_warp():
+        return config
+    here = resolve_physics(dataclasses.replace(config, physics=AUTO, native_threads=usable_cores()))
+    if source is None:
+        return here
+    print(
+        f"note: {source} trained on MJX-Warp; warp-lang is not installed here, so this runs {here.physics!r} "
+        "physics (pip install -e .[gpu] for Warp)",
+        file=sys.stderr,
+        flush=True,
+    )
+    return here
+
+
 @functools.cache
 def _note_warp_missing() -> None:
     """The note, once per process (every config check resolves the setting again)."""

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
-from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics
+from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics, runnable_here
 from egohtr_rl.envs.sampling import SamplingError, check_sampling
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
@@ -292,10 +292,11 @@ def read_run_config(run_dir: Path, allow_changed_reference: bool = False, check_
         world_reference=path_or_none("world_reference"),
         window_s=_window(t),
     )
-    env = _check_env(
-        override_dataclass(EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")),
-        str(cfg_path),
+    recorded_env = override_dataclass(
+        EnvConfig(), Table(migrate_env(raw.table("env", required=True).raw), cfg_path, "env")
     )
+    # a resume (check_inputs=False) compares the record and takes its physics from its own task: no note
+    env = _check_env(runnable_here(recorded_env, str(cfg_path) if check_inputs else None), str(cfg_path))
     ppo = _check_ppo(override_dataclass(PPOConfig(), raw.table("ppo", required=True)), str(cfg_path))
     inputs = _recorded_inputs(raw) or {}
     task = dataclasses.replace(task, **{n: resolve_recorded(p) for n, (p, _) in inputs.items() if n in INPUT_FIELDS})
