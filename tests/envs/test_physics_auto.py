@@ -8,6 +8,7 @@ from dataclasses import replace
 import pytest
 
 from egohtr_rl.envs.config import EnvConfig, HardwareConfig
+from egohtr_rl.envs.native import usable_cores
 from egohtr_rl.envs.physics import WARP_MISSING_NOTE, PhysicsError, check_physics, cuda_device_present, resolve_physics
 from tests.conftest import REPO
 
@@ -81,3 +82,28 @@ def test_the_gpu_extra_pins_warp_and_cuda_jax():
     assert [d for d in gpu if d.startswith("warp-lang")] == project["optional-dependencies"]["warp"]
     core_jax = next(d for d in project["dependencies"] if d.startswith("jax>="))
     assert next(d for d in gpu if d.startswith("jax[cuda12]")) == core_jax.replace("jax", "jax[cuda12]", 1)
+
+
+def test_a_run_recorded_on_warp_is_read_with_the_physics_this_machine_runs(tmp_path, capfd):
+    """A GPU run's config.json names MJX-Warp; without warp-lang (as on this CPU) eval, export and the
+    viewer read it with what "auto" picks here, and say so; a resume's comparison reads it silently."""
+    import json
+
+    from egohtr_rl.envs.physics import warp_installed
+    from egohtr_rl.train.config import load_run_config, read_run_config, to_dict
+
+    if warp_installed():
+        pytest.skip("warp-lang is installed: a Warp run is read as it is")
+    cfg = load_run_config(REPO / "tasks" / "flat_cmu_01_01.toml", {"env": {"physics": "jax"}})
+    record = to_dict(cfg)
+    record["env"] |= {"physics": "warp", "native_threads": 16}  # as a 16-core GPU machine wrote it
+    run = tmp_path / "gpu_run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(record))
+    capfd.readouterr()
+    read = read_run_config(run)
+    assert read.env.physics == "native" and read.env.native_threads == usable_cores()
+    err = capfd.readouterr().err
+    assert f"{run / 'config.json'} trained on MJX-Warp" in err and "'native'" in err
+    assert read_run_config(run, check_inputs=False).env.physics == "native"
+    assert capfd.readouterr().err == ""
