@@ -40,9 +40,17 @@ def _rel(path: Path, start: Path) -> str:
 
 
 def task_toml(
-    name: str, task_dir: Path, reference: Path, source: Path | None, skeleton: str | None, mesh: Path | None, scale: str
+    name: str,
+    task_dir: Path,
+    reference: Path,
+    source: Path | None,
+    skeleton: str | None,
+    mesh: Path | None,
+    scale: str,
+    window_s: tuple[float, float] | None = None,
 ) -> str:
-    """The task file's text; paths relative to the task file's directory."""
+    """The task file's text; paths relative to the task file's directory; ``window_s``: the seconds of
+    the reference the expert tracks (None: all of it)."""
     q = json.dumps  # a TOML basic string is a JSON string
     lines = [
         "# Made by `egohtr-rl task new`.",
@@ -53,6 +61,8 @@ def task_toml(
     ]
     if source is not None:
         lines += [f"source = {q(_rel(source, task_dir))}", f"skeleton = {q(skeleton)}"]
+    if window_s is not None:
+        lines += [f"window_s = [{float(window_s[0])!r}, {float(window_s[1])!r}]"]
     if mesh is not None:
         lines += ["", "[terrain]", f"mesh = {q(_rel(mesh, task_dir))}", f"scale = {q(scale)}"]
     return "\n".join(lines) + "\n"
@@ -91,8 +101,10 @@ def new_task(
     terrain_mesh: Path | None = None,
     terrain_scale: str = "scaled",
     progress: bool = True,
+    window_s: tuple[float, float] | None = None,
 ) -> NewTask:
-    """Make ``out_path`` (default ``tasks/NAME.toml``) and ``NAME_g1.npz`` (+ ``.report.json``) beside it."""
+    """Make ``out_path`` (default ``tasks/NAME.toml``) and ``NAME_g1.npz`` (+ ``.report.json``) beside it;
+    ``window_s``: the task tracks only those seconds of the clip (its start frames are checked there)."""
 
     if not NAME_RE.match(name):
         raise InputError(None, "NAME", f"expected letters, digits, '_' or '-' (a file name), got {name!r}")
@@ -109,7 +121,9 @@ def new_task(
     motion, report, smap_name = _motion(Path(motion_path), skeleton, terrain_mesh, terrain_scale, progress)
     with atomic_paths(task_path, reference, report_path) as (task_tmp, ref_tmp, report_tmp):
         write_npz(ref_tmp, motion)
-        spec = TaskSpec(name, str(task_path), None, smap_name or "auto", ref_tmp, terrain_mesh, terrain_scale)
+        spec = TaskSpec(
+            name, str(task_path), None, smap_name or "auto", ref_tmp, terrain_mesh, terrain_scale, window_s=window_s
+        )
         parts = build_parts(spec)  # the scene (cached) and the start frames the env would use
         valid = int(parts.valid_start.sum())
         if valid == 0:
@@ -123,7 +137,7 @@ def new_task(
             }
         source = Path(motion_path) if smap_name is not None else None
         task_tmp.write_text(
-            task_toml(name, task_path.parent, reference, source, smap_name, terrain_mesh, terrain_scale)
+            task_toml(name, task_path.parent, reference, source, smap_name, terrain_mesh, terrain_scale, window_s)
         )
         report_tmp.write_text(json.dumps(report, indent=2, default=str) + "\n")
     return NewTask(task_path, reference, report)

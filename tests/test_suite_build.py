@@ -28,6 +28,13 @@ name = "stones"
 reference = "{flat}"
 fit = "stones"
 height_m = 0.2
+
+[[task]]
+name = "stones_window"
+reference = "{flat}"
+fit = "stones"
+height_m = 0.2
+window_s = [0.0, 4.6]
 """
 
 
@@ -50,7 +57,7 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
     manifest.write_text(MANIFEST.format(flat=DEMO / "flat_cmu_01_01_g1.npz"))
     out = tmp_path / "suite"
     assert main(["suite", "build", "--manifest", str(manifest), "--out", str(out), "--wheel", str(wheel)]) == 0
-    assert "3 tasks in" in capsys.readouterr().out
+    assert "4 tasks in" in capsys.readouterr().out
     climb, flat, stones = (load_task(out / f"{n}.toml") for n in ("climb", "flat", "stones"))
     assert climb.terrain_mesh == out / "data" / "climb" / "multi_boxes.obj" and climb.skeleton == "holosoma_mocap"
     assert climb.reference.is_file() and climb.motion_source.name == "mocap_climb_seq_3_joint_positions_f0-240.npy"
@@ -68,6 +75,14 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
     xy = np.array([f.pos_w[:2] for f in footholds(lifted)])
     ij = np.round((xy - hm.origin_w) / hm.resolution_m).astype(int)
     np.testing.assert_allclose(hm.heights_m[ij[:, 1], ij[:, 0]], 0.2, atol=0.01)
+    # an atomic window: the task tracks 4.6 s (231 frames at 50 fps) of the same lifted clip, on its stones
+    from egohtr_rl.tasks import task_motion
+
+    window = load_task(out / "stones_window.toml")
+    assert window.window_s == (0.0, 4.6) and window.terrain_mesh.name == "stones.obj"
+    cut = task_motion(window)
+    assert cut.num_frames == 231
+    np.testing.assert_allclose(cut.body_pos_w, lifted.body_pos_w[:231], atol=1e-6)
     mtime = (out / "climb.toml").stat().st_mtime_ns
     assert (
         main(
@@ -89,6 +104,7 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
         ('[[task]]\nname = "a"\nreference = "x.npz"\nfit = "ramp"\n', "task[0].fit"),
         ('[[task]]\nname = "a"\nholosoma = 0\n[[task]]\nname = "a"\nholosoma = 1\n', "expected a new file name"),
         ("", "the manifest lists no [[task]]"),
+        ('[[task]]\nname = "a"\nreference = "x.npz"\nwindow_s = [3.0, 1.0]\n', "field 'task[0].window_s': expected [start"),
     ],
 )
 def test_bad_manifests_are_refused(tmp_path, capsys, text, message):

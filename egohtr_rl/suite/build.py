@@ -38,13 +38,14 @@ class SuiteEntry:
     fit: str | None = None  # one of FITS
     height_m: float = 0.3
     rise_m: float = 0.12
+    window_s: tuple[float, float] | None = None  # the seconds of the clip the task tracks (an atomic motion)
 
 
 def load_manifest(path: Path) -> list[SuiteEntry]:
     raw = load_toml(path, "suite manifest").only(("task",))
     entries, names = [], set()
     for t in raw.tables("task"):
-        t.only(("name", "holosoma", "reference", "fit", "height_m", "rise_m"))
+        t.only(("name", "holosoma", "reference", "fit", "height_m", "rise_m", "window_s"))
         name = t.string("name")
         if not NAME_RE.match(name) or name in names:
             raise t.error("name", f"expected a new file name (letters, digits, '_' or '-'), got {name!r}")
@@ -64,11 +65,23 @@ def load_manifest(path: Path) -> list[SuiteEntry]:
                 fit,
                 float(t.number("height_m", 0.3, positive=True, unit="m")),
                 float(t.number("rise_m", 0.12, positive=True, unit="m")),
+                _window(t),
             )
         )
     if not entries:
         raise raw.error("task", "the manifest lists no [[task]]")
     return entries
+
+
+def _window(t) -> tuple[float, float] | None:
+    """A manifest entry's ``window_s = [start, end]`` (seconds, 0 <= start < end), or None."""
+    window = t.raw.get("window_s")
+    if window is None:
+        return None
+    ok = isinstance(window, list) and len(window) == 2 and all(isinstance(v, (int, float)) for v in window)
+    if not ok or not 0 <= window[0] < window[1]:
+        raise t.error("window_s", f"expected [start, end] in seconds with 0 <= start < end, got {window!r}")
+    return float(window[0]), float(window[1])
 
 
 def holosoma_wheel(cache_dir: Path) -> Path:
@@ -133,7 +146,7 @@ def _fitted(entry: SuiteEntry, dest: Path) -> tuple[Path, Path]:
 
 def _plain_task(entry: SuiteEntry, task_path: Path) -> None:
     with atomic_open(task_path, "w") as f:
-        f.write(task_toml(entry.name, task_path.parent, entry.reference, None, None, None, "scaled"))
+        f.write(task_toml(entry.name, task_path.parent, entry.reference, None, None, None, "scaled", entry.window_s))
 
 
 def build_suite(
@@ -159,10 +172,20 @@ def build_suite(
             if wheel is None:
                 wheel = holosoma_wheel(cache_dir or cache_base() / "wheels")
             human, boxes = extract_holosoma(wheel, entry.holosoma, data)
-            new_task(entry.name, human, task_path, "holosoma_mocap", boxes, "scaled", progress=False)
+            new_task(
+                entry.name, human, task_path, "holosoma_mocap", boxes, "scaled", progress=False, window_s=entry.window_s
+            )
         elif entry.fit is not None:
             clip, mesh = _fitted(entry, data)
-            new_task(entry.name, clip, task_path, terrain_mesh=mesh, terrain_scale="real", progress=False)
+            new_task(
+                entry.name,
+                clip,
+                task_path,
+                terrain_mesh=mesh,
+                terrain_scale="real",
+                progress=False,
+                window_s=entry.window_s,
+            )
         else:
             _plain_task(entry, task_path)
     return paths
