@@ -97,7 +97,7 @@ def test_the_committed_result_folders_name_no_path_of_the_machine_that_made_them
     from egohtr_rl.train.checkpoint import latest_checkpoint
     from egohtr_rl.train.config import read_run_config
 
-    folders = sorted(p.parent for p in (REPO / "docs" / "results").glob("*/config.json"))
+    folders = sorted(p.parent for p in (REPO / "docs" / "results").rglob("config.json"))
     assert len(folders) >= 3
     for folder in folders:
         record = json.loads((folder / "config.json").read_text())
