@@ -7,17 +7,18 @@ import dataclasses
 import hashlib
 import json
 
+import flax.serialization
+import numpy as np
 import pytest
 
 from egohtr_rl.errors import InputError
-from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
+from egohtr_rl.train.checkpoint import latest_checkpoint
 from egohtr_rl.train.config import load_run_config
-from egohtr_rl.train.learner import Learner, adam_step_counts, steps_per_epoch
 from egohtr_rl.train.presets import SMOKE, merge
 from egohtr_rl.train.run import train
 from tests.conftest import REPO
 
-pytestmark = pytest.mark.slow(suite_s=60)
+pytestmark = pytest.mark.slow(suite_s=70)
 FLAT = REPO / "tasks" / "flat_cmu_01_01.toml"
 ITERATION = SMOKE["ppo"]["num_envs"] * SMOKE["ppo"]["unroll_length"]  # env steps of one PPO iteration
 
@@ -26,21 +27,27 @@ def config(steps: int, **env):
     return load_run_config(FLAT, merge(SMOKE, {"ppo": {"num_timesteps": steps, "num_evals": 1}, "env": env}))
 
 
-def updates(run_dir, cfg) -> list[int]:
-    """The Adam update counts of the run's newest checkpoint."""
-    from egohtr_rl.envs.setup import make_env
-    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+def updates(run_dir) -> list[int]:
+    """The Adam update counts in the run's newest checkpoint, read from its msgpack data as it is."""
+    raw = flax.serialization.msgpack_restore(latest_checkpoint(run_dir).read_bytes())
+    found = []
 
-    learner = Learner(AdaptiveStartWrapper(make_env(cfg.task, cfg.env)), cfg.ppo, steps_per_epoch(cfg.ppo))
-    ckpt = load_checkpoint(latest_checkpoint(run_dir), learner_template=learner.init(0))
-    return adam_step_counts(ckpt["learner"].optimizer_state)
+    def walk(node):
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(value)
+            elif key == "count":
+                found.append(int(np.asarray(value)))
+
+    walk(raw["learner"]["optimizer_state"])
+    return found
 
 
 def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_path):
     first = config(ITERATION)
     train(first, tmp_path / "a", progress=False)
     source = latest_checkpoint(tmp_path / "a")
-    per_iteration = updates(tmp_path / "a", first)
+    per_iteration = updates(tmp_path / "a")
     assert min(per_iteration) > 0
 
     tuned = config(2 * ITERATION, terminations={"foot_pos_xy_m": 0.3})
@@ -54,7 +61,7 @@ def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_pat
     assert record["env"]["terminations"]["foot_pos_xy_m"] == 0.3
     assert record["segments"][0]["start_step"] == ITERATION
     # one iteration on top of the source's: its optimiser went on from there, not from a fresh start
-    assert updates(tmp_path / "b", tuned) == [2 * n for n in per_iteration]
+    assert updates(tmp_path / "b") == [2 * n for n in per_iteration]
     rows = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].startswith(f"{2 * ITERATION},")  # no evaluation at the source's step
 
@@ -65,7 +72,7 @@ def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_pat
         progress=False,
     )
     assert json.loads((tmp_path / "b" / "config.json").read_text())["init_from"] == record["init_from"]
-    assert updates(tmp_path / "b", tuned) == [3 * n for n in per_iteration]
+    assert updates(tmp_path / "b") == [3 * n for n in per_iteration]
 
 
 def test_a_missing_init_checkpoint_is_an_error_naming_it(tmp_path):
