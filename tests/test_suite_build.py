@@ -104,7 +104,10 @@ def test_suite_build_makes_every_kind_of_task_and_keeps_built_ones(tmp_path, whe
         ('[[task]]\nname = "a"\nreference = "x.npz"\nfit = "ramp"\n', "task[0].fit"),
         ('[[task]]\nname = "a"\nholosoma = 0\n[[task]]\nname = "a"\nholosoma = 1\n', "expected a new file name"),
         ("", "the manifest lists no [[task]]"),
-        ('[[task]]\nname = "a"\nreference = "x.npz"\nwindow_s = [3.0, 1.0]\n', "field 'task[0].window_s': expected [start"),
+        (
+            '[[task]]\nname = "a"\nreference = "x.npz"\nwindow_s = [3.0, 1.0]\n',
+            "field 'task[0].window_s': expected [start",
+        ),
     ],
 )
 def test_bad_manifests_are_refused(tmp_path, capsys, text, message):

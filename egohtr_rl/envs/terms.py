@@ -22,12 +22,13 @@ from typing import Callable
 import flax.struct
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from egohtr_rl.envs import jmath
 from egohtr_rl.envs import rewards as R
 from egohtr_rl.scene.scan import height_scan
 
-GRAVITY_W = jnp.array([0.0, 0.0, -1.0])
+GRAVITY_W = np.array([0.0, 0.0, -1.0], np.float32)  # NumPy: importing the module runs no XLA computation
 ACTOR, CRITIC = "actor", "critic"
 
 

@@ -25,6 +25,7 @@ from egohtr_rl.envs.physics import PhysicsError
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.errors import InputError
+from egohtr_rl.project import recorded_path
 from egohtr_rl.schema import load_json_object
 from egohtr_rl.train.checkpoint import checkpoint_step, latest_checkpoint, load_checkpoint, save_checkpoint
 from egohtr_rl.train.config import (
@@ -228,7 +229,7 @@ def _init_record(run_dir: Path, init_from: Path | None) -> dict | None:
     init_from = Path(init_from)
     if not init_from.is_file():
         raise InputError(init_from, None, "the checkpoint given by --init-from is missing")
-    return {"path": str(init_from), "sha256": file_sha256(init_from), "step": checkpoint_step(init_from)}
+    return {"path": recorded_path(init_from), "sha256": file_sha256(init_from), "step": checkpoint_step(init_from)}
 
 
 def check_resume(run_dir: Path, cfg: RunConfig) -> None:

@@ -54,7 +54,7 @@ def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_pat
     train(tuned, tmp_path / "b", progress=False, init_from=source)
     record = json.loads((tmp_path / "b" / "config.json").read_text())
     assert record["init_from"] == {
-        "path": str(source),
+        "path": str(source.resolve()),  # outside the project: as given, absolute
         "sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
         "step": ITERATION,
     }
