@@ -3,6 +3,8 @@ start distribution once per PPO iteration (at ``begin_iteration``), not at every
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -24,7 +26,8 @@ def wrapped():
     # a negative anchor threshold ends every episode at its first step
     cfg = EnvConfig(
         terminations=TerminationConfig(anchor_height_m=-1.0),
-        sampling=SamplingConfig(reset_pool_fraction=1.0),
+        # one frame per bin: an episode that ends at its first step ends in the bin after its start's
+        sampling=SamplingConfig(reset_pool_fraction=1.0, bin_s=0.02),
         physics="native",  # the wrapper's bookkeeping, not MJX, is under test
     )
     env = make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg)
@@ -62,20 +65,21 @@ def test_ended_episodes_take_the_pool_in_order_and_failures_wait_for_the_iterati
     assert int(s3.info["pool_next"]) == 0 and not np.asarray(s3.info["bin_fail_counts"]).any()
 
 
-def test_failures_can_be_charged_to_the_bin_an_episode_started_in():
+def test_failures_can_be_charged_to_the_bin_an_episode_started_in(wrapped):
     """With one frame per bin, an episode that ends at its first step ends in the bin after the one it
     started in: ``failure_bin = "start"`` counts it for the start's bin, the default for the end's."""
-    task = load_task(REPO / "tasks" / "flat_cmu_01_01.toml")
     counts = {}
     for where in ("end", "start"):
-        cfg = EnvConfig(
-            terminations=TerminationConfig(anchor_height_m=-1.0),
-            sampling=SamplingConfig(bin_s=0.02, failure_bin=where),
-            physics="native",
-        )
-        w = AdaptiveStartWrapper(make_env(task, cfg))
-        s = w.begin_iteration(w.reset(jax.random.split(jax.random.PRNGKey(1), N)))
-        s1 = w.step(s, jnp.zeros((N, 29)))
+        if where == "end":
+            w, reset, begin, step = wrapped
+        else:
+            cfg = dataclasses.replace(
+                w.tenv.cfg, sampling=dataclasses.replace(w.tenv.cfg.sampling, failure_bin="start")
+            )
+            w = AdaptiveStartWrapper(make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg))
+            reset, begin, step = jax.jit(w.reset), jax.jit(w.begin_iteration), jax.jit(w.step)
+        s = begin(reset(jax.random.split(jax.random.PRNGKey(1), N)))
+        s1 = step(s, jnp.zeros((N, 29)))
         start = np.asarray(s.info["start_frame"])
         charged = start if where == "start" else start + 1
         expected = np.bincount(np.asarray(w.tenv.frame_bins)[charged], minlength=w.tenv.num_bins)

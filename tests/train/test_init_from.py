@@ -3,7 +3,6 @@ failure counts) under its own task options, records that checkpoint, and resumes
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 
@@ -65,14 +64,13 @@ def test_a_run_goes_on_from_another_runs_checkpoint_with_its_own_options(tmp_pat
     rows = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].startswith(f"{2 * ITERATION},")  # no evaluation at the source's step
 
-    # a later session resumes from the run's own checkpoint and keeps the record
-    train(
-        dataclasses.replace(tuned, ppo=dataclasses.replace(tuned.ppo, num_timesteps=3 * ITERATION)),
-        tmp_path / "b",
-        progress=False,
-    )
-    assert json.loads((tmp_path / "b" / "config.json").read_text())["init_from"] == record["init_from"]
-    assert updates(tmp_path / "b") == [3 * n for n in per_iteration]
+    # a later session goes on from the run's own checkpoint, not --init-from's again, and keeps the record
+    # (its step goal is reached: it trains nothing, so no second compilation)
+    train(tuned, tmp_path / "b", progress=False, init_from=source)
+    again = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert again["init_from"] == record["init_from"]
+    assert [s["start_step"] for s in again["segments"]] == [ITERATION, 2 * ITERATION]
+    assert updates(tmp_path / "b") == [2 * n for n in per_iteration]
 
 
 def test_a_missing_init_checkpoint_is_an_error_naming_it(tmp_path):
