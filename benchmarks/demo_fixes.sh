@@ -1,19 +1,32 @@
 #!/usr/bin/env bash
 # One device call of the demo's one-variable comparison (docs/results/demo_fixes/README.md): the tasks
-# VARIANTS (names in tasks/demo_fixes/, default all) fine-tuned at once on one GPU from the checkpoint
-# in .warp-stage/extra/ (the 378 M-step Warp run of the demo, ../shared/results/demo_warp_h100), each
-# for BUDGET_MIN of training wall-clock; the runs' records come back in $OUT/demo_fixes.tar.
+# VARIANTS (names in tasks/demo_fixes/, default all) trained at once on one GPU, each until BUDGET_MIN
+# minutes of training wall-clock (summed over calls: a second call with a larger BUDGET_MIN resumes
+# the runs it finds in RUNS on the warm machine). FRESH=1 starts them from scratch; otherwise they
+# fine-tune the checkpoint in .warp-stage/extra/ (the 378 M-step Warp run of the demo,
+# ../shared/results/demo_warp_h100). The runs' records come back in $OUT/demo_fixes.tar, with each
+# run's newest checkpoint (xz).
 set -uo pipefail
 source benchmarks/device_env.sh
-ckpt=$(ls .warp-stage/extra/step_*.msgpack.xz | head -1)
-mkdir -p /tmp/init && xz -dc "$ckpt" > "/tmp/init/$(basename "${ckpt%.xz}")"
+init=()
+if [[ ${FRESH:-0} != 1 ]]; then
+  ckpt=$(ls .warp-stage/extra/step_*.msgpack.xz | head -1)
+  mkdir -p /tmp/init && xz -dc "$ckpt" > "/tmp/init/$(basename "${ckpt%.xz}")"
+  init=(--init-from /tmp/init/*.msgpack)
+fi
 out=${RUNS:-/tmp/demo_fixes}
 tasks=()
 for v in ${VARIANTS:-$(ls tasks/demo_fixes | sed 's/.toml$//')}; do tasks+=("tasks/demo_fixes/$v.toml"); done
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" \
-  --init-from /tmp/init/*.msgpack --steps 2000000000 --time-budget-min "${BUDGET_MIN:-7}" \
-  --set ppo.num_evals=5 --set ppo.eval_envs=1024 --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
+python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" "${init[@]}" \
+  --steps 2000000000 --time-budget-min "${BUDGET_MIN:-7}" --set ppo.num_evals="${NUM_EVALS:-5}" \
+  --set ppo.eval_envs="${EVAL_ENVS:-1024}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
 nvidia-smi --query-gpu=memory.used --format=csv
 python benchmarks/run_summary.py "$out"
-tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
+rm -rf /tmp/back && mkdir -p /tmp/back
+for ck in "$out"/*/checkpoints; do
+  newest=$(ls "$ck"/step_*.msgpack 2>/dev/null | tail -1)
+  [[ -n $newest ]] && mkdir -p "/tmp/back/$(basename "$(dirname "$ck")")" \
+    && xz -T0 -3 -c "$newest" > "/tmp/back/$(basename "$(dirname "$ck")")/$(basename "$newest").xz"
+done
+tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' . -C /tmp/back .

@@ -18,6 +18,10 @@
 #                                                         # site and warp into SITE (default /tmp/site), the
 #                                                         # extra files into .warp-stage/extra/
 # Each call prints how many parts are staged, so a lost machine (a fresh one has none) shows at once.
+# A second package set to compare against travels too when pack is given ALT_SITE (a pack-site.sh
+# archive built with other PACKAGES) and ALT_WARP_VERSION; install unpacks it into SITE-alt:
+#   PACKAGES="mujoco==4.1.0 ..." ../shared/device/pack-site.sh .device41
+#   ALT_SITE=.device41/site.tar.xz ALT_WARP_VERSION=1.19.0 bash benchmarks/stage_warp.sh pack [EXTRA ...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `gpu` extra
@@ -30,13 +34,24 @@ case ${1:-} in
     [[ -f .device/site.tar.xz ]] || { echo "no .device/site.tar.xz: run ../shared/device/pack-site.sh first"; exit 1; }
     work=$(mktemp -d)
     trap 'rm -rf "$work"' EXIT
-    pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 --python-version 3.12 \
-      -d "$work" "warp-lang==$VERSION" 2>&1 | grep -v "^WARNING: Location" || true
-    mkdir -p "$work/site" "$work/bundle/extra"
-    python3 -m zipfile -e "$work"/warp_lang-*.whl "$work/site"
-    rm -rf "$work/site/warp/bin/warp-clang.so" "$work/site/warp/examples" "$work/site/warp/tests"
-    tar -C "$work/site" -cf - . | xz -9 -T0 > "$work/bundle/warp.tar.xz"
+    # warp_tar VERSION OUT: warp-lang's wheel without what a CUDA-only run never loads, xz -9
+    warp_tar() {
+      local dl="$work/dl-$1" unz="$work/unz-$1"
+      pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 --python-version 3.12 \
+        -d "$dl" "warp-lang==$1" 2>&1 | grep -v "^WARNING: Location" || true
+      mkdir -p "$unz"
+      python3 -m zipfile -e "$dl"/warp_lang-*.whl "$unz"
+      rm -rf "$unz/warp/bin/warp-clang.so" "$unz/warp/examples" "$unz/warp/tests"
+      tar -C "$unz" -cf - . | xz -9 -T0 > "$2"
+    }
+    mkdir -p "$work/bundle/extra"
+    warp_tar "$VERSION" "$work/bundle/warp.tar.xz"
     cp .device/site.tar.xz "$work/bundle/site.tar.xz"
+    if [[ -n ${ALT_SITE:-} ]]; then
+      mkdir -p "$work/bundle/alt"
+      cp "$ALT_SITE" "$work/bundle/alt/site.tar.xz"
+      warp_tar "${ALT_WARP_VERSION:?ALT_WARP_VERSION with ALT_SITE}" "$work/bundle/alt/warp.tar.xz"
+    fi
     for f in "$@"; do cp -r "$f" "$work/bundle/extra/"; done
     tree=$(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
     part=$(( 64 * 1048576 - tree - MARGIN_MB * 1048576 ))
@@ -65,10 +80,17 @@ case ${1:-} in
     xz -dc "$stage/bundle/warp.tar.xz" | tar -C "$site" -xf -
     rm -rf "$stage/extra" && mv "$stage/bundle/extra" "$stage/extra"
     PYTHONPATH=$site python3 -c "import warp; print('warp', warp.__version__, 'installed in $site')"
+    if [[ -d $stage/bundle/alt ]]; then
+      mkdir -p "$site-alt"
+      tar -xJf "$stage/bundle/alt/site.tar.xz" -C "$site-alt"
+      xz -dc "$stage/bundle/alt/warp.tar.xz" | tar -C "$site-alt" -xf -
+      PYTHONPATH=$site-alt python3 -c "import warp; print('warp', warp.__version__, 'installed in $site-alt')"
+    fi
+    rm -rf "$stage/bundle"
     echo "unpacked in $(( $(date +%s) - start )) s; extra files: $(ls "$stage/extra" | tr '\n' ' ')"
     ;;
   *)
-    sed -n '2,22p' "$0"
+    sed -n '2,26p' "$0"
     exit 2
     ;;
 esac

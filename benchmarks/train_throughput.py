@@ -7,7 +7,11 @@ iterations (``begin_iteration``, then ``unroll_length`` steps: adaptive starts, 
 Full PPO: a short `egohtr_rl.train.run.train`, counted over the iterations between two evaluations
 (compile excluded). Physics alone (``--physics-alone``): the same batch and steps through the
 physics of a control step only, so that env-only minus physics is the env's own share (its terms,
-observations, resets). Prints the accelerator, its peak memory and the figures.
+observations, resets). PPO breakdown (``--breakdown``): one PPO iteration's two halves, the rollout
+(``Learner.rollout``: the env steps and the policy that acts) and the update (``Learner.update``:
+the SGD passes and the normaliser), each jitted and timed alone, beside the whole iteration. Prints
+the accelerator, its memory (JAX's peak and, on a GPU, what nvidia-smi counts for the device: MJX-Warp
+allocates outside JAX's pool) and the figures.
 
 Variants: ``default`` (reset pool, solver 10 / 20 iterations as mjlab's tracking task),
 ``every-step-resets`` (a reset computed for every env at every step, kept where an episode ended:
@@ -17,6 +21,7 @@ the env before the reset pool), ``mujoco-solver`` (MuJoCo's default caps, 100 / 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -26,6 +31,7 @@ import jax
 from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+from egohtr_rl.train.learner import Learner
 from egohtr_rl.train.config import load_run_config
 from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import merge
@@ -44,6 +50,22 @@ UNROLL = 24  # env steps per PPO iteration (PPOConfig.unroll_length)
 def peak_memory_gb() -> float:
     stats = jax.devices()[0].memory_stats() or {}
     return stats.get("peak_bytes_in_use", 0) / 2**30
+
+
+def device_memory_gib() -> float | None:
+    """Memory in use on GPU 0 as nvidia-smi counts it (JAX's pool and what MJX-Warp allocates itself);
+    None without nvidia-smi. The benchmark is the only process on the device."""
+    try:
+        out = subprocess.run(
+            ["nvidia-smi", "--query-gpu=memory.used", "--format=csv,noheader,nounits", "-i", "0"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout
+        return round(float(out.split()[0]) / 1024, 2)
+    except (OSError, subprocess.SubprocessError, ValueError, IndexError):
+        return None
 
 
 def timed_steps_per_s(rollout, state, env_steps: int) -> float:
@@ -94,6 +116,40 @@ def physics_alone(env, num_envs: int, iterations: int = 5) -> float:
     return timed_steps_per_s(rollout, state, num_envs * UNROLL * iterations)
 
 
+def ppo_breakdown(task: Path, overrides: dict, num_envs: int, iterations: int = 5) -> dict:
+    """Seconds per PPO iteration of the rollout alone, the update alone and the whole iteration (the
+    learner's own jitted ``iterate``), each compiled and warmed first, then timed over ``iterations``."""
+    cfg = load_run_config(task, merge(overrides, {"ppo": {"num_envs": num_envs}}))
+    env = make_env(cfg.task, cfg.env, num_worlds=num_envs)
+    learner = Learner(AdaptiveStartWrapper(env), cfg.ppo, 1)
+    state = learner.init(0)
+    env_state = learner.reset(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    rollout, update = jax.jit(learner.rollout), jax.jit(learner.update)
+    env_state, data = jax.block_until_ready(rollout(state, env_state))
+    state, _ = jax.block_until_ready(update(state, data))
+    rollout_s = update_s = 0.0
+    for _ in range(iterations):
+        t = time.perf_counter()
+        env_state, data = jax.block_until_ready(rollout(state, env_state))
+        rollout_s += time.perf_counter() - t
+        t = time.perf_counter()
+        state, _ = jax.block_until_ready(update(state, data))
+        update_s += time.perf_counter() - t
+    del data
+    state, env_state, _ = jax.block_until_ready(learner.iterate(state, env_state))  # compile, warm
+    t = time.perf_counter()
+    for _ in range(iterations):
+        state, env_state, out = learner.iterate(state, env_state)
+        jax.block_until_ready(out)  # as train() does after each iteration
+    iteration_s = (time.perf_counter() - t) / iterations
+    return {
+        "rollout_s": rollout_s / iterations,
+        "update_s": update_s / iterations,
+        "iteration_s": iteration_s,
+        "env_steps_per_iteration": cfg.ppo.env_steps_per_iteration,
+    }
+
+
 def full_ppo(task: Path, overrides: dict, num_envs: int, steps: int) -> float:
     ppo = {"num_timesteps": steps, "num_envs": num_envs, "num_evals": 3, "eval_envs": 64}
     cfg = load_run_config(task, merge(overrides, {"ppo": ppo}))
@@ -112,12 +168,12 @@ def write_results(path: Path, device: str, rows: list[dict]) -> None:
     lines = [
         f"Device: {device}",
         "",
-        "| measured | task | variant | envs | env steps/s | peak GPU memory so far (GiB) |",
-        "|---|---|---|---|---|---|",
+        "| measured | task | variant | envs | env steps/s | JAX peak so far (GiB) | device memory (GiB) |",
+        "|---|---|---|---|---|---|---|",
     ]
     lines += [
         f"| {r['kind']} | {r['task']} | {r['variant']} | {r['envs']} | {r['env_steps_per_s']:,.0f} | "
-        f"{r['peak_memory_gib']:.1f} |"
+        f"{r['peak_memory_gib']:.1f} | {r.get('device_memory_gib')} |"
         for r in rows
     ]
     with atomic_open(path.with_suffix(".md"), "w") as f:
@@ -134,6 +190,16 @@ def main() -> None:
     )
     parser.add_argument("--ppo-envs", type=int, nargs="+", default=[8192], help="full-PPO batch sizes")
     parser.add_argument("--ppo-steps", type=int, default=20_000_000)
+    parser.add_argument(
+        "--ppo-iterations",
+        type=int,
+        default=None,
+        help="full PPO: this many iterations between the two timed evaluations at each batch size "
+        "(instead of --ppo-steps for every size)",
+    )
+    parser.add_argument(
+        "--breakdown", action="store_true", help="also time the rollout and the update of one PPO iteration apart"
+    )
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument(
         "--physics-alone",
@@ -173,7 +239,7 @@ def main() -> None:
     print(f"device: {device}", flush=True)
     rows: list[dict] = []
 
-    def record(kind: str, name: str, variant: str, n: int, sps: float) -> None:
+    def record(kind: str, name: str, variant: str, n: int, sps: float, **extra) -> None:
         rows.append(
             {
                 "kind": kind,
@@ -182,11 +248,14 @@ def main() -> None:
                 "envs": n,
                 "env_steps_per_s": round(sps, 1),
                 "peak_memory_gib": round(peak_memory_gb(), 2),
+                "device_memory_gib": device_memory_gib(),
             }
+            | {k: round(v, 4) if isinstance(v, float) else v for k, v in extra.items()}
         )
+        shares = "".join(f" {k} {v:.3f}" for k, v in extra.items() if k.endswith("_s"))
         print(
-            f"{kind:9s} {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (peak memory "
-            f"{peak_memory_gb():.1f} GiB)",
+            f"{kind:9s} {name:5s} {variant:18s} {n:6d} envs: {sps:12,.0f} env steps/s  (JAX peak "
+            f"{peak_memory_gb():.1f} GiB, device {rows[-1]['device_memory_gib']} GiB){shares}",
             flush=True,
         )
         if args.json is not None:
@@ -216,8 +285,14 @@ def main() -> None:
                 continue
             for variant in ppo_variants:
                 for n in args.ppo_envs:
-                    sps = full_ppo(task, overrides(variant, physics), n, args.ppo_steps)
+                    steps = args.ppo_steps if args.ppo_iterations is None else 2 * args.ppo_iterations * n * UNROLL
+                    sps = full_ppo(task, overrides(variant, physics), n, steps)
                     record("full PPO", name, label(variant, physics), n, sps)
+                    if args.breakdown:
+                        b = ppo_breakdown(task, overrides(variant, physics), n)
+                        sps = b["env_steps_per_iteration"] / b["iteration_s"]
+                        parts = {k: b[k] for k in ("rollout_s", "update_s", "iteration_s")}
+                        record("PPO parts", name, label(variant, physics), n, sps, **parts)
 
 
 if __name__ == "__main__":

@@ -180,21 +180,25 @@ class Learner:
         (optimizer_state, params, _), metrics = jax.lax.scan(step, carry, jax.tree_util.tree_map(to_minibatches, data))
         return (optimizer_state, params, key), metrics
 
-    def _iteration(self, carry, _):
-        state, env_state = carry
-        key, key_unroll, key_sgd = jax.random.split(state.key, 3)
+    def rollout(self, state: LearnerState, env_state):
+        """The acting half of an iteration: ``begin_iteration`` (if the env has it), then
+        ``unroll_length`` steps of every env under the current policy -> (env_state, data), data one
+        row per env ``(envs, T, ...)``. Pure: jit it alone to time it (benchmarks/train_throughput.py)."""
+        _, key_unroll, _ = jax.random.split(state.key, 3)
         if hasattr(self.env, "begin_iteration"):
             env_state = self.env.begin_iteration(env_state)
         policy = self._rollout_policy(self.inference_params(state))
-
         # one unroll of every env per iteration (brax's independent batch_size, several unrolls, is not offered)
         key_generate, _ = jax.random.split(key_unroll)
         env_state, data = acting.generate_unroll(
             self.env, env_state, policy, key_generate, self.cfg.unroll_length, extra_fields=EXTRA_FIELDS
         )
-        data = jax.tree_util.tree_map(
-            lambda x: jnp.swapaxes(x, 0, 1), data
-        )  # (T, envs, ...) -> (envs, T, ...): one row per env
+        return env_state, jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)
+
+    def update(self, state: LearnerState, data):
+        """The learning half: ``num_updates_per_batch`` SGD passes over ``data`` (from ``rollout``),
+        then the normaliser update -> (state, metrics)."""
+        key, _, key_sgd = jax.random.split(state.key, 3)
         sgd = functools.partial(self._sgd_pass, data=data, normalizer_params=state.normalizer_params)
         (optimizer_state, params, _), metrics = jax.lax.scan(
             sgd, (state.optimizer_state, state.params, key_sgd), (), length=self.cfg.num_updates_per_batch
@@ -204,6 +208,12 @@ class Learner:
             optimizer_state=optimizer_state, params=params, normalizer_params=normalizer_params, key=key
         )
         out = {"loss": jax.tree_util.tree_map(jnp.mean, metrics), "episodes": episode_sums(data.extras["state_extras"])}
+        return state, out
+
+    def _iteration(self, carry, _):
+        state, env_state = carry
+        env_state, data = self.rollout(state, env_state)
+        state, out = self.update(state, data)
         return (state, env_state), out
 
     def _one_iteration(self, state: LearnerState, env_state):
