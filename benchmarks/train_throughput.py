@@ -31,8 +31,8 @@ import jax
 from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
-from egohtr_rl.train.learner import Learner
 from egohtr_rl.train.config import load_run_config
+from egohtr_rl.train.learner import Learner
 from egohtr_rl.train.metrics_file import read_metrics
 from egohtr_rl.train.presets import merge
 from egohtr_rl.train.run import train

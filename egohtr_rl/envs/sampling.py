@@ -22,15 +22,17 @@ class SamplingConfig:
     # weigh (1 - smoothing)^k after k iterations (memory ~ 1 / smoothing = 10 iterations, 240 env steps)
     smoothing: float = 0.1
     kernel: tuple[float, ...] = (0.5, 0.3, 0.2)  # a failure in bin b counts for b, b-1, b-2 (its lead-up)
-    # which bin a failure counts for: "end", where the episode ended (BeyondMimic), or "start", where it
-    # began (a fall that long drift caused is charged to the starts that drifted, not to the fall's bin)
+    # which bin a failure counts for: "end", where the episode ended (BeyondMimic); "start", where it
+    # began (a fall that long drift caused is charged to the starts that drifted, not to the fall's bin);
+    # "both", half to each (the fall's bin keeps training the hard segment from the reference's states,
+    # the start bins the approach to it)
     failure_bin: str = "end"
     # fresh start states computed once per iteration, as a fraction of the batch; finished episodes
     # take the next one (0: compute a reset for every env at every step and keep those that ended)
     reset_pool_fraction: float = 1.0
 
 
-FAILURE_BINS = ("end", "start")
+FAILURE_BINS = ("end", "start", "both")
 
 
 class SamplingError(ValueError):
@@ -72,9 +74,22 @@ def bin_probabilities(failures: jnp.ndarray, valid_bins: jnp.ndarray, floor: flo
     return p / p.sum()
 
 
-def bin_failure_counts(bins: jnp.ndarray, failed: jnp.ndarray, num_bins: int) -> jnp.ndarray:
-    """(num_bins,) terminations per bin: ``bins`` (N,) bin of each episode's current frame, ``failed`` (N,) bool."""
-    return jnp.zeros(num_bins).at[bins].add(failed.astype(jnp.float32))
+def bin_failure_counts(bins: jnp.ndarray, failed: jnp.ndarray, num_bins: int, weight: float = 1.0) -> jnp.ndarray:
+    """(num_bins,) terminations per bin, each counted ``weight``: ``bins`` (N,) the bin charged for each
+    episode, ``failed`` (N,) bool."""
+    return jnp.zeros(num_bins).at[bins].add(weight * failed.astype(jnp.float32))
+
+
+def charged_failure_counts(
+    start_bins: jnp.ndarray, end_bins: jnp.ndarray, failed: jnp.ndarray, num_bins: int, failure_bin: str
+) -> jnp.ndarray:
+    """(num_bins,) this step's failures by ``failure_bin``: at the bin where each episode ended, where
+    it began, or half at each ("both")."""
+    if failure_bin == "end":
+        return bin_failure_counts(end_bins, failed, num_bins)
+    if failure_bin == "start":
+        return bin_failure_counts(start_bins, failed, num_bins)
+    return bin_failure_counts(start_bins, failed, num_bins, 0.5) + bin_failure_counts(end_bins, failed, num_bins, 0.5)
 
 
 def update_failures(failures: jnp.ndarray, counts: jnp.ndarray, cfg: SamplingConfig) -> jnp.ndarray:

@@ -18,7 +18,13 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import State, Wrapper
 
-from egohtr_rl.envs.sampling import bin_bounds, bin_failure_counts, bin_probabilities, sample_frames, update_failures
+from egohtr_rl.envs.sampling import (
+    bin_bounds,
+    bin_probabilities,
+    charged_failure_counts,
+    sample_frames,
+    update_failures,
+)
 from egohtr_rl.envs.tracking import TrackingEnv
 
 # wrapper-level entries of ``State.info`` (the rest is per env, from the tracking env)
@@ -102,10 +108,14 @@ class AdaptiveStartWrapper(Wrapper):
         nstate = jax.vmap(self.tenv.step)(inner, action)
         done = nstate.done > 0
         terminated = nstate.info["terminated"] > 0
-        # failures by the bin where the episode ended (or began); they enter the distribution at the next iteration
-        charged = nstate.info["start_frame" if self.tenv.cfg.sampling.failure_bin == "start" else "frame"]
-        counts = kept["bin_fail_counts"] + bin_failure_counts(
-            self.tenv.frame_bins[charged], terminated, self.tenv.num_bins
+        # failures by the bin where the episode ended, began or both; they enter the distribution at the next iteration
+        bins = self.tenv.frame_bins
+        counts = kept["bin_fail_counts"] + charged_failure_counts(
+            bins[nstate.info["start_frame"]],
+            bins[nstate.info["frame"]],
+            terminated,
+            self.tenv.num_bins,
+            self.tenv.cfg.sampling.failure_bin,
         )
         rng, k_fresh = jax.random.split(kept["wrapper_rng"])
         pool_next = kept["pool_next"]

@@ -77,6 +77,18 @@ def test_failure_update_spreads_backwards_and_smooths():
     np.testing.assert_allclose(np.asarray(f), 0.5 * np.ones(4) + 0.5 * np.array([0.0, 0.2, 0.3, 0.5]), atol=1e-6)
 
 
+@pytest.mark.parametrize("failure_bin", ["end", "start", "both"])
+def test_failures_are_charged_where_the_option_says(failure_bin):
+    """Three episodes, two of them failed: (start bin 0, end bin 2), (1, 3) failed; (0, 1) timed out."""
+    from egohtr_rl.envs.sampling import charged_failure_counts
+
+    start, end = jnp.array([0, 1, 0]), jnp.array([2, 3, 1])
+    failed = jnp.array([True, True, False])
+    counts = np.asarray(charged_failure_counts(start, end, failed, 4, failure_bin))
+    expected = {"end": [0, 0, 1, 1], "start": [1, 1, 0, 0], "both": [0.5, 0.5, 0.5, 0.5]}[failure_bin]
+    np.testing.assert_allclose(counts, expected)
+
+
 def test_failure_memory_is_counted_in_iterations():
     """One iteration of failures in bin 3, then k iterations failing in bin 1 only: bin 3's estimate
     has decayed by (1 - a)^k and bin 1's has grown to 1 - (1 - a)^k of its count."""

@@ -67,23 +67,24 @@ def test_ended_episodes_take_the_pool_in_order_and_failures_wait_for_the_iterati
 
 def test_failures_can_be_charged_to_the_bin_an_episode_started_in(wrapped):
     """With one frame per bin, an episode that ends at its first step ends in the bin after the one it
-    started in: ``failure_bin = "start"`` counts it for the start's bin, the default for the end's."""
+    started in: ``failure_bin = "start"`` counts it for the start's bin, the default for the end's
+    ("both" is charged_failure_counts', tested in test_rewards_sampling)."""
     counts = {}
     for where in ("end", "start"):
         if where == "end":
             w, reset, begin, step = wrapped
         else:
-            cfg = dataclasses.replace(
-                w.tenv.cfg, sampling=dataclasses.replace(w.tenv.cfg.sampling, failure_bin="start")
-            )
+            cfg = dataclasses.replace(w.tenv.cfg, sampling=dataclasses.replace(w.tenv.cfg.sampling, failure_bin=where))
             w = AdaptiveStartWrapper(make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg))
             reset, begin, step = jax.jit(w.reset), jax.jit(w.begin_iteration), jax.jit(w.step)
         s = begin(reset(jax.random.split(jax.random.PRNGKey(1), N)))
         s1 = step(s, jnp.zeros((N, 29)))
         start = np.asarray(s.info["start_frame"])
-        charged = start if where == "start" else start + 1
-        expected = np.bincount(np.asarray(w.tenv.frame_bins)[charged], minlength=w.tenv.num_bins)
-        np.testing.assert_array_equal(np.asarray(s1.info["bin_fail_counts"]), expected)
+        frame_bins = np.asarray(w.tenv.frame_bins)
+        at_start = np.bincount(frame_bins[start], minlength=w.tenv.num_bins)
+        at_end = np.bincount(frame_bins[start + 1], minlength=w.tenv.num_bins)
+        expected = {"start": at_start, "end": at_end}[where]
+        np.testing.assert_allclose(np.asarray(s1.info["bin_fail_counts"]), expected)
         counts[where] = expected
     assert not np.array_equal(counts["end"], counts["start"])
 
@@ -91,5 +92,7 @@ def test_failures_can_be_charged_to_the_bin_an_episode_started_in(wrapped):
 def test_an_unknown_failure_bin_is_an_error_naming_the_field():
     from egohtr_rl.envs.sampling import SamplingError, check_sampling
 
-    with pytest.raises(SamplingError, match=r"env.sampling.failure_bin: expected one of 'end', 'start', got 'middle'"):
+    with pytest.raises(
+        SamplingError, match=r"env.sampling.failure_bin: expected one of 'end', 'start', 'both', got 'middle'"
+    ):
         check_sampling(SamplingConfig(failure_bin="middle"))
