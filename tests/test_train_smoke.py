@@ -24,7 +24,7 @@ from tests.halt import halt_env, wait_stopped
 TOTAL_STEPS = 2048
 
 
-@pytest.mark.slow(suite_s=500)
+@pytest.mark.slow(suite_s=250)
 def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     run = tmp_path / "run"
     # flat ground: MJX's part (below) compiles fastest
@@ -43,10 +43,19 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
         proc.wait()
     assert not (run / "eval.json").exists()  # killed before the end
     halfway = flax.serialization.msgpack_restore((run / "checkpoints" / "step_000000001024.msgpack").read_bytes())
-    # a time budget already spent starts no new epoch: the run stays at its checkpoint and says so
-    spent = subprocess.run(cmd + ["--time-budget-min", "1e-6"], env=env, capture_output=True, text=True, timeout=1500)
-    assert spent.returncode == 0 and "time budget" in spent.stderr + spent.stdout, spent.stderr[-2000:]
+    # a later session reads the run on MJX's JAX implementation (as a CPU run continues on a GPU): the
+    # checkpoint's networks are checked against the MJX env's observation sizes, and config.json lists
+    # each session's physics. Its time budget is already spent, so it starts no new epoch, stays at the
+    # checkpoint and says so (an MJX training program compiles for minutes on this CPU, 136 s alone;
+    # the MJX env's steps are tested in tests/envs)
+    on_jax = cmd + ["--set", 'env.physics="jax"', "--time-budget-min", "1e-6"]
+    spent = subprocess.run(on_jax, env=env, capture_output=True, text=True, timeout=1500)
+    said = spent.stderr + spent.stdout
+    assert spent.returncode == 0 and "time budget" in said and "MJX-JAX physics" in said, spent.stderr[-2000:]
     assert json.loads((run / "eval.json").read_text())["env_steps"] == 1024
+    segments = json.loads((run / "config.json").read_text())["segments"]
+    assert [(s["start_step"], s["physics"]) for s in segments] == [(0, "native"), (1024, "jax")]
+    assert segments[0]["native_threads"] >= 1 and "native_threads" not in segments[-1] and segments[-1]["device"]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-2000:]
     steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").iterdir())
@@ -79,17 +88,9 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     assert (run / "policy.onnx").stat().st_size > 0 and report["parity_ok"] and report["parity_samples"] == 1000
     assert report["checkpoint_step"] == TOTAL_STEPS and report["latency_ms_median"] > 0
     assert not [p.name for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left behind
-    # the smoke trains on native physics; the run goes on with MJX's JAX implementation (as a CPU run
-    # continues on a GPU), and config.json lists each session's physics
-    # (one PPO iteration and the final evaluation: MJX's programs compile for minutes on this CPU)
-    iteration = SMOKE["ppo"]["num_envs"] * SMOKE["ppo"]["unroll_length"]
-    more = cmd + ["--steps", str(TOTAL_STEPS + iteration), "--set", 'env.physics="jax"', "--set", "ppo.num_evals=1"]
-    switched = subprocess.run(more, env=env, capture_output=True, text=True, timeout=1500)
-    assert switched.returncode == 0, switched.stderr[-2000:]
+    # the session that saved nothing is dropped from the record once a later one saves
     segments = json.loads((run / "config.json").read_text())["segments"]
-    assert [(s["start_step"], s["physics"]) for s in segments] == [(0, "native"), (1024, "native"), (2048, "jax")]
-    assert segments[0]["native_threads"] >= 1 and "native_threads" not in segments[-1] and segments[-1]["device"]
-    assert json.loads((run / "eval.json").read_text())["env_steps"] == TOTAL_STEPS + iteration
+    assert [(s["start_step"], s["physics"]) for s in segments] == [(0, "native"), (1024, "native")]
     # a checkpoint of other networks than the recorded configuration's: one line, exit 2, nothing written
     record = json.loads((run / "config.json").read_text())
     record["ppo"]["policy_hidden"] = [16, 16]
