@@ -43,6 +43,11 @@ def penalty_action_rate(action, last_action):
     return jnp.sum((action - last_action) ** 2)
 
 
+def limits_covering(lower, upper, ref_joint_pos):
+    """(lower, upper) widened where the reference's joint pose ``ref_joint_pos`` lies beyond them."""
+    return jnp.minimum(lower, ref_joint_pos), jnp.maximum(upper, ref_joint_pos)
+
+
 def penalty_joint_limit(qpos_joints, lower, upper):
     return jnp.sum(jnp.maximum(lower - qpos_joints, 0.0) + jnp.maximum(qpos_joints - upper, 0.0))
 

@@ -227,9 +227,7 @@ class TrackingEnv(Env):
         rpy = noise(keys[1], (3,), jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
         quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
         joints = jnp.clip(
-            self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad),
-            self.soft_lower,
-            self.soft_upper,
+            self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad), *self._soft_limits(frame)
         )
         lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), n.lin_vel_m_s)
         ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
@@ -429,6 +427,13 @@ class TrackingEnv(Env):
         """Penalised bodies touching the terrain that the reference does not touch it with at ``frame``."""
         return jnp.sum(self.contacts.touching(data) & ~self.reference_touch[frame])
 
+    def _soft_limits(self, frame):
+        """(lower, upper) soft joint limits at reference ``frame``: the fixed share of each range, widened
+        to the reference's own pose with ``rewards.joint_limit_covers_reference``."""
+        if not self.cfg.rewards.joint_limit_covers_reference:
+            return self.soft_lower, self.soft_upper
+        return R.limits_covering(self.soft_lower, self.soft_upper, self.ref.joint_pos[frame])
+
     def _reward_inputs(self, data, states, frame, action, last_action, history):
         """What the reward terms read after a step at reference ``frame`` (``states``: the tracked
         bodies' ``_body_states``), and the quantities that terminations and metrics use."""
@@ -441,7 +446,7 @@ class TrackingEnv(Env):
             ref_contact=ref.contact[frame],
             load_fraction=load_fraction,
             joint_pos=data.qpos[self.qadr],
-            joint_soft_limits=(self.soft_lower, self.soft_upper),
+            joint_soft_limits=self._soft_limits(frame),
             action=action,
             last_action=last_action,
             undesired_contacts=self._undesired_contacts(data, frame),

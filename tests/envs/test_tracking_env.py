@@ -224,3 +224,35 @@ def test_hardware_variant_randomises_and_hides_base_velocity(env, hardware):
     assert env._sim_model(env._draw_randomisation(jax.random.PRNGKey(0))) is env.mx
     s2 = jax.jit(hw.step)(s, jnp.zeros(29))
     assert s2.obs["state"].shape == (sum(names.values()),) and float(s2.metrics["nonfinite"]) == 0.0
+
+
+def test_soft_limits_can_cover_the_reference_pose(parts):
+    """With ``rewards.joint_limit_covers_reference`` the soft limits at a frame reach the reference's
+    own pose: the demo's kneel holds the left hip roll at its hard limit, outside the 90 % soft range,
+    and tracking it exactly then costs no joint-limit penalty (without the option it does)."""
+    import dataclasses
+
+    from egohtr_rl.envs import rewards as R
+    from egohtr_rl.envs.config import RewardConfig
+    from egohtr_rl.robot import g1
+
+    cfg = EnvConfig(physics="jax", rewards=RewardConfig(joint_limit_covers_reference=True))
+    covering = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, cfg)
+    plain = TrackingEnv(
+        parts.model, parts.motion, parts.heightmap, parts.valid_start, dataclasses.replace(cfg, rewards=RewardConfig())
+    )
+    lower, upper = g1.soft_joint_limits(parts.model, parts.motion.joint_names)
+    hip = parts.motion.joint_names.index("left_hip_roll_joint")
+    frame = 420
+    ref = np.asarray(parts.motion.joint_pos[frame])
+    assert ref[hip] < lower[hip]  # the reference itself is past the soft limit there
+    lo, hi = (np.asarray(a) for a in covering._soft_limits(frame))
+    np.testing.assert_allclose(lo, np.minimum(lower, ref), rtol=1e-6)
+    np.testing.assert_allclose(hi, np.maximum(upper, ref), rtol=1e-6)
+    assert float(R.penalty_joint_limit(jnp.asarray(ref), lo, hi)) == 0.0
+    plain_lo, plain_hi = plain._soft_limits(frame)
+    expected = np.sum(np.maximum(lower - ref, 0) + np.maximum(ref - upper, 0))
+    assert float(R.penalty_joint_limit(jnp.asarray(ref), plain_lo, plain_hi)) == pytest.approx(expected, rel=1e-5)
+    beyond = ref.copy()
+    beyond[hip] -= 0.01  # past the reference too: only that excess counts
+    assert float(R.penalty_joint_limit(jnp.asarray(beyond), lo, hi)) == pytest.approx(0.01, rel=1e-3)

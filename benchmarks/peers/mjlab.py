@@ -1,0 +1,295 @@
+#!/usr/bin/env python3
+"""mjlab, the peer that issue 55 measures against, staged, run and read beside egohtr-rl.
+
+mjlab (https://github.com/mujocolab/mjlab, Apache-2.0) trains G1 motion tracking with MuJoCo Warp and
+rsl_rl in PyTorch. It is never a dependency of this project: it runs in a process of its own, from a
+site directory of its own, so that its MuJoCo (3.11) never meets ours (4.0).
+
+    python benchmarks/peers/mjlab.py pack OUT_DIR            # here: its wheels -> OUT_DIR/mjlab_site.tar.xz
+    python benchmarks/peers/mjlab.py motion TASK OUT.npz     # a task's reference in mjlab's motion format
+    python benchmarks/peers/mjlab.py train --site DIR --motion OUT.npz --envs 4096 --iterations N --log LOG
+    python benchmarks/peers/mjlab.py parse LOG [--json OUT]  # its per-iteration figures from its own log
+
+``pack`` needs the package index (this machine), ``train`` the GPU machine, where PyTorch is installed
+and warp-lang is staged by ``benchmarks/stage_warp.sh``; ``train --warp-from SITE`` links that site's
+``warp`` package into mjlab's site (no second copy travels). ``parse`` reads what rsl_rl prints after
+each iteration (rsl_rl 5.4.2, ``rsl_rl/utils/logger.py``): the env steps so far, the steps per second,
+the collection and learning times, the mean reward and episode length, and the elapsed time.
+
+Not here yet: the shared evaluation of both policies (SR over noisy whole-clip trials in plain
+MuJoCo), which issue 55 asks for; mjlab's ONNX export carries its observation names for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tarfile
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+MJLAB_VERSION = "1.6.0"
+TASK_ID = "Mjlab-Tracking-Flat-Unitree-G1"
+# mjlab 1.6.0's G1 (mjlab/asset_zoo/robots/unitree_g1/xmls/g1.xml): its joints and bodies in model
+# order; its motion loader indexes the npz's body axis by this order
+G1_JOINTS = (
+    tuple(
+        f"{side}_{j}_joint"
+        for side in ("left", "right")
+        for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+    )
+    + ("waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint")
+    + tuple(
+        f"{side}_{j}_joint"
+        for side in ("left", "right")
+        for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
+    )
+)
+G1_BODIES = (
+    ("pelvis",)
+    + tuple(
+        f"{side}_{b}_link"
+        for side in ("left", "right")
+        for b in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+    )
+    + ("waist_yaw_link", "waist_roll_link", "torso_link")
+    + tuple(
+        f"{side}_{b}_link"
+        for side in ("left", "right")
+        for b in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
+    )
+)
+CONTROL_FPS = 50.0  # mjlab's tracking task: 5 ms physics steps, decimation 4
+MOTION_ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w")
+# what mjlab 1.6.0 needs beyond what the GPU machine has (PyTorch, NumPy, SciPy, ONNX, imageio, tqdm);
+# pack resolves their dependencies with pip and leaves out those the machine has
+REQUIREMENTS = (f"mjlab=={MJLAB_VERSION}",)
+ON_THE_DEVICE = (
+    "torch",
+    "numpy",
+    "scipy",
+    "onnx",
+    "onnxruntime",
+    "imageio",
+    "tqdm",
+    "matplotlib",
+    "jax",
+    "jaxlib",
+    "warp-lang",
+    "triton",
+    "setuptools",
+    "sympy",
+    "networkx",
+    "jinja2",
+    "markupsafe",
+    "filelock",
+    "fsspec",
+    "typing-extensions",
+    "mpmath",
+    "pillow",
+    "packaging",
+)
+
+
+class PeerError(ValueError):
+    """Bad input to the harness, naming the file and what was expected."""
+
+
+def motion_arrays(reference: dict, source: str) -> dict[str, np.ndarray]:
+    """A BeyondMimic npz's arrays (``joint_names``, ``body_names``, ``fps`` and the six motion arrays)
+    in mjlab's G1 joint and body order, by name, at mjlab's control rate."""
+    for key in ("fps", "joint_names", "body_names", *MOTION_ARRAYS):
+        if key not in reference:
+            raise PeerError(f"{source}: {key}: missing (a BeyondMimic npz names its joints and bodies)")
+    fps = float(np.asarray(reference["fps"]).reshape(-1)[0])
+    if abs(fps - CONTROL_FPS) > 1e-6:
+        raise PeerError(
+            f"{source}: fps: mjlab's tracking task reads one frame per 0.02 s control step, expected 50, got {fps:g}"
+        )
+    joints = [str(n) for n in reference["joint_names"]]
+    bodies = [str(n) for n in reference["body_names"]]
+    for field, have, want in (("joint_names", joints, G1_JOINTS), ("body_names", bodies, G1_BODIES)):
+        missing = [n for n in want if n not in have]
+        if missing:
+            raise PeerError(f"{source}: {field}: mjlab's G1 needs {', '.join(missing)}")
+    j = [joints.index(n) for n in G1_JOINTS]
+    b = [bodies.index(n) for n in G1_BODIES]
+    out = {k: np.asarray(reference[k], np.float32)[:, j] for k in ("joint_pos", "joint_vel")}
+    out |= {k: np.asarray(reference[k], np.float32)[:, b] for k in MOTION_ARRAYS[2:]}
+    out["fps"] = np.array([CONTROL_FPS], np.float32)
+    return out
+
+
+def write_motion(task: Path, out: Path) -> Path:
+    """The clip that the task's env tracks (its reference, cut to its window) in mjlab's format."""
+    from egohtr_rl.atomic import atomic_open
+    from egohtr_rl.tasks import load_task, task_motion
+
+    motion = task_motion(load_task(task))
+    reference = {k: getattr(motion, k) for k in ("fps", "joint_names", "body_names", *MOTION_ARRAYS)}
+    arrays = motion_arrays(reference, str(task))
+    with atomic_open(out, "wb") as f:
+        np.savez(f, **arrays)
+    return out
+
+
+ITERATION = re.compile(r"Learning iteration (\d+)/(\d+)")
+FIELDS = {
+    "Total steps:": "env_steps",
+    "Steps per second:": "steps_per_s",
+    "Collection time:": "collection_s",
+    "Learning time:": "learning_s",
+    "Mean reward:": "mean_reward",
+    "Mean episode length:": "mean_episode_length",
+    "Iteration time:": "iteration_s",
+    "Time elapsed:": "elapsed_s",
+}
+
+
+def _number(text: str) -> float:
+    text = text.strip().rstrip("s").strip()
+    if ":" in text:  # datetime.timedelta, as H:MM:SS or "1 day, H:MM:SS"
+        days = 0
+        if "day" in text:
+            d, text = text.split(",", 1)
+            days = int(d.split()[0])
+        h, m, s = (float(x) for x in text.strip().split(":"))
+        return days * 86400 + h * 3600 + m * 60 + s
+    return float(text)
+
+
+def parse_log(text: str) -> list[dict]:
+    """One row per rsl_rl iteration block in ``text`` (its console log, colour codes and all)."""
+    rows: list[dict] = []
+    for line in re.sub(r"\x1b\[[0-9;]*m", "", text).splitlines():
+        m = ITERATION.search(line)
+        if m:
+            rows.append({"iteration": int(m.group(1)), "iterations": int(m.group(2))})
+            continue
+        if not rows:
+            continue
+        stripped = line.strip()
+        for label, key in FIELDS.items():
+            if stripped.startswith(label):
+                rows[-1][key] = _number(stripped[len(label) :])
+                break
+        else:
+            if stripped.startswith("Metrics/") and ":" in stripped:
+                name, value = stripped.rsplit(":", 1)
+                try:
+                    rows[-1][name.strip()] = float(value)
+                except ValueError:
+                    pass
+    return rows
+
+
+def pack(out_dir: Path) -> Path:
+    """mjlab and what it needs beyond the GPU machine's packages, as cp312 manylinux wheels unpacked into
+    one site, archived at ``out_dir/mjlab_site.tar.xz`` with ``versions.json`` beside it."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plat = ["--python-version", "3.12", "--implementation", "cp", "--only-binary=:all:"]
+    plat += [f"--platform={p}" for p in ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64")]
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "report.json"
+        cmd = [sys.executable, "-m", "pip", "install", "--dry-run", "--ignore-installed", "--quiet", "--report"]
+        cmd += [str(report), "--target", str(Path(tmp) / "t"), *plat, *REQUIREMENTS]
+        subprocess.run(cmd, check=True)
+        installs = json.loads(report.read_text())["install"]
+        wanted = {i["metadata"]["name"].lower().replace("_", "-"): i["metadata"]["version"] for i in installs}
+        skip = {n for n in wanted if n in ON_THE_DEVICE or n.startswith(("nvidia-", "cuda-"))}
+        pins = [f"{n}=={v}" for n, v in sorted(wanted.items()) if n not in skip]
+        wheels = Path(tmp) / "wheels"
+        subprocess.run(
+            [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels), *plat, *pins],
+            check=True,
+        )
+        site = Path(tmp) / "site"
+        for wheel in sorted(wheels.glob("*.whl")):
+            with zipfile.ZipFile(wheel) as z:
+                z.extractall(site)
+        archive = out_dir / "mjlab_site.tar.xz"
+        part = archive.with_suffix(".xz.part")
+        with tarfile.open(part, "w:xz") as tar:
+            tar.add(site, arcname=".")
+        os.replace(part, archive)
+    (out_dir / "versions.json").write_text(json.dumps({"packages": pins, "left_to_the_device": sorted(skip)}, indent=1))
+    return archive
+
+
+def train_command(site: Path, motion: Path, envs: int, iterations: int, seed: int, log_root: Path) -> list[str]:
+    """mjlab's own training script on ``motion`` with its task defaults, logging to tensorboard (the
+    GPU machine reaches no W&B)."""
+    return [
+        sys.executable,
+        "-m",
+        "mjlab.scripts.train",
+        TASK_ID,
+        f"--env.commands.motion.motion-file={motion}",
+        f"--env.scene.num-envs={envs}",
+        f"--agent.max-iterations={iterations}",
+        f"--agent.seed={seed}",
+        "--agent.logger=tensorboard",
+        f"--log-root={log_root}",
+    ]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="what", required=True)
+    p = sub.add_parser("pack")
+    p.add_argument("out_dir", type=Path)
+    p = sub.add_parser("motion")
+    p.add_argument("task", type=Path)
+    p.add_argument("out", type=Path)
+    p = sub.add_parser("train")
+    p.add_argument("--site", type=Path, required=True, help="mjlab's site directory (pack's archive, unpacked)")
+    p.add_argument("--warp-from", type=Path, default=None, help="a site holding warp-lang, linked into mjlab's")
+    p.add_argument("--motion", type=Path, required=True)
+    p.add_argument("--envs", type=int, default=4096)
+    p.add_argument("--iterations", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log", type=Path, required=True, help="its console log, parsed by `parse`")
+    p.add_argument("--log-root", type=Path, default=Path("/tmp/mjlab_logs"))
+    p = sub.add_parser("parse")
+    p.add_argument("log", type=Path)
+    p.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    from egohtr_rl.errors import InputError
+
+    try:
+        if args.what == "pack":
+            print(pack(args.out_dir))
+        elif args.what == "motion":
+            print(write_motion(args.task, args.out))
+        elif args.what == "train":
+            if args.warp_from is not None and not (args.site / "warp").exists():
+                (args.site / "warp").symlink_to((args.warp_from / "warp").resolve())
+            env = dict(os.environ, PYTHONPATH=str(args.site), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+            cmd = train_command(args.site, args.motion, args.envs, args.iterations, args.seed, args.log_root)
+            with open(args.log, "w") as log:
+                return subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
+        else:
+            if not args.log.is_file():
+                raise PeerError(f"{args.log}: no such log")
+            rows = parse_log(args.log.read_text(errors="replace"))
+            if not rows:
+                raise PeerError(f"{args.log}: no rsl_rl iteration in it")
+            last = rows[-1]
+            print(f"{len(rows)} iterations; last: {json.dumps(last)}")
+            if args.json is not None:
+                args.json.write_text(json.dumps(rows, indent=1))
+    except (PeerError, InputError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
