@@ -26,6 +26,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -39,32 +40,21 @@ MJLAB_VERSION = "1.6.0"
 TASK_ID = "Mjlab-Tracking-Flat-Unitree-G1"
 # mjlab 1.6.0's G1 (mjlab/asset_zoo/robots/unitree_g1/xmls/g1.xml): its joints and bodies in model
 # order; its motion loader indexes the npz's body axis by this order
-G1_JOINTS = (
-    tuple(
-        f"{side}_{j}_joint"
-        for side in ("left", "right")
-        for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-    )
-    + ("waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint")
-    + tuple(
-        f"{side}_{j}_joint"
-        for side in ("left", "right")
-        for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
-    )
-)
+LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
+
+
+def _both_sides(parts: tuple[str, ...], suffix: str) -> tuple[str, ...]:
+    return tuple(f"{side}_{part}_{suffix}" for side in ("left", "right") for part in parts)
+
+
+WAIST_JOINTS = ("waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint")
+G1_JOINTS = _both_sides(LEG, "joint") + WAIST_JOINTS + _both_sides(ARM, "joint")
 G1_BODIES = (
     ("pelvis",)
-    + tuple(
-        f"{side}_{b}_link"
-        for side in ("left", "right")
-        for b in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-    )
+    + _both_sides(LEG, "link")
     + ("waist_yaw_link", "waist_roll_link", "torso_link")
-    + tuple(
-        f"{side}_{b}_link"
-        for side in ("left", "right")
-        for b in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
-    )
+    + _both_sides(ARM, "link")
 )
 CONTROL_FPS = 50.0  # mjlab's tracking task: 5 ms physics steps, decimation 4
 MOTION_ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w")
@@ -190,36 +180,88 @@ def parse_log(text: str) -> list[dict]:
     return rows
 
 
+# versions held to what the GPU machine's packages take: torchvision 0.26 is the one built for its
+# PyTorch 2.11 (later torchvisions need a later torch)
+CONSTRAINTS = {"torchvision": "<0.27"}
+# large files a tracking run never opens, left out of the site (the parts must fit 64 MiB calls):
+# ffmpeg (videos: none recorded), W&B's service binaries (the run logs to tensorboard; wandb is only
+# imported), jedi's type stubs (IPython's completion)
+STRIP = ("imageio_ffmpeg/binaries/ffmpeg-*", "wandb/bin/*", "jedi/third_party/typeshed")
+PLATFORM = ["--python-version", "3.12", "--implementation", "cp", "--only-binary=:all:"] + [
+    f"--platform={p}" for p in ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64", "any")
+]
+# the GPU machine's interpreter, for the requirements' environment markers
+DEVICE_MARKERS = {"python_version": "3.12", "python_full_version": "3.12.0", "sys_platform": "linux"}
+DEVICE_MARKERS |= {"platform_system": "Linux", "platform_machine": "x86_64", "implementation_name": "cpython"}
+DEVICE_MARKERS |= {"os_name": "posix", "platform_python_implementation": "CPython", "extra": ""}
+
+
+def wheel_requirements(wheel: Path) -> list:
+    """The requirements a wheel's METADATA declares for the GPU machine (no extras)."""
+    from packaging.requirements import Requirement
+
+    with zipfile.ZipFile(wheel) as z:
+        meta = next(n for n in z.namelist() if n.endswith(".dist-info/METADATA"))
+        lines = z.read(meta).decode().splitlines()
+    reqs = [Requirement(line.split(":", 1)[1].strip()) for line in lines if line.startswith("Requires-Dist:")]
+    return [r for r in reqs if r.marker is None or r.marker.evaluate(DEVICE_MARKERS)]
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
 def pack(out_dir: Path) -> Path:
     """mjlab and what it needs beyond the GPU machine's packages, as cp312 manylinux wheels unpacked into
-    one site, archived at ``out_dir/mjlab_site.tar.xz`` with ``versions.json`` beside it."""
+    one site, archived at ``out_dir/mjlab_site.tar.xz`` with ``versions.json`` beside it. Dependencies
+    are followed wheel by wheel (each downloaded without its own); a later requirement that the version
+    already taken does not meet is an error."""
+    from packaging.requirements import Requirement
+    from packaging.specifiers import SpecifierSet
+    from packaging.utils import parse_wheel_filename
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    plat = ["--python-version", "3.12", "--implementation", "cp", "--only-binary=:all:"]
-    plat += [f"--platform={p}" for p in ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64")]
     with tempfile.TemporaryDirectory() as tmp:
-        report = Path(tmp) / "report.json"
-        cmd = [sys.executable, "-m", "pip", "install", "--dry-run", "--ignore-installed", "--quiet", "--report"]
-        cmd += [str(report), "--target", str(Path(tmp) / "t"), *plat, *REQUIREMENTS]
-        subprocess.run(cmd, check=True)
-        installs = json.loads(report.read_text())["install"]
-        wanted = {i["metadata"]["name"].lower().replace("_", "-"): i["metadata"]["version"] for i in installs}
-        skip = {n for n in wanted if n in ON_THE_DEVICE or n.startswith(("nvidia-", "cuda-"))}
-        pins = [f"{n}=={v}" for n, v in sorted(wanted.items()) if n not in skip]
         wheels = Path(tmp) / "wheels"
-        subprocess.run(
-            [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels), *plat, *pins],
-            check=True,
-        )
+        taken: dict[str, tuple[str, Path]] = {}  # name -> (version, wheel)
+        skipped: set[str] = set()
+        todo = [Requirement(r) for r in REQUIREMENTS]
+        while todo:
+            req = todo.pop(0)
+            name = _canonical(req.name)
+            if name in ON_THE_DEVICE or name.startswith(("nvidia-", "cuda-")):
+                skipped.add(name)
+                continue
+            if name in taken:
+                if not req.specifier.contains(taken[name][0], prereleases=True):
+                    raise PeerError(f"{req}: conflicts with {name}=={taken[name][0]} taken for another requirement")
+                continue
+            before = set(wheels.glob("*.whl")) if wheels.exists() else set()
+            specifier = req.specifier & SpecifierSet(CONSTRAINTS.get(name, ""))
+            spec = f"{req.name}{specifier}"
+            cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels), *PLATFORM, spec]
+            subprocess.run(cmd, check=True, stderr=subprocess.DEVNULL)
+            new = [w for w in wheels.glob("*.whl") if w not in before]
+            wheel = next(w for w in wheels.glob("*.whl") if _canonical(parse_wheel_filename(w.name)[0]) == name)
+            taken[name] = (str(parse_wheel_filename(wheel.name)[1]), wheel)
+            if new:
+                todo.extend(wheel_requirements(wheel))
         site = Path(tmp) / "site"
-        for wheel in sorted(wheels.glob("*.whl")):
+        for _, wheel in sorted(taken.values()):
             with zipfile.ZipFile(wheel) as z:
                 z.extractall(site)
+        for pattern in STRIP:
+            for path in site.glob(pattern):
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
         archive = out_dir / "mjlab_site.tar.xz"
         part = archive.with_suffix(".xz.part")
         with tarfile.open(part, "w:xz") as tar:
             tar.add(site, arcname=".")
         os.replace(part, archive)
-    (out_dir / "versions.json").write_text(json.dumps({"packages": pins, "left_to_the_device": sorted(skip)}, indent=1))
+    pins = sorted(f"{n}=={v}" for n, (v, _) in taken.items())
+    (out_dir / "versions.json").write_text(
+        json.dumps({"packages": pins, "left_to_the_device": sorted(skipped)}, indent=1)
+    )
     return archive
 
 
