@@ -26,7 +26,7 @@ python benchmarks/run_summary.py "$out"
 rm -rf /tmp/back && mkdir -p /tmp/back
 for ck in "$out"/*/checkpoints; do
   newest=$(ls "$ck"/step_*.msgpack 2>/dev/null | tail -1)
-  [[ -n $newest ]] && mkdir -p "/tmp/back/$(basename "$(dirname "$ck")")" \
-    && xz -T0 -3 -c "$newest" > "/tmp/back/$(basename "$(dirname "$ck")")/$(basename "$newest").xz"
+  back=/tmp/back/$(basename "$(dirname "$ck")")
+  [[ -n $newest ]] && mkdir -p "$back" && xz -T0 -3 -c "$newest" > "$back/$(basename "$newest").xz"
 done
 tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' . -C /tmp/back .

@@ -43,8 +43,11 @@ def penalty_action_rate(action, last_action):
     return jnp.sum((action - last_action) ** 2)
 
 
-def limits_covering(lower, upper, ref_joint_pos):
-    """(lower, upper) widened where the reference's joint pose ``ref_joint_pos`` lies beyond them."""
+def soft_limits_at(lower, upper, ref_joint_pos, covers_reference: bool):
+    """The soft joint limits at a frame: (lower, upper) as they are, or with ``covers_reference``
+    (``rewards.joint_limit_covers_reference``) widened where the reference's pose lies beyond them."""
+    if not covers_reference:
+        return lower, upper
     return jnp.minimum(lower, ref_joint_pos), jnp.maximum(upper, ref_joint_pos)
 
 

@@ -428,11 +428,9 @@ class TrackingEnv(Env):
         return jnp.sum(self.contacts.touching(data) & ~self.reference_touch[frame])
 
     def _soft_limits(self, frame):
-        """(lower, upper) soft joint limits at reference ``frame``: the fixed share of each range, widened
-        to the reference's own pose with ``rewards.joint_limit_covers_reference``."""
-        if not self.cfg.rewards.joint_limit_covers_reference:
-            return self.soft_lower, self.soft_upper
-        return R.limits_covering(self.soft_lower, self.soft_upper, self.ref.joint_pos[frame])
+        """(lower, upper) soft joint limits at reference ``frame`` (``rewards.soft_limits_at``)."""
+        covers = self.cfg.rewards.joint_limit_covers_reference
+        return R.soft_limits_at(self.soft_lower, self.soft_upper, self.ref.joint_pos[frame], covers)
 
     def _reward_inputs(self, data, states, frame, action, last_action, history):
         """What the reward terms read after a step at reference ``frame`` (``states``: the tracked

@@ -107,10 +107,8 @@ class StepRewards:
             ref_contact=s.ref_contact[frame],
             load_fraction=self.history.mean(axis=0),
             joint_pos=np.asarray(data.qpos[s.qadr], np.float32),
-            joint_soft_limits=(
-                R.limits_covering(s.soft_lower, s.soft_upper, ref["joint_pos"][frame])
-                if s.config.joint_limit_covers_reference
-                else (s.soft_lower, s.soft_upper)
+            joint_soft_limits=R.soft_limits_at(
+                s.soft_lower, s.soft_upper, ref["joint_pos"][frame], s.config.joint_limit_covers_reference
             ),
             action=np.asarray(action, np.float32),
             last_action=np.asarray(last_action, np.float32),
