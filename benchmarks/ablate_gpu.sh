@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# One device call of the paper's ablations (issue 53, docs/ablations.md) on the atomic tasks, after
+# benchmarks/stage_warp.sh has staged the site and warp-lang. The suite's atomic tasks are built on the
+# machine (tasks/suite is not tracked; 12 s on a CPU).
+#
+#   MODE=calibrate TASKS="..." BUDGET_MIN=M bash benchmarks/ablate_gpu.sh
+#       one pi1 run per task (the task's own settings), all at once on the GPU, each for M minutes of
+#       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
+#   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] bash benchmarks/ablate_gpu.sh
+#   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
+#       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/<mode>/ on this side);
+#       cells already in the store that came with this checkout are skipped
+# What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
+set -uo pipefail
+source benchmarks/device_env.sh
+python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+evals=(--set ppo.num_evals="${NUM_EVALS:-12}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
+case ${MODE:?MODE=calibrate|contact-reward|root-noise} in
+  calibrate)
+    read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
+    out=/tmp/calibrate
+    python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" --steps "${STEPS:-300000000}" \
+      --time-budget-min "${BUDGET_MIN:?}" "${evals[@]}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
+    python benchmarks/run_summary.py "$out"
+    tar -cf "$OUT/ablate.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
+    ;;
+  contact-reward | root-noise)
+    store=/tmp/store/$MODE
+    mkdir -p /tmp/store && [[ -d docs/results/ablations/$MODE && ! -d $store ]] && cp -r "docs/results/ablations/$MODE" "$store"
+    extra=()
+    [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0,0.025,0.05,0.1,0.2}")
+    python -m egohtr_rl.cli ablate "$MODE" --task "${TASK:?}" --seeds "${SEEDS:-3}" --steps "${STEPS:?}" \
+      --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" \
+      --out "/tmp/sweeps/$MODE/$(basename "$TASK" .toml)" 2>&1 | tee "$OUT/queue.log" | tail -n 20
+    tar -cf "$OUT/ablate.tar" -C /tmp/store "$MODE"
+    ;;
+  *) echo "MODE must be calibrate, contact-reward or root-noise, not $MODE"; exit 2 ;;
+esac
+nvidia-smi --query-gpu=memory.used --format=csv
