@@ -38,8 +38,11 @@ class RewardConfig:
     joint_limit: float = -10.0
     # widen the soft joint limits at each frame to include the reference's own pose, so that tracking a
     # reference that sits near (or at) a joint's limit costs nothing, and going past both costs as before;
-    # retargeted clips can lie outside the 90 % soft range (the demo: 290 of 601 frames)
-    joint_limit_covers_reference: bool = False
+    # retargeted clips can lie outside the 90 % soft range (the demo: 290 of 601 frames). On since the
+    # demo's one-variable comparison (docs/results/demo_fixes/README.md): SR 0 at 378 M env steps
+    # without it, 0.81 at 303 M with it, from scratch on one H100. BeyondMimic's soft limits are fixed
+    # (runs recorded before this option read it as off)
+    joint_limit_covers_reference: bool = True
     undesired_contacts: float = -0.1  # per touching body that the reference does not touch with
     undesired_contacts_ref_margin_m: float = 0.03  # the reference "touches" within this of the terrain
     # the reward terms (egohtr_rl/envs/terms.py), summed in this order; each weight is the field of its name

@@ -204,11 +204,15 @@ def config_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 def migrate_env(env: dict) -> dict:
     """A run's recorded ``env`` table in today's layout: runs before the declared terms had a second
-    switch for the contact reward (``contact_reward = false``, now ``rewards.contact = 0``)."""
+    switch for the contact reward (``contact_reward = false``, now ``rewards.contact = 0``); runs before
+    ``rewards.joint_limit_covers_reference`` trained with fixed soft limits (it is on by default now)."""
     env = dict(env)
     if "contact_reward" in env:
         if not env.pop("contact_reward"):
             env["rewards"] = {**env.get("rewards", {}), "contact": 0.0}
+    rewards = env.get("rewards", {})
+    if isinstance(rewards, dict) and "joint_limit_covers_reference" not in rewards:
+        env["rewards"] = {**rewards, "joint_limit_covers_reference": False}
     return env
 
 

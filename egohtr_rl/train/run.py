@@ -249,13 +249,35 @@ def check_resume(run_dir: Path, cfg: RunConfig) -> None:
         now_sha = {k: v["sha256"] for k, v in now.items()}
         changed += [f"inputs.{k}" for k in sorted(set(recorded) | set(now_sha)) if recorded.get(k) != now_sha.get(k)]
     if changed:
+        recorded_options = options_dict(stored)
+        sets = [
+            f"--set {k}={_toml_value(_dotted(recorded_options, k))}" for k in changed if k.startswith(("env.", "ppo."))
+        ]
+        hint = f" (to resume it as it trained: {' '.join(sets)})" if sets else ""
         raise InputError(
             run_dir / "config.json",
             None,
             f"this run trained with another configuration ({', '.join(changed)} "
             f"{'differs' if len(changed) == 1 else 'differ'}); "
-            "resume with the same one or train into a new --out",
+            f"resume with the same one{hint} or train into a new --out",
         )
+
+
+def _dotted(tree: dict, key: str):
+    for part in key.split("."):
+        tree = tree.get(part) if isinstance(tree, dict) else None
+    return tree
+
+
+def _toml_value(value) -> str:
+    """A recorded option as ``--set`` reads it (TOML)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
 
 
 def evaluation_due(

@@ -239,7 +239,11 @@ def test_soft_limits_can_cover_the_reference_pose(parts):
     cfg = EnvConfig(physics="jax", rewards=RewardConfig(joint_limit_covers_reference=True))
     covering = TrackingEnv(parts.model, parts.motion, parts.heightmap, parts.valid_start, cfg)
     plain = TrackingEnv(
-        parts.model, parts.motion, parts.heightmap, parts.valid_start, dataclasses.replace(cfg, rewards=RewardConfig())
+        parts.model,
+        parts.motion,
+        parts.heightmap,
+        parts.valid_start,
+        dataclasses.replace(cfg, rewards=RewardConfig(joint_limit_covers_reference=False)),
     )
     lower, upper = g1.soft_joint_limits(parts.model, parts.motion.joint_names)
     hip = parts.motion.joint_names.index("left_hip_roll_joint")

@@ -5,7 +5,9 @@ the per-bin pattern, an unscorable last bin, and noise-free starts."""
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import replace
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -157,12 +159,28 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
 
 
 def test_a_run_recorded_before_the_declared_terms_still_loads():
+    """Old records keep the behaviour they trained with: the contact switch becomes the weight, and a
+    run recorded before ``joint_limit_covers_reference`` (on by default now) trained with fixed limits."""
+    from egohtr_rl.envs.config import RewardConfig
     from egohtr_rl.train.config import migrate_env
 
+    fixed = {"joint_limit_covers_reference": False}
     assert migrate_env({"contact_reward": False, "rewards": {"body_pos": 1.0}}) == {
-        "rewards": {"body_pos": 1.0, "contact": 0.0}
+        "rewards": {"body_pos": 1.0, "contact": 0.0, **fixed}
     }
-    assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True}
+    assert migrate_env({"contact_reward": True, "height_scan": True}) == {"height_scan": True, "rewards": fixed}
+    today = {"rewards": {"body_pos": 1.0, "joint_limit_covers_reference": True}}
+    assert migrate_env(today) == today
+    assert RewardConfig().joint_limit_covers_reference
+
+
+def test_a_committed_run_from_before_the_covering_limits_reads_them_as_off():
+    """docs/results/cpu_expert trained with fixed soft limits; its config.json predates the option."""
+    from egohtr_rl.train.config import read_run_config
+
+    run = Path(__file__).resolve().parents[2] / "docs" / "results" / "cpu_expert"
+    assert "joint_limit_covers_reference" not in json.loads((run / "config.json").read_text())["env"]["rewards"]
+    assert read_run_config(run).env.rewards.joint_limit_covers_reference is False
 
 
 SHIFT_M = 0.5  # the reference feet jump this far sideways over JUMP: off any foothold the robot holds

@@ -69,8 +69,11 @@ def test_a_resume_with_another_configuration_is_refused(tmp_path):
     other = dataclasses.replace(
         cfg, ppo=dataclasses.replace(cfg.ppo, learning_rate=3e-4), env=dataclasses.replace(cfg.env, height_scan=False)
     )
-    with pytest.raises(InputError, match=r"env\.height_scan, ppo\.learning_rate differ"):
+    with pytest.raises(InputError, match=r"env\.height_scan, ppo\.learning_rate differ") as err:
         check_resume(run, other)
+    # the message says how to resume it as it trained: the recorded values, as --set reads them
+    hint = f"--set env.height_scan=true --set ppo.learning_rate={cfg.ppo.learning_rate!r}"
+    assert f"(to resume it as it trained: {hint})" in str(err.value)
     clean = dataclasses.replace(
         cfg, task=dataclasses.replace(cfg.task, reference=FLAT.parent / "../assets/demo/flat_cmu_01_01_g1.npz")
     )
