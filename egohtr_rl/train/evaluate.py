@@ -83,9 +83,14 @@ def evaluation_key(seed: int, step: int) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(seed + 1), step)
 
 
-def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = True):
+PROGRESS_EVERY_STEPS = 25  # how often an evaluation with ``progress`` reports (0.5 s of the clip)
+
+
+def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = True, progress=None):
     """A jitted ``eval(params, rng) -> dict`` (see the module docstring) over ``num_envs`` episodes
-    (half from the first frame) plus the noise-free one; ``noisy=False`` starts every episode noise-free."""
+    (half from the first frame) plus the noise-free one; ``noisy=False`` starts every episode noise-free.
+    ``progress(steps_done, horizon_steps, episodes_running)``, if given, is called from the device every
+    ``PROGRESS_EVERY_STEPS`` control steps (for a progress bar; the results do not depend on it)."""
     starts_np, groups_np = eval_starts(np.asarray(env.valid_start), np.asarray(env.frame_bins), num_envs)
     first_frame = starts_np[groups_np < 0][0]
     starts_np = np.append(starts_np, first_frame)  # the last env: the noise-free episode
@@ -137,6 +142,12 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             table = table.at[t].set(jnp.stack(row).astype(table.dtype))
             end_frame = jnp.where(alive & term, frame, end_frame)
             alive = alive & ~term & (frame < last_frame)
+            if progress is not None:
+                jax.lax.cond(
+                    (t + 1) % PROGRESS_EVERY_STEPS == 0,
+                    lambda: jax.debug.callback(progress, t + 1, horizon, jnp.sum(alive)),
+                    lambda: None,
+                )
             return t + 1, nstate, alive, success | reached, end_frame, cause, sums, qpos, table
 
         sums = {

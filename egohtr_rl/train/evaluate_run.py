@@ -8,6 +8,7 @@ from pathlib import Path
 import jax
 import numpy as np
 from brax.training.agents.ppo import networks as ppo_networks
+from tqdm import tqdm
 
 from egohtr_rl.envs.native import usable_cores
 from egohtr_rl.envs.physics import resolve_physics
@@ -60,8 +61,15 @@ def evaluate_run(
     env = make_env(
         cfg.task, cfg.env, num_worlds=num_envs
     )  # the run's own reference (a noisy copy for a noise ablation)
-    eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy)
-    result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
+    with tqdm(desc="eval", unit="step", disable=None, leave=False) as bar:
+
+        def progress(done, horizon, running):  # called from the device while the evaluation runs
+            bar.total = int(horizon)
+            bar.set_postfix_str(f"{int(running)} of {num_envs + 1} episodes running", refresh=False)
+            bar.update(int(done) - bar.n)
+
+        eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy, progress=progress)
+        result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
     extra["physics"] = cfg.env.physics
     out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)

@@ -124,6 +124,29 @@ def test_reference_out_of_reach_fails_every_episode_that_meets_it(flat_parts):
 
 
 @pytest.mark.slow
+def test_an_evaluation_reports_its_progress_without_changing_its_result(flat_parts):
+    """``progress`` hears every 25th control step with the horizon and the episodes still running (as
+    the episodes' own start and end frames count them); the result is the one without it."""
+    _, motion, _ = flat_parts
+    lifted = motion.body_pos_w.copy()
+    lifted[JUMP, :, 2] += 10.0  # the episodes started before the jump end on it: the count falls
+    env = make(flat_parts, replace(motion, body_pos_w=lifted))
+    calls = []
+    key = jax.random.PRNGKey(0)
+    reporting = make_eval_fn(env, zero_policy, NUM_ENVS, noisy=False, progress=lambda *a: calls.append(a))
+    result = jax.device_get(reporting(None, key))
+    plain = jax.device_get(make_eval_fn(env, zero_policy, NUM_ENVS, noisy=False)(None, key))
+    for name in ("success_rate", "success_rate_all_bins", "mean_end_frame", "rollout_steps", "episode_end_frame"):
+        np.testing.assert_array_equal(result[name], plain[name], err_msg=name)
+    calls = sorted(tuple(int(x) for x in c) for c in calls)
+    assert [c[0] for c in calls] == list(range(25, int(result["rollout_steps"]) + 1, 25))
+    assert {c[1] for c in calls} == {FRAMES - 1}
+    lasted = result["episode_end_frame"] - result["episode_start_frame"]  # steps each episode ran
+    assert [c[2] for c in calls] == [int(np.sum(lasted > t)) for t, _, _ in calls]
+    assert calls[0][2] > calls[-1][2]
+
+
+@pytest.mark.slow
 def test_noise_free_start_is_the_reference_state(flat_parts):
     _, motion, _ = flat_parts
     env = make(flat_parts, motion)
