@@ -8,7 +8,7 @@
 #       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
 #   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] bash benchmarks/ablate_gpu.sh
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
-#       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/<mode>/ on this side);
+#       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/ or root_noise/ here);
 #       cells already in the store that came with this checkout are skipped
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
 set -uo pipefail
@@ -26,14 +26,15 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise} in
     tar -cf "$OUT/ablate.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
     ;;
   contact-reward | root-noise)
-    store=/tmp/store/$MODE
-    mkdir -p /tmp/store && [[ -d docs/results/ablations/$MODE && ! -d $store ]] && cp -r "docs/results/ablations/$MODE" "$store"
+    name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
+    store=/tmp/store/$name
+    mkdir -p /tmp/store && [[ -d docs/results/ablations/$name && ! -d $store ]] && cp -r "docs/results/ablations/$name" "$store"
     extra=()
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0,0.025,0.05,0.1,0.2}")
     python -m egohtr_rl.cli ablate "$MODE" --task "${TASK:?}" --seeds "${SEEDS:-3}" --steps "${STEPS:?}" \
       --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" \
       --out "/tmp/sweeps/$MODE/$(basename "$TASK" .toml)" 2>&1 | tee "$OUT/queue.log" | tail -n 20
-    tar -cf "$OUT/ablate.tar" -C /tmp/store "$MODE"
+    tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
     ;;
   *) echo "MODE must be calibrate, contact-reward or root-noise, not $MODE"; exit 2 ;;
 esac

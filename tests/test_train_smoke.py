@@ -45,9 +45,9 @@ def test_killed_run_resumes_to_the_same_step_count(tmp_path):
     halfway = flax.serialization.msgpack_restore((run / "checkpoints" / "step_000000001024.msgpack").read_bytes())
     # a later session reads the run on MJX's JAX implementation (as a CPU run continues on a GPU): the
     # checkpoint's networks are checked against the MJX env's observation sizes, and config.json lists
-    # each session's physics. Its time budget is already spent, so it starts no new epoch, stays at the
-    # checkpoint and says so (an MJX training program compiles for minutes on this CPU, 136 s alone;
-    # the MJX env's steps are tested in tests/envs)
+    # each session's physics. Its time budget is already spent, so it starts no new epoch, makes no env
+    # states (MJX's reset would compile first), stays at the checkpoint and says so, in ~16 s on this
+    # CPU (an MJX training program compiles for minutes here; the MJX env's steps are tested in tests/envs)
     on_jax = cmd + ["--set", 'env.physics="jax"', "--time-budget-min", "1e-6"]
     spent = subprocess.run(on_jax, env=env, capture_output=True, text=True, timeout=1500)
     said = spent.stderr + spent.stdout

@@ -101,9 +101,19 @@ def train(
     ckpt = load_checkpoint(source, learner_template=fresh) if source else None
     step = int(ckpt["step"]) if ckpt else 0
     state = strip_weak_types(jax.device_put(ckpt["learner"])) if ckpt else fresh
-    env_state = learner.reset(jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs))
+    env_state = None  # the envs' first states, made when first needed: a session whose budget is spent makes none
+
+    def envs():
+        nonlocal env_state
+        if env_state is None:
+            keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step0), p.num_envs)
+            env_state = learner.reset(keys)
+            if ckpt:
+                env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
+        return env_state
+
+    step0 = step
     if ckpt:
-        env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
         how = f"resuming from checkpoint {ckpt_path.name}" if ckpt_path else f"starting from {init_from}"
         print(f"{run_dir}: {how} at {step:,} env steps", flush=True)
     print(start_summary(cfg, step), flush=True)
@@ -153,7 +163,7 @@ def train(
             row["solver_cap_per_step"] = round(train_metrics["episode/solver_iteration_cap"], 5)
         append_metrics(run_dir, row)
         _log(writer, step, {**{f"eval/{k}": v for k, v in row.items()}, **train_metrics})
-        save_checkpoint(run_dir, step, params, state, batched.failures(env_state), row, keep=keep_checkpoints)
+        save_checkpoint(run_dir, step, params, state, batched.failures(envs()), row, keep=keep_checkpoints)
         np.save(run_dir / "eval_qpos.npy", noise_free_rollout(result))
         terms = {
             k.split("/")[-1]: f"{train_metrics[f'episode/{k}']:.3f}"
@@ -179,7 +189,7 @@ def train(
             bar.write(f"time budget of {time_budget_s / 60:.3g} min reached at {step:,} env steps; resume to go on")
             break
         t = time.perf_counter()
-        state, env_state, out = learner.iterate(state, env_state)
+        state, env_state, out = learner.iterate(state, envs())
         jax.block_until_ready(out)  # time the iteration, not its dispatch
         since_eval += time.perf_counter() - t
         outs.append(out)

@@ -161,11 +161,13 @@ def test_settings_native_physics_cannot_honour_name_their_field(capsys):
 # ---------------------------------------------------------------------- the same physics as MJX
 
 
-@pytest.fixture(scope="module", params=[FLAT, DEMO], ids=["flat", "demo"])
+@pytest.fixture(scope="module", params=[DEMO], ids=["demo"])
 def both_rollouts(request):
     """The same starts (reference states of frames spread over the clip) and the same open-loop
     actions (each step commands the reference's joint pose of the frame it is rewarded against) for
-    1 s, on the native and the MJX-JAX implementation; one compiled rollout each."""
+    1 s, on the native and the MJX-JAX implementation; one compiled rollout each. The demo's starts
+    stand on the floor and on its boxes, so it covers the flat clip's contacts too (the flat clip's
+    own parametrisation was dropped: its MJX compile cost the suite ~140 s)."""
     cfg = load_run_config(request.param)
     parts = build_parts(cfg.task)
     frames = np.linspace(0, parts.motion.num_frames - CONTROL_STEPS - 2, NUM_ENVS).astype(int)

@@ -30,7 +30,10 @@ def env(parts):
 
 @pytest.fixture(scope="module")
 def fns(env):
-    return jax.jit(env.reset_at), jax.jit(env.step)
+    """``reset_at(key, frame, noise_scale=1.0)`` and ``step``, each compiled once for the module: the
+    noise scale is always passed, so a call with and one without it share one program."""
+    reset_at = jax.jit(env.reset_at)
+    return (lambda key, frame, noise_scale=1.0: reset_at(key, frame, noise_scale)), jax.jit(env.step)
 
 
 @pytest.fixture(scope="module")
