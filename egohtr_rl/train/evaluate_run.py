@@ -66,7 +66,7 @@ def evaluate_run(
         def progress(done, horizon, running):  # called from the device while the evaluation runs
             bar.total = int(horizon)
             bar.set_postfix_str(f"{int(running)} of {num_envs + 1} episodes running", refresh=False)
-            bar.update(int(done) - bar.n)
+            bar.update(max(0, int(done) - bar.n))  # callbacks may arrive out of order
 
         eval_fn = make_eval_fn(env, make_inference(cfg, env), num_envs, noisy=noisy, progress=progress)
         result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
