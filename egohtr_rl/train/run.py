@@ -11,6 +11,7 @@ continues the same optimisation; only the envs restart from fresh reference-stat
 from __future__ import annotations
 
 import datetime
+import json
 import math
 import time
 from pathlib import Path
@@ -101,18 +102,17 @@ def train(
     ckpt = load_checkpoint(source, learner_template=fresh) if source else None
     step = int(ckpt["step"]) if ckpt else 0
     state = strip_weak_types(jax.device_put(ckpt["learner"])) if ckpt else fresh
+    reset_keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step), p.num_envs)
     env_state = None  # the envs' first states, made when first needed: a session whose budget is spent makes none
 
     def envs():
         nonlocal env_state
         if env_state is None:
-            keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(p.seed), step0), p.num_envs)
-            env_state = learner.reset(keys)
+            env_state = learner.reset(reset_keys)
             if ckpt:
                 env_state = batched.with_failures(env_state, jnp.asarray(ckpt["bin_failures"]))
         return env_state
 
-    step0 = step
     if ckpt:
         how = f"resuming from checkpoint {ckpt_path.name}" if ckpt_path else f"starting from {init_from}"
         print(f"{run_dir}: {how} at {step:,} env steps", flush=True)
@@ -284,7 +284,7 @@ def _toml_value(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return f'"{value}"'
+        return json.dumps(value)  # a TOML basic string, escapes included
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     return repr(value)
