@@ -21,7 +21,7 @@ from egohtr_rl.cache import enable_jax_compilation_cache
 from egohtr_rl.cli import main as cli_main
 
 DEMO_TASK = Path(__file__).resolve().parent / "tasks" / "climb_box_up.toml"
-DEMO_BUDGET_MIN = 15.0  # the demo stops by wall-clock, not at ppo.num_timesteps (200 M steps)
+DEMO_BUDGET_MIN = 15.0  # the demo stops by wall-clock; its ppo.num_timesteps is a ceiling beyond 15 min
 
 
 def main() -> int:

@@ -47,3 +47,22 @@ def test_paths_resolve_against_the_task_files_own_directory(tmp_path):
     task = load_task(path)
     assert task.reference == (tmp_path / "elsewhere" / "clips" / "r.npz").resolve()
     assert task.terrain_mesh == (tmp_path / "m.obj").resolve()
+
+
+def test_the_demo_stops_by_its_budget_not_by_its_step_ceiling():
+    """`python train.py` gives the demo 15 min; its step count must lie beyond what 15 min reach, or the
+    run stops early (2026-12-23: at 200 M env steps after 13.5 of the 15 min on one H100, which trains
+    it at 355-370 k env steps/s; 450 k/s is the margin). On the CPU the preset's evaluation stays."""
+    import importlib.util
+
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.presets import CPU
+
+    spec = importlib.util.spec_from_file_location("train_main", REPO / "train.py")
+    train_main = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train_main)
+    demo = load_run_config(train_main.DEMO_TASK)
+    assert demo.ppo.num_timesteps > 450_000 * 60 * train_main.DEMO_BUDGET_MIN
+    assert demo.ppo.eval_envs // 2 >= 1024  # the last evaluation scores >= 1,024 first-frame episodes
+    cpu = load_run_config(train_main.DEMO_TASK, CPU)
+    assert (cpu.ppo.eval_envs, cpu.ppo.num_evals) == (CPU["ppo"]["eval_envs"], CPU["ppo"]["num_evals"])

@@ -12,8 +12,21 @@ PROGRESS_EVERY_S = 30.0
 
 
 class ProgressLines:
-    def __init__(self, name: str, total_steps: int, start_step: int, every_s: float = PROGRESS_EVERY_S, stream=None):
+    """``budget_s``: the run's wall-clock budget (``train --time-budget-min``), of which earlier sessions
+    spent ``spent_s``; with one, a line says how much of it is gone, since the budget ends the run."""
+
+    def __init__(
+        self,
+        name: str,
+        total_steps: int,
+        start_step: int,
+        every_s: float = PROGRESS_EVERY_S,
+        stream=None,
+        budget_s: float | None = None,
+        spent_s: float = 0.0,
+    ):
         self.name, self.total = name, total_steps
+        self.budget_s, self.spent_s = budget_s, spent_s
         self.stream = stream or sys.stderr
         self.status = {"step": start_step, "phase": "compiling the first iteration", "sr": None, "sps": None}
         self.t0 = time.perf_counter()
@@ -30,11 +43,13 @@ class ProgressLines:
 
     def line(self) -> str:
         s = self.status
-        parts = [
-            f"{self.name}: {s['step']:,} of {self.total:,} env steps ({100 * s['step'] / self.total:.1f} %)",
-            f"{(time.perf_counter() - self.t0) / 60:.1f} min in this session",
-            s["phase"],
-        ]
+        session_s = time.perf_counter() - self.t0
+        if self.budget_s:
+            used = min((self.spent_s + session_s) / self.budget_s, 1.0)
+            head = f"{self.name}: {s['step']:,} env steps, {100 * used:.0f} % of the {self.budget_s / 60:.3g}-min budget"
+        else:
+            head = f"{self.name}: {s['step']:,} of {self.total:,} env steps ({100 * s['step'] / self.total:.1f} %)"
+        parts = [head, f"{session_s / 60:.1f} min in this session", s["phase"]]
         if s["sr"] is not None:
             parts.append(f"SR {100 * s['sr']:.0f} % at the last evaluation")
         if s["sps"] is not None:
@@ -49,8 +64,10 @@ class ProgressLines:
         self._stop.set()
 
 
-def progress_lines(name: str, total_steps: int, start_step: int, progress: bool) -> ProgressLines | None:
+def progress_lines(
+    name: str, total_steps: int, start_step: int, progress: bool, budget_s: float | None = None, spent_s: float = 0.0
+) -> ProgressLines | None:
     """A ``ProgressLines`` when progress is wanted and stderr is not a terminal (else tqdm's bar shows)."""
     if not progress or sys.stderr.isatty():
         return None
-    return ProgressLines(name, total_steps, start_step)
+    return ProgressLines(name, total_steps, start_step, budget_s=budget_s, spent_s=spent_s)

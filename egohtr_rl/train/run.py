@@ -133,11 +133,11 @@ def train(
         desc=cfg.task.name,
         disable=None if progress else True,
     )
-    lines = progress_lines(cfg.task.name, p.num_timesteps, step, progress)
-    t0, offset = time.perf_counter(), step
     final = (ckpt or {}).get("metrics", {}) if ckpt_path else {}  # a run started --init-from has no past of its own
     last_result = None
     wall0 = float(final.get("wall_s", 0.0))  # wall-clock of earlier sessions of this run
+    lines = progress_lines(cfg.task.name, p.num_timesteps, step, progress, time_budget_s, wall0)
+    t0, offset = time.perf_counter(), step
 
     def wall_s() -> float:
         return wall0 + time.perf_counter() - t0

@@ -27,6 +27,21 @@ def test_progress_lines_come_at_a_steady_interval_also_while_compiling():
     assert out.getvalue().splitlines()[-1] == last  # closed: no more lines
 
 
+def test_a_budgeted_run_says_how_much_of_its_budget_is_gone():
+    """With a wall-clock budget the budget ends the run, so the line counts it (earlier sessions
+    included) instead of the step ceiling."""
+    out = io.StringIO()
+    lines = ProgressLines("demo", 10**9, 5_000, every_s=10.0, stream=out, budget_s=900.0, spent_s=450.0)
+    lines.update(7_000)
+    line = lines.line()
+    lines.close()
+    assert line.startswith("demo: 7,000 env steps, 50 % of the 15-min budget, 0.0 min in this session, training")
+    assert "1,000,000,000" not in line
+    spent = ProgressLines("demo", 10, 0, every_s=10.0, stream=out, budget_s=60.0, spent_s=75.0)
+    assert "100 % of the 1-min budget" in spent.line()  # a resume past its budget says 100 %, not more
+    spent.close()
+
+
 def test_the_summary_names_each_speed_and_keeps_one_order():
     fresh = {
         "success_rate": 0.5,
