@@ -8,6 +8,7 @@
 # One step takes most of a call on one H100 (2026-12-22: warp:demo's env build, six env-only/physics
 # compilations and the 8,192-env PPO took 240 s; the matched set's first Warp compilation > 120 s),
 # so give each call one STEPS entry: STEPS=warp:demo, then alt:demo, warp:flat, jax:demo, jax:flat.
+# copies:demo is the A/B of the state-field copies (2026-12-23) against the whole-data copies before them.
 # Only ~8 files come back from a call: the logs of a step are its .json and .log.
 set -uo pipefail
 source benchmarks/device_env.sh
@@ -39,6 +40,8 @@ for spec in ${STEPS:-warp:demo}; do
             --ppo-envs 16384 --ppo-iterations 6 ;;
     jax) step "jax_$task" 560 "$site:$PWD" --physics jax --tasks "$task" --envs $envs --physics-alone \
             --ppo-envs 8192 --ppo-iterations 2 --breakdown ;;
+    copies) step "copies_$task" 560 "$site:$PWD" --physics warp --tasks "$task" --envs 8192 16384 \
+            --variants default whole-data-copies --ppo-envs 8192 --ppo-iterations 6 ;;
   esac
 done
 PYTHONPATH=$site-alt python -c "import mujoco, mujoco.mjx, warp; print('matched set:', mujoco.__version__, warp.__version__)" 2>&1 | tail -1

@@ -15,20 +15,25 @@ allocates outside JAX's pool) and the figures.
 
 Variants: ``default`` (reset pool, solver 10 / 20 iterations as mjlab's tracking task),
 ``every-step-resets`` (a reset computed for every env at every step, kept where an episode ended:
-the env before the reset pool), ``mujoco-solver`` (MuJoCo's default caps, 100 / 50 iterations).
+the env before the reset pool), ``mujoco-solver`` (MuJoCo's default caps, 100 / 50 iterations),
+``whole-data-copies`` (resets and the keep-the-last-finite-state rule copying the whole physics data,
+as before 2026-12-23, instead of its state fields).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
 from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.envs.physics import Physics
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
 from egohtr_rl.train.config import load_run_config
@@ -43,8 +48,52 @@ VARIANTS = {
     "default": {},
     "every-step-resets": {"env": {"sampling": {"reset_pool_fraction": 0.0}}},
     "mujoco-solver": {"env": {"solver_iterations": 100, "solver_ls_iterations": 50}},
+    "whole-data-copies": {},  # PATCHES
 }
 UNROLL = 24  # env steps per PPO iteration (PPOConfig.unroll_length)
+
+
+@contextlib.contextmanager
+def whole_data_copies():
+    """The env as it was before 2026-12-23: restarts and the keep-the-last-finite-state rule copied the
+    whole physics data (every batched field; Warp's shared buffers kept), and the pool's entries were
+    gathered whole, instead of the state fields alone (``egohtr_rl.envs.physics.STATE_FIELDS``)."""
+    saved = Physics.restart, Physics.revert_nonfinite, Physics.take_state
+
+    def shared(physics) -> frozenset[str]:
+        if physics.impl != "warp":
+            return frozenset()
+        from mujoco.mjx.warp import types
+
+        return frozenset(types.DATA_NON_VMAP)
+
+    def where_whole(physics, mask, new, old):
+        names = shared(physics)
+
+        def pick(path, a, b):
+            if str(getattr(path[-1], "name", path[-1])) in names:
+                return b
+            return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+
+        return jax.tree_util.tree_map_with_path(pick, new, old)
+
+    def take_whole(physics, pool, index, rest):
+        names = shared(physics)
+        return jax.tree_util.tree_map_with_path(
+            lambda path, x, y: y if str(getattr(path[-1], "name", path[-1])) in names else x[index], pool, rest
+        )
+
+    Physics.restart = lambda self, done, fresh, data: where_whole(self, done, fresh, data)
+    Physics.revert_nonfinite = lambda self, finite, data, previous: where_whole(self, finite, data, previous)
+    Physics.take_state = take_whole
+    try:
+        yield
+    finally:
+        Physics.restart, Physics.revert_nonfinite, Physics.take_state = saved
+
+
+# variants that change the env's code rather than its configuration, applied while they are measured
+PATCHES = {"whole-data-copies": whole_data_copies}
 
 
 def peak_memory_gb() -> float:
@@ -275,24 +324,26 @@ def main() -> None:
             for variant in args.variants:
                 if not args.envs:
                     break
-                cfg = load_run_config(task, overrides(variant, physics))
-                env = make_env(cfg.task, cfg.env, num_worlds=max(args.envs))
-                for n in args.envs:
-                    record("env-only", name, label(variant, physics), n, env_only(env, n))
-                    if args.physics_alone:
-                        record("physics", name, label(variant, physics), n, physics_alone(env, n))
+                with PATCHES.get(variant, contextlib.nullcontext)():
+                    cfg = load_run_config(task, overrides(variant, physics))
+                    env = make_env(cfg.task, cfg.env, num_worlds=max(args.envs))
+                    for n in args.envs:
+                        record("env-only", name, label(variant, physics), n, env_only(env, n))
+                        if args.physics_alone:
+                            record("physics", name, label(variant, physics), n, physics_alone(env, n))
             if args.skip_ppo:
                 continue
             for variant in ppo_variants:
-                for n in args.ppo_envs:
-                    steps = args.ppo_steps if args.ppo_iterations is None else 2 * args.ppo_iterations * n * UNROLL
-                    sps = full_ppo(task, overrides(variant, physics), n, steps)
-                    record("full PPO", name, label(variant, physics), n, sps)
-                    if args.breakdown:
-                        b = ppo_breakdown(task, overrides(variant, physics), n)
-                        sps = b["env_steps_per_iteration"] / b["iteration_s"]
-                        parts = {k: b[k] for k in ("rollout_s", "update_s", "iteration_s")}
-                        record("PPO parts", name, label(variant, physics), n, sps, **parts)
+                with PATCHES.get(variant, contextlib.nullcontext)():
+                    for n in args.ppo_envs:
+                        steps = args.ppo_steps if args.ppo_iterations is None else 2 * args.ppo_iterations * n * UNROLL
+                        sps = full_ppo(task, overrides(variant, physics), n, steps)
+                        record("full PPO", name, label(variant, physics), n, sps)
+                        if args.breakdown:
+                            b = ppo_breakdown(task, overrides(variant, physics), n)
+                            sps = b["env_steps_per_iteration"] / b["iteration_s"]
+                            parts = {k: b[k] for k in ("rollout_s", "update_s", "iteration_s")}
+                            record("PPO parts", name, label(variant, physics), n, sps, **parts)
 
 
 if __name__ == "__main__":

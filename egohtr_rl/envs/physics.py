@@ -299,41 +299,70 @@ class Physics:
         kind = InternalsReader if self.impl == "jax" else SensorReader
         return kind(model, geom_penalised_body, num_penalised)
 
-    def select(self, keep_new: jax.Array, new, old):
-        """``new`` where ``keep_new`` (a scalar of one env, or a leading batch axis), else ``old``.
-        Warp's data has buffers that every world of a batch shares (``shared_fields``): those stay ``old``'s."""
+    def restart(self, done: jax.Array, fresh, data):
+        """``data`` with ``fresh``'s state fields (``STATE_FIELDS``) where ``done`` (a scalar of one
+        env, or a leading batch axis): an episode that starts again. Every other field stays ``data``'s
+        (finite, by ``revert_nonfinite``): the next step recomputes it from the state."""
+        return data.replace(**_where_fields(done, fresh, data, state_fields(data)))
 
-        def pick(a, b):
-            mask = jnp.reshape(keep_new, keep_new.shape + (1,) * (a.ndim - keep_new.ndim))
-            return jnp.where(mask, a, b)
-
+    def revert_nonfinite(self, finite: jax.Array, data, previous):
+        """``data`` where ``finite``, else ``data`` with ``previous``'s state fields and, on Warp, the
+        fields its step reads before it rewrites them (``WARP_STALE_READ``): a blown-up step goes back
+        to the state it started from, and nothing it left can reach the next step. Its other fields
+        are garbage until that step recomputes them."""
+        data = data.replace(**_where_fields(finite, data, previous, state_fields(data)))
         if self.impl != "warp":
-            return jax.tree_util.tree_map(pick, new, old)
-        shared = shared_fields()
-        return jax.tree_util.tree_map_with_path(
-            lambda path, a, b: b if _leaf_name(path) in shared else pick(a, b), new, old
-        )
+            return data
+        stale = _where_fields(finite, data._impl, previous._impl, WARP_STALE_READ)
+        return data.replace(_impl=data._impl.replace(**stale))
 
-    def gather(self, pool, index: jax.Array, like):
-        """Entries ``index`` of a batched ``pool`` of data, with ``like``'s shared buffers (Warp)."""
-        if self.impl != "warp":
-            return jax.tree_util.tree_map(lambda x: x[index], pool)
-        shared = shared_fields()
-        return jax.tree_util.tree_map_with_path(
-            lambda path, x, y: y if _leaf_name(path) in shared else x[index], pool, like
-        )
+    def take_state(self, pool, index: jax.Array, rest):
+        """``rest`` with the state fields of a batched ``pool``'s entries ``index``."""
+        return rest.replace(**{f: getattr(pool, f)[index] for f in state_fields(rest)})
 
 
-def shared_fields() -> frozenset[str]:
-    """Fields of Warp's data that the worlds of a batch share (contact buffers, counts)."""
-    from mujoco.mjx.warp import types  # lazy: only with the Warp implementation installed and chosen
+def _where_fields(mask: jax.Array, new, old, fields: tuple[str, ...]) -> dict:
+    """Each of ``fields``: ``new``'s where ``mask`` (broadcast over the trailing axes), else ``old``'s."""
 
-    return frozenset(types.DATA_NON_VMAP)
+    def pick(a, b):
+        return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+
+    return {f: pick(getattr(new, f), getattr(old, f)) for f in fields}
 
 
-def _leaf_name(path) -> str:
-    key = path[-1]
-    return str(getattr(key, "name", getattr(key, "key", key)))
+# What carries an env from one control step to the next: MuJoCo's full physics state, the user's inputs
+# and the solver's warm start (mjSTATE_FULLPHYSICS | mjSTATE_USER | mjSTATE_WARMSTART, as mjx.Data names
+# them). A step recomputes every other field (mj_forward) before it reads it, so the resets and the
+# keep-the-last-finite-state rule copy these alone: on the demo one env's Warp data is ~137 KB and these
+# ~2 KB (2026-12-23), where copying the whole data three times a step moved ~3 GB per step at 8,192
+# envs. tests/envs/test_physics.py: a step from these fields over garbage equals the step from the data.
+STATE_FIELDS = (
+    "time",
+    "qpos",
+    "qvel",
+    "act",
+    "history",
+    "qacc_warmstart",
+    "plugin_state",
+    "ctrl",
+    "qfrc_applied",
+    "xfrc_applied",
+    "eq_active",
+    "mocap_pos",
+    "mocap_quat",
+    "userdata",
+)
+
+
+# Fields of Warp's data (``_impl``) that its step reads before it rewrites them: entries of the sparse
+# constraint Jacobian past the step's own rows, which enter multiplied by zero. Any finite values do
+# (another state's give the same step), NaN does not (tests/envs/test_physics.py).
+WARP_STALE_READ = ("efc__J", "efc__D")
+
+
+def state_fields(data) -> tuple[str, ...]:
+    """The ``STATE_FIELDS`` that ``data`` has (MJX's data has them all; the native stepper's a subset)."""
+    return tuple(f for f in STATE_FIELDS if hasattr(data, f))
 
 
 # MuJoCo's most contacts between a robot collider of this type and a terrain plane, box or convex hull

@@ -296,8 +296,8 @@ class TrackingEnv(Env):
         reward = jnp.where(finite & jnp.isfinite(reward), reward, 0.0)
         steps = info["steps"] + 1
         truncated = ((frame >= self.ref.num_frames - 1) | (steps >= self.max_episode_steps)) & ~terminated
-        # a non-finite state never leaves the env: keep the last finite one (the wrapper resets it)
-        data = self.physics.select(finite, data, state.pipeline_state)
+        # a non-finite state never leaves the env: it goes back to the last finite one (the wrapper resets it)
+        data = self.physics.revert_nonfinite(finite, data, state.pipeline_state)
         info.update(
             rng=rng,
             frame=frame,

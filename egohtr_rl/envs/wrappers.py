@@ -128,7 +128,7 @@ class AdaptiveStartWrapper(Wrapper):
             mask = jnp.reshape(done, (n,) + (1,) * (new.ndim - 1))
             return jnp.where(mask, new, old)
 
-        pipeline_state = self.tenv.physics.select(done, fresh["pipeline_state"], nstate.pipeline_state)
+        pipeline_state = self.tenv.physics.restart(done, fresh["pipeline_state"], nstate.pipeline_state)
         obs = jax.tree_util.tree_map(pick, fresh["obs"], nstate.obs)
         info = dict(nstate.info)
         for key in FRESH_KEYS:
@@ -158,7 +158,7 @@ class AdaptiveStartWrapper(Wrapper):
         taken = pool_next + jnp.cumsum(done.astype(jnp.int32)) - 1  # running index of each env's draw
         rest = {k: v for k, v in pool.items() if k != "pipeline_state"}
         fresh = jax.tree_util.tree_map(lambda x: x[taken % size], rest)
-        fresh["pipeline_state"] = self.tenv.physics.gather(pool["pipeline_state"], taken % size, like)
+        fresh["pipeline_state"] = self.tenv.physics.take_state(pool["pipeline_state"], taken % size, like)
         rng = jax.vmap(jax.random.fold_in)(fresh["info"]["rng"], jnp.maximum(taken, 0) // size)
         fresh["info"] = {**fresh["info"], "rng": rng}
         return fresh, pool_next + jnp.sum(done.astype(jnp.int32))

@@ -46,7 +46,8 @@ class ProgressLines:
         session_s = time.perf_counter() - self.t0
         if self.budget_s:
             used = min((self.spent_s + session_s) / self.budget_s, 1.0)
-            head = f"{self.name}: {s['step']:,} env steps, {100 * used:.0f} % of the {self.budget_s / 60:.3g}-min budget"
+            budget = f"{100 * used:.0f} % of the {self.budget_s / 60:.3g}-min budget"
+            head = f"{self.name}: {s['step']:,} env steps, {budget}"
         else:
             head = f"{self.name}: {s['step']:,} of {self.total:,} env steps ({100 * s['step'] / self.total:.1f} %)"
         parts = [head, f"{session_s / 60:.1f} min in this session", s["phase"]]

@@ -240,3 +240,78 @@ def test_a_warp_training_counts_solver_caps_and_stops_on_dropped_contacts(warp_e
 
     last = read_metrics(run)[-1]
     assert int(last["env_steps"]) == 6144 and 0.0 <= float(last["solver_cap_per_step"]) <= 1.0
+
+
+TUMBLER_XML = """
+<mujoco>
+  <option timestep="0.005"/>
+  <worldbody>
+    <geom type="plane" size="2 2 0.1"/>
+    <body name="torso" pos="0 0 0.4">
+      <freejoint/>
+      <geom type="box" size="0.1 0.08 0.05" mass="2"/>
+      <body name="leg" pos="0.1 0 0">
+        <joint name="hip" type="hinge" axis="0 1 0" range="-1.5 1.5"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="0.5"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><position joint="hip" kp="40"/></actuator>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize("impl", ["jax", "warp"])
+def test_a_step_reads_only_the_state_fields_that_resets_copy(impl):
+    """A restart copies ``STATE_FIELDS`` alone (``Physics.restart``, ``take_state``), so the next step
+    must depend on nothing else: a step from those fields over another state's data, its floats NaN
+    (but for Warp's ``WARP_STALE_READ``, left finite), equals the step from the whole data, with
+    contacts, a joint limit and the solver's warm start engaged. A blown-up step reverted by
+    ``revert_nonfinite`` then steps as the state it started from."""
+    from egohtr_rl.envs.physics import STATE_FIELDS, WARP_STALE_READ
+
+    if impl == "warp":
+        pytest.importorskip("warp", reason="the Warp implementation needs warp-lang: pip install -e .[dev,warp]")
+    model = mujoco.MjModel.from_xml_string(TUMBLER_XML)
+    physics = Physics(impl=impl, contacts_per_env=16, constraint_rows_per_env=64)
+    mx = physics.put_model(model)
+    step = jax.jit(lambda d: mjx.step(mx, d))
+
+    def settled(hip_target: float, tilt: float):
+        d = physics.make_data(mx, model)
+        d = d.replace(qpos=d.qpos.at[4].set(tilt), ctrl=jnp.full_like(d.ctrl, hip_target))
+        for _ in range(60):  # falls onto the plane, the leg pushed to its limit
+            d = step(d)
+        return d
+
+    def nan_floats(tree):
+        return jax.tree_util.tree_map(
+            lambda x: jnp.full_like(x, jnp.nan) if jnp.issubdtype(x.dtype, jnp.floating) else x, tree
+        )
+
+    def expect_same_step(got, want):
+        for name in ("qpos", "qvel", "qacc_warmstart", "sensordata", "qfrc_constraint"):
+            np.testing.assert_array_equal(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)), name)
+        for name in ("xpos", "cvel"):  # the world body's entries never change: Warp does not rewrite them
+            np.testing.assert_array_equal(np.asarray(getattr(got, name))[1:], np.asarray(getattr(want, name))[1:], name)
+
+    data, other = settled(1.6, 0.3), settled(-1.0, -0.2)
+    assert float(jnp.abs(data.qacc_warmstart).max()) > 0  # the warm start is in play
+    garbage = nan_floats(other)
+    if impl == "warp":
+        finite = {f: getattr(other._impl, f) for f in WARP_STALE_READ}
+        garbage = garbage.replace(_impl=garbage._impl.replace(**finite))
+    restarted = physics.restart(jnp.asarray(True), data, garbage)
+    for name in STATE_FIELDS:
+        np.testing.assert_array_equal(np.asarray(getattr(restarted, name)), np.asarray(getattr(data, name)))
+    assert np.isnan(np.asarray(restarted.xpos)).all()  # everything else is the garbage
+    expect_same_step(step(restarted), step(data))
+    np.testing.assert_array_equal(np.asarray(physics.restart(jnp.asarray(False), data, other).qpos), other.qpos)
+
+    blown = physics.revert_nonfinite(jnp.asarray(False), nan_floats(other), data)
+    expect_same_step(step(blown), step(data))
+    kept = physics.revert_nonfinite(jnp.asarray(True), other, data)
+    np.testing.assert_array_equal(np.asarray(kept.qpos), np.asarray(other.qpos))
+
+    taken = physics.take_state(jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), data), 1, other)
+    np.testing.assert_array_equal(np.asarray(taken.qvel), np.asarray(data.qvel))
