@@ -334,8 +334,8 @@ def _where_fields(mask: jax.Array, new, old, fields: tuple[str, ...]) -> dict:
 # and the solver's warm start (mjSTATE_FULLPHYSICS | mjSTATE_USER | mjSTATE_WARMSTART, as mjx.Data names
 # them). A step recomputes every other field (mj_forward) before it reads it, so the resets and the
 # keep-the-last-finite-state rule copy these alone: on the demo one env's Warp data is ~137 KB and these
-# ~2 KB (2026-12-23), where copying the whole data three times a step moved ~3 GB per step at 8,192
-# envs. tests/envs/test_physics.py: a step from these fields over garbage equals the step from the data.
+# ~2 KB (2026-12-23); the whole data, copied three times a step before, is ~1.1 GB at 8,192 envs.
+# tests/envs/test_physics.py: a step from these fields over garbage equals the step from the data.
 STATE_FIELDS = (
     "time",
     "qpos",
