@@ -6,7 +6,8 @@
 # (half from the first frame) and sends the run back; `first_step` trains the first-step task for
 # BUDGET_MIN minutes with frequent evaluations (time to SR >= 0.8). Each mode sends back what it has in
 # $OUT (train.log, metrics.csv; eval and first_step: a tar with the newest checkpoint, xz).
-#   MODE=start WAIT_S=540 bash benchmarks/main_job_gpu.sh   # the call that carries the last warp part
+#   MODE=start WAIT_S=540 [WARM=1] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
+#       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
 #   MODE=eval  EVAL_ENVS=2048 bash benchmarks/main_job_gpu.sh
 #   MODE=first_step BUDGET_MIN=4 bash benchmarks/main_job_gpu.sh
@@ -38,6 +39,13 @@ case $mode in
   start)
     [[ -f $root/pid ]] && kill -0 "$(cat "$root/pid")" 2>/dev/null && { echo "already running"; follow "${WAIT_S:-540}"; exit; }
     rm -rf "$root" && mkdir -p "$root"
+    if [[ ${WARM:-0} == 1 ]]; then  # a machine as a user's after a first run: Warp's kernels and the
+      # programs of the same shapes compiled and cached (2026-12-23 on a fresh H100: 171 s to the first
+      # PPO iteration, against 26 s on a machine that had compiled them)
+      t0=$SECONDS
+      python train.py --out /tmp/main_job_warm --steps 1 --time-budget-min 10 >"$root/warm.log" 2>&1  # one iteration
+      echo "warmed in $((SECONDS - t0)) s"
+    fi
     setsid nohup python train.py --out "$run" >"$root/train.log" 2>&1 </dev/null &
     echo $! >"$root/pid"
     follow "${WAIT_S:-540}"
