@@ -301,8 +301,9 @@ class Physics:
 
     def restart(self, done: jax.Array, fresh, data):
         """``data`` with ``fresh``'s state fields (``STATE_FIELDS``) where ``done`` (a scalar of one
-        env, or a leading batch axis): an episode that starts again. Every other field stays ``data``'s
-        (finite, by ``revert_nonfinite``): the next step recomputes it from the state."""
+        env, or a leading batch axis): an episode that starts again. Every other field stays ``data``'s:
+        the next step recomputes it from the state (what Warp reads first, ``WARP_STALE_READ``, is
+        finite by ``revert_nonfinite``)."""
         return data.replace(**_where_fields(done, fresh, data, state_fields(data)))
 
     def revert_nonfinite(self, finite: jax.Array, data, previous):
