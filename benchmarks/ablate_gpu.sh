@@ -6,7 +6,7 @@
 #   MODE=calibrate TASKS="..." BUDGET_MIN=M bash benchmarks/ablate_gpu.sh
 #       one pi1 run per task (the task's own settings), all at once on the GPU, each for M minutes of
 #       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
-#   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] bash benchmarks/ablate_gpu.sh
+#   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] [ENVS=E] bash benchmarks/ablate_gpu.sh
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/ or root_noise/ here);
 #       cells already in the store that came with this checkout are skipped
@@ -16,6 +16,10 @@ source benchmarks/device_env.sh
 python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 evals=(--set ppo.num_evals="${NUM_EVALS:-12}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
+# ENVS=N trains each run with N envs (default: the task's 8,192): smaller runs packed RUNS_PER_DEVICE to
+# a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to SR 0.8 with 256
+# envs on the CPU, 94-110 M with 8,192 on one GPU)
+[[ -n ${ENVS:-} ]] && evals+=(--set ppo.num_envs="$ENVS")
 case ${MODE:?MODE=calibrate|contact-reward|root-noise} in
   calibrate)
     read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
