@@ -8,7 +8,8 @@
 # One step takes most of a call on one H100 (2026-12-22: warp:demo's env build, six env-only/physics
 # compilations and the 8,192-env PPO took 240 s; the matched set's first Warp compilation > 120 s),
 # so give each call one STEPS entry: STEPS=warp:demo, then alt:demo, warp:flat, jax:demo, jax:flat.
-# copies:demo is the A/B of the state-field copies (2026-12-23) against the whole-data copies before them.
+# copies:demo is the A/B of the state-field copies (2026-12-23) against the whole-data copies before them;
+# parts:demo the env's own share part by part (env-only, each variant without one group of its terms).
 # Only ~8 files come back from a call: the logs of a step are its .json and .log.
 set -uo pipefail
 source benchmarks/device_env.sh
@@ -42,6 +43,8 @@ for spec in ${STEPS:-warp:demo}; do
             --ppo-envs 8192 --ppo-iterations 2 --breakdown ;;
     copies) step "copies_$task" 560 "$site:$PWD" --physics warp --tasks "$task" --envs 8192 16384 \
             --variants default whole-data-copies --ppo-envs 8192 --ppo-iterations 6 ;;
+    parts) step "parts_$task" 560 "$site:$PWD" --physics warp --tasks "$task" --envs 8192 --skip-ppo \
+            --variants default no-height-scan no-contact-terms one-reward-term ;;
   esac
 done
 PYTHONPATH=$site-alt python -c "import mujoco, mujoco.mjx, warp; print('matched set:', mujoco.__version__, warp.__version__)" 2>&1 | tail -1

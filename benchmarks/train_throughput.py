@@ -17,7 +17,11 @@ Variants: ``default`` (reset pool, solver 10 / 20 iterations as mjlab's tracking
 ``every-step-resets`` (a reset computed for every env at every step, kept where an episode ended:
 the env before the reset pool), ``mujoco-solver`` (MuJoCo's default caps, 100 / 50 iterations),
 ``whole-data-copies`` (resets and the keep-the-last-finite-state rule copying the whole physics data,
-as before 2026-12-23, instead of its state fields).
+as before 2026-12-23, instead of its state fields). The env's own share part by part, each against
+``default`` in env-only mode: ``no-height-scan`` (the scan observation off), ``no-contact-terms`` (the
+contact reward, the undesired-contact penalty and the foot-load observation off; the loads are still
+read for the metrics), ``one-reward-term``
+(only ``body_pos`` rewarded).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import jax
 import jax.numpy as jnp
 
 from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.envs.config import EnvConfig, RewardConfig
 from egohtr_rl.envs.physics import Physics
 from egohtr_rl.envs.setup import make_env
 from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
@@ -49,6 +54,15 @@ VARIANTS = {
     "every-step-resets": {"env": {"sampling": {"reset_pool_fraction": 0.0}}},
     "mujoco-solver": {"env": {"solver_iterations": 100, "solver_ls_iterations": 50}},
     "whole-data-copies": {},  # PATCHES
+    # the env's own share, part by part (env-only against default): each drops one group of its work
+    "no-height-scan": {"env": {"height_scan": False}},
+    "no-contact-terms": {
+        "env": {
+            "rewards": {"terms": [t for t in RewardConfig().terms if t not in ("contact", "undesired_contacts")]},
+            "observations": [o for o in EnvConfig().observations if o != "foot_loads"],
+        }
+    },
+    "one-reward-term": {"env": {"rewards": {"terms": ["body_pos"]}}},
 }
 UNROLL = 24  # env steps per PPO iteration (PPOConfig.unroll_length)
 
