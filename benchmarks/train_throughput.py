@@ -34,9 +34,9 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 from egohtr_rl.cache import enable_jax_compilation_cache
+from egohtr_rl.envs import jmath
 from egohtr_rl.envs.config import EnvConfig, RewardConfig
 from egohtr_rl.envs.physics import Physics
 from egohtr_rl.envs.setup import make_env
@@ -87,7 +87,7 @@ def whole_data_copies():
         def pick(path, a, b):
             if str(getattr(path[-1], "name", path[-1])) in names:
                 return b
-            return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+            return jmath.where_leading(mask, a, b)
 
         return jax.tree_util.tree_map_with_path(pick, new, old)
 

@@ -1,4 +1,4 @@
-"""Quaternion helpers in JAX (wxyz), shaped (..., 4)."""
+"""JAX helpers: quaternions (wxyz), shaped (..., 4), and a select by a mask over leading axes."""
 
 from __future__ import annotations
 
@@ -72,3 +72,9 @@ def quat_from_euler_small(roll, pitch, yaw_):
         ],
         axis=-1,
     )
+
+
+def where_leading(mask, a, b):
+    """``a`` where ``mask`` (its axes the leading ones of ``a`` and ``b``: one env's scalar, or a batch
+    axis), else ``b``."""
+    return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)

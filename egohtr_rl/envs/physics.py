@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from egohtr_rl.envs import jmath
 from egohtr_rl.envs import rewards as R
 from egohtr_rl.envs.native import Actuation, NativeSim, usable_cores
 from egohtr_rl.errors import InputError
@@ -324,11 +325,7 @@ class Physics:
 
 def _where_fields(mask: jax.Array, new, old, fields: tuple[str, ...]) -> dict:
     """Each of ``fields``: ``new``'s where ``mask`` (broadcast over the trailing axes), else ``old``'s."""
-
-    def pick(a, b):
-        return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
-
-    return {f: pick(getattr(new, f), getattr(old, f)) for f in fields}
+    return {f: jmath.where_leading(mask, getattr(new, f), getattr(old, f)) for f in fields}
 
 
 # What carries an env from one control step to the next: MuJoCo's full physics state, the user's inputs

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import State, Wrapper
 
+from egohtr_rl.envs import jmath
 from egohtr_rl.envs.sampling import (
     bin_bounds,
     bin_probabilities,
@@ -125,8 +126,7 @@ class AdaptiveStartWrapper(Wrapper):
             fresh = self._fresh(k_fresh, kept["bin_failures"], n)
 
         def pick(new, old):
-            mask = jnp.reshape(done, (n,) + (1,) * (new.ndim - 1))
-            return jnp.where(mask, new, old)
+            return jmath.where_leading(done, new, old)
 
         pipeline_state = self.tenv.physics.restart(done, fresh["pipeline_state"], nstate.pipeline_state)
         obs = jax.tree_util.tree_map(pick, fresh["obs"], nstate.obs)
