@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 import time
 from pathlib import Path
 
@@ -35,7 +36,10 @@ def test_a_budgeted_run_says_how_much_of_its_budget_is_gone():
     lines.update(7_000)
     line = lines.line()
     lines.close()
-    assert line.startswith("demo: 7,000 env steps, 50 % of the 15-min budget, 0.0 min in this session, training")
+    # the session's minutes come from the clock (a stalled machine may show 0.1); the share rounds to
+    # 50 % for up to 4.5 s of it
+    budget = r"demo: 7,000 env steps, 50 % of the 15-min budget"
+    assert re.fullmatch(budget + r", \d+\.\d min in this session, training", line)
     assert "1,000,000,000" not in line
     spent = ProgressLines("demo", 10, 0, every_s=10.0, stream=out, budget_s=60.0, spent_s=75.0)
     assert "100 % of the 1-min budget" in spent.line()  # a resume past its budget says 100 %, not more
