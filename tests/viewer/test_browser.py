@@ -157,16 +157,19 @@ def project(point, position, look_at, fov_rad, size) -> np.ndarray:
     return np.array([size[0] / 2 + f * d @ right / (d @ fwd), size[1] / 2 - f * d @ up / (d @ fwd)])
 
 
-def wait_for_pixels(page, path: Path, min_pixels: int = 300, timeout_s: float = 240.0) -> np.ndarray:
-    """Screenshots until the G1 shows: software WebGL on two cores takes tens of seconds to draw the
-    first frames in full colour (the scene fades in while the recording loads). Each with no notice
-    over the scene."""
+ROBOT_PIXELS = 300  # more G1-coloured pixels than this: the G1 is on the canvas
+
+
+def wait_for_pixels(page, path: Path, timeout_s: float = 240.0) -> np.ndarray:
+    """Screenshots until the G1 shows (more than ``ROBOT_PIXELS``, as the checks after it require):
+    software WebGL on two cores takes tens of seconds to draw the first frames in full colour (the
+    scene fades in while the recording loads). Each with no notice over the scene."""
     deadline = time.time() + timeout_s
     while True:
         check_no_notice(page)
         page.screenshot(path=path, timeout=120_000)
         mask = robot_mask(path)
-        if mask.sum() >= min_pixels or time.time() > deadline:
+        if mask.sum() > ROBOT_PIXELS or time.time() > deadline:
             return mask
         page.wait_for_timeout(2000)
 
@@ -188,7 +191,7 @@ def other_pose_shows(page, mask: np.ndarray, path: Path, tries: int = 6) -> bool
 def check_pelvis_pixel(mask: np.ndarray, pelvis_w, position, look_at, fov) -> np.ndarray:
     """The pelvis projects inside the G1's silhouette (2nd-98th percentiles: a few anti-aliased edges
     of the page's blues pass the colour test), near its horizontal middle; returns that pixel."""
-    assert mask.sum() > 300, "the G1 is not on the canvas"
+    assert mask.sum() > ROBOT_PIXELS, "the G1 is not on the canvas"
     ys, xs = np.nonzero(mask)
     want = project(pelvis_w, position, look_at, fov, VIEWPORT)
     (x_lo, x_hi), (y_lo, y_hi) = np.percentile(xs, [2, 98]), np.percentile(ys, [2, 98])
@@ -283,14 +286,15 @@ def test_recorded_folders_play_from_a_static_server(browser, tmp_path, zero_poli
         for page_name, shot, paused_shot in pages:
             page = open_page(browser, f"http://127.0.0.1:{port}/{page_name}")
             mask = wait_for_pixels(page, tmp_path / "a.png")
-            assert mask.sum() > 300, f"{page_name}: the G1 is not on the canvas"
+            assert mask.sum() > ROBOT_PIXELS, f"{page_name}: the G1 is not on the canvas"
             if shot:
                 keep(tmp_path / "a.png", shot)
             # the recording plays: a picture a little later shows the G1 in another pose
             assert other_pose_shows(page, mask, tmp_path / "b.png"), f"{page_name}: the timeline does not play"
             if paused_shot:
                 seek_to_start(page)
-                assert wait_for_pixels(page, tmp_path / "c.png").sum() > 300, f"{page_name}: no G1 at the start"
+                start = wait_for_pixels(page, tmp_path / "c.png")
+                assert start.sum() > ROBOT_PIXELS, f"{page_name}: no G1 at the start"
                 keep(tmp_path / "c.png", paused_shot)
             page.close()
     finally:
