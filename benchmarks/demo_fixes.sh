@@ -5,7 +5,7 @@
 # the runs it finds in RUNS on the warm machine). FRESH=1 starts them from scratch; otherwise they
 # fine-tune the checkpoint in .warp-stage/extra/ (the 378 M-step Warp run of the demo,
 # ../shared/results/demo_warp_h100). The runs' records come back in $OUT/demo_fixes.tar, with each
-# run's newest checkpoint (xz).
+# run's newest checkpoint (xz) beside it.
 set -uo pipefail
 source benchmarks/device_env.sh
 init=()
@@ -23,10 +23,11 @@ python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" "${
   --set ppo.eval_envs="${EVAL_ENVS:-1024}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
 nvidia-smi --query-gpu=memory.used --format=csv
 python benchmarks/run_summary.py "$out"
-rm -rf /tmp/back && mkdir -p /tmp/back
+# the records in one tar, each run's newest checkpoint (xz) in a file of its own: a file that comes
+# back holds at most 16 MiB, and two checkpoints together are more
+tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
 for ck in "$out"/*/checkpoints; do
   newest=$(ls "$ck"/step_*.msgpack 2>/dev/null | tail -1)
-  back=/tmp/back/$(basename "$(dirname "$ck")")
-  [[ -n $newest ]] && mkdir -p "$back" && xz -T0 -3 -c "$newest" > "$back/$(basename "$newest").xz"
+  [[ -n $newest ]] && xz -T0 -3 -c "$newest" > "$OUT/$(basename "$(dirname "$ck")")-$(basename "$newest").xz"
 done
-tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' . -C /tmp/back .
+ls -l "$OUT"
