@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from egohtr_rl.envs.native import usable_cores
+from egohtr_rl.envs.pushes import PushConfig
 from egohtr_rl.envs.sampling import SamplingConfig
 
 
@@ -84,7 +85,10 @@ class ResetNoise:
     rot_rad: float = 0.1
     yaw_rad: float = 0.2
     joint_pos_rad: float = 0.1
-    lin_vel_m_s: float = 0.5
+    lin_vel_m_s: float = 0.5  # x and y (world frame)
+    # z; BeyondMimic's range is +-0.2 m/s (mjlab's tracking task, VELOCITY_RANGE), this project's has
+    # been 0.5 on all three axes. On the demo only x and y matter (docs/results/demo_fixes/README.md)
+    lin_vel_z_m_s: float = 0.5
     ang_vel_rad_s: float = 0.5
 
 
@@ -117,6 +121,7 @@ class EnvConfig:
     reset_noise: ResetNoise = field(default_factory=ResetNoise)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    pushes: PushConfig = field(default_factory=PushConfig)  # random pushes in training (BeyondMimic's)
     height_scan: bool = True
     scan_size_m: tuple[float, float] = (1.6, 1.0)
     scan_spacing_m: float = 0.1

@@ -19,6 +19,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from egohtr_rl.envs import jmath
+from egohtr_rl.envs import pushes as P
 from egohtr_rl.envs import rewards as R
 from egohtr_rl.envs import terms as T
 from egohtr_rl.envs.actuation import pd_command
@@ -63,6 +64,8 @@ def reference_from_motion(motion: RobotMotion, joint_names: tuple[str, ...]) -> 
     )
 
 
+PUSH_STREAM = 7  # fold_in index of the push draws (egohtr_rl/envs/pushes.py) in the env's keys
+
 # The failure conditions, in the order eval.json counts them: TerminationConfig's thresholds (a threshold
 # of 0 turns its condition off), then a physics state that blew up.
 TERMINATIONS = ("anchor_height", "gravity", "end_effector_height", "foot_pos_xy", "nonfinite")
@@ -92,6 +95,7 @@ class TrackingEnv(Env):
         T.check_terms(config)
         check_physics(config)
         check_sampling(config.sampling)
+        P.check_pushes(config.pushes)
         self.cfg = config
         self.physics = Physics(
             config.physics,
@@ -229,7 +233,8 @@ class TrackingEnv(Env):
         joints = jnp.clip(
             self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad), *self._soft_limits(frame)
         )
-        lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), n.lin_vel_m_s)
+        lin_range = jnp.array([n.lin_vel_m_s, n.lin_vel_m_s, n.lin_vel_z_m_s])
+        lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), lin_range)
         ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.qadr].set(joints)
@@ -252,6 +257,8 @@ class TrackingEnv(Env):
             "steps": jnp.zeros((), jnp.float32),
             "last_action": jnp.zeros(self.action_size),
             "load_history": jnp.zeros((self.cfg.rewards.contact_window_steps, 2)),
+            # its own stream of keys[7], so that the other draws stay as they were before pushes existed
+            "push_in_steps": P.steps_to_next_push(jax.random.fold_in(keys[7], PUSH_STREAM), self.cfg.pushes, self.dt_s),
             "truncation": jnp.zeros(()),
             "terminated": jnp.zeros(()),
             "nonfinite": jnp.zeros(()),
@@ -275,7 +282,27 @@ class TrackingEnv(Env):
         """(physics state to step from, joint target): what a control step hands the physics."""
         target = self.default_joint_pos + self.action_scale * action
         data0 = self.physics.clear_flags(state.pipeline_state)
+        if self.cfg.pushes.enabled:
+            data0 = data0.replace(qvel=self._pushed_qvel(data0, state.info))
         return data0.replace(xfrc_applied=self._applied_wrenches(state.info["dr"])), target
+
+    def _push_now(self, info) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+        """(whether this step pushes, linear and angular push velocity in the world frame, control
+        steps to the next push): drawn from the step's key, so that the physics input and
+        ``after_physics`` draw the same push. The episode's ``dr["velocity_push"]`` scales it (0 in
+        evaluation)."""
+        key = jax.random.fold_in(info["rng"], PUSH_STREAM)
+        k_vel, k_next = jax.random.split(key)
+        due = info["push_in_steps"] <= 1
+        lin_w, ang_w = P.push_velocity_w(k_vel, self.cfg.pushes)
+        scale = jnp.where(due, info["dr"]["velocity_push"], 0.0)
+        return due, scale * lin_w, scale * ang_w, P.steps_to_next_push(k_next, self.cfg.pushes, self.dt_s)
+
+    def _pushed_qvel(self, data, info) -> jax.Array:
+        """The free joint's velocity with this step's push added (its angular part is in the body frame)."""
+        _, lin_w, ang_w, _ = self._push_now(info)
+        ang_b = jmath.quat_rotate_inv(data.qpos[3:7], ang_w)
+        return data.qvel.at[0:3].add(lin_w).at[3:6].add(ang_b)
 
     def after_physics(self, state: State, action: jax.Array, data) -> State:
         """The control step's result from the physics state ``data`` it ended in: rewards, terminations,
@@ -298,6 +325,9 @@ class TrackingEnv(Env):
         truncated = ((frame >= self.ref.num_frames - 1) | (steps >= self.max_episode_steps)) & ~terminated
         # a non-finite state never leaves the env: it goes back to the last finite one (the wrapper resets it)
         data = self.physics.revert_nonfinite(finite, data, state.pipeline_state)
+        if self.cfg.pushes.enabled:
+            due, _, _, next_push = self._push_now(state.info)
+            info["push_in_steps"] = jnp.where(due, next_push, state.info["push_in_steps"] - 1)
         info.update(
             rng=rng,
             frame=frame,
@@ -358,8 +388,10 @@ class TrackingEnv(Env):
             "push_n": jnp.zeros((2, 2)),
             "friction": jnp.ones(()),
         }
+        # velocity pushes (``env.pushes``) scaled like the foot pushes: 0 in evaluation
+        velocity_push = {"velocity_push": push_scale * jnp.ones(())}
         if not hw.enabled:
-            return nominal | {"obs_noise": jnp.zeros(())}
+            return nominal | {"obs_noise": jnp.zeros(())} | velocity_push
         k = jax.random.split(rng, 5)
         drawn = {
             "kp": jax.random.uniform(k[0], (n,), minval=hw.kp_scale[0], maxval=hw.kp_scale[1]),
@@ -369,7 +401,7 @@ class TrackingEnv(Env):
             "friction": jax.random.uniform(k[4], (), minval=hw.friction[0], maxval=hw.friction[1]),
         }
         out = {name: nominal[name] + hardware_scale * (drawn[name] - nominal[name]) for name in nominal}
-        return out | {"obs_noise": hardware_scale * jnp.ones(())}
+        return out | {"obs_noise": hardware_scale * jnp.ones(())} | velocity_push
 
     def _sim_model(self, dr):
         """The MJX model one env steps: the shared one, or (hardware variant) with its drawn sliding

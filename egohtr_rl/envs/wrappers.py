@@ -31,7 +31,7 @@ from egohtr_rl.envs.tracking import TrackingEnv
 # wrapper-level entries of ``State.info`` (the rest is per env, from the tracking env)
 KEEP_KEYS = ("bin_failures", "bin_fail_counts", "wrapper_rng", "pool", "pool_next", "episode_metrics", "episode_done")
 # per-env entries of a fresh episode (the tracking env's info)
-FRESH_KEYS = ("dr", "rng", "frame", "start_frame", "steps", "last_action", "load_history")
+FRESH_KEYS = ("dr", "rng", "frame", "start_frame", "steps", "last_action", "load_history", "push_in_steps")
 
 
 class AdaptiveStartWrapper(Wrapper):

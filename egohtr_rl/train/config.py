@@ -9,6 +9,7 @@ from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics, runnable_here
+from egohtr_rl.envs.pushes import PushError, check_pushes
 from egohtr_rl.envs.sampling import SamplingError, check_sampling
 from egohtr_rl.envs.terms import TermError, check_terms
 from egohtr_rl.errors import InputError
@@ -85,7 +86,8 @@ def _check_env(env: EnvConfig, source: str) -> EnvConfig:
         check_terms(env)
         check_physics(env)
         check_sampling(env.sampling)
-    except (TermError, PhysicsError, SamplingError) as err:
+        check_pushes(env.pushes)
+    except (TermError, PhysicsError, SamplingError, PushError) as err:
         raise InputError(source, err.field, err.message) from None
     return env
 

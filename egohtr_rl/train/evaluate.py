@@ -113,6 +113,7 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
         k_reset, k_run = jax.random.split(rng)
         reset = jax.vmap(lambda k, f, s: env.reset_at(k, f, noise_scale=s, hardware_scale=s, push_scale=0.0))
         state = reset(jax.random.split(k_reset, n), starts, jnp.asarray(scale))
+        start_root_vel_w = state.pipeline_state.qvel[:, 0:3]  # the free joint's linear velocity: world frame
         keys = jax.random.split(k_run, horizon)
 
         # a while loop, not a scan over the whole horizon: it stops once every episode has ended (early in
@@ -192,6 +193,7 @@ def make_eval_fn(env: TrackingEnv, make_policy, num_envs: int, noisy: bool = Tru
             "episode_end_frame": end_frame,
             "episode_cause": cause,
             "episode_group": jnp.asarray(groups_np),
+            "episode_start_root_vel_w": start_root_vel_w,  # (N, 3) m/s, reset noise included
             "steps_per_step": table,
         }
 

@@ -181,6 +181,27 @@ def test_noisy_starts_give_a_rate_between_zero_and_one(flat_parts):
     assert result["success_rate"] * NOISY_EPISODES == pytest.approx(round(result["success_rate"] * NOISY_EPISODES))
 
 
+@pytest.mark.slow
+def test_reset_velocity_noise_has_its_own_vertical_range(flat_parts):
+    """``reset_noise.lin_vel_m_s`` is drawn on x and y, ``lin_vel_z_m_s`` on z (BeyondMimic draws
+    +-0.5 m/s on x and y and +-0.2 m/s on z): each range alone moves only its own axes, within it."""
+    parts, motion, valid = flat_parts
+    zero = ResetNoise(**{f: 0.0 for f in ResetNoise.__dataclass_fields__})
+    frame = 40
+    ref = motion.body_lin_vel_w[frame, g1.TRACKED_BODIES.index(g1.ROOT_BODY)]
+    for noise, moved in ((replace(zero, lin_vel_m_s=0.3), [0, 1]), (replace(zero, lin_vel_z_m_s=0.2), [2])):
+        cfg = EnvConfig(terminations=NEVER_FALLS, reset_noise=noise, physics="native")
+        env = TrackingEnv(parts.model, motion, parts.heightmap, valid, cfg)
+        off = np.stack(
+            [np.asarray(env.reset_at(jax.random.PRNGKey(k), frame).pipeline_state.qvel[:3]) - ref for k in range(16)]
+        )
+        still = [a for a in range(3) if a not in moved]
+        np.testing.assert_allclose(off[:, still], 0.0, atol=1e-5)
+        bound = noise.lin_vel_m_s if moved == [0, 1] else noise.lin_vel_z_m_s
+        assert np.abs(off[:, moved]).max() <= bound + 1e-5
+        assert np.abs(off[:, moved]).max() > 0.5 * bound  # 16 uniform draws reach past half the range
+
+
 def test_a_run_recorded_before_the_declared_terms_still_loads():
     """Old records keep the behaviour they trained with: the contact switch becomes the weight, and a
     run recorded before ``joint_limit_covers_reference`` (on by default now) trained with fixed limits."""
