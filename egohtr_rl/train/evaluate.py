@@ -219,20 +219,23 @@ def _cause_metric(name: str) -> str:
 
 def episode_table(result: dict, terminations: tuple[str, ...]) -> list[dict]:
     """One row per evaluation episode: its group ("first_frame", "bin", "noise_free"), start and end
-    frame, and the termination that ended it (None: it reached the clip's last frame)."""
+    frame, the termination that ended it (None: it reached the clip's last frame) and the root's
+    horizontal speed at its start (reset noise included; results from before it was recorded lack it)."""
     groups = {-2: "noise_free", -1: "first_frame"}
+    vel = result.get("episode_start_root_vel_w")
+    speeds = np.linalg.norm(np.asarray(vel)[:, :2], axis=1) if vel is not None else None
+    columns = ("episode_group", "episode_start_frame", "episode_end_frame", "episode_cause")
     rows = []
-    for g, start, end, cause in zip(
-        *(np.asarray(result[k]) for k in ("episode_group", "episode_start_frame", "episode_end_frame", "episode_cause"))
-    ):
-        rows.append(
-            {
-                "group": groups.get(int(g), "bin"),
-                "start_frame": int(start),
-                "end_frame": int(end),
-                "termination": terminations[int(cause)] if cause >= 0 else None,
-            }
-        )
+    for i, (g, start, end, cause) in enumerate(zip(*(np.asarray(result[k]) for k in columns))):
+        row = {
+            "group": groups.get(int(g), "bin"),
+            "start_frame": int(start),
+            "end_frame": int(end),
+            "termination": terminations[int(cause)] if cause >= 0 else None,
+        }
+        if speeds is not None:
+            row["start_speed_xy_m_s"] = round(float(speeds[i]), 4)
+        rows.append(row)
     return rows
 
 

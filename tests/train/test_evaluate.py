@@ -274,6 +274,9 @@ def test_a_foot_off_its_foothold_ends_the_episode_at_the_step_the_kinematics_say
     assert first <= JUMP.start and result["noise_free_end_frame"] == first
     out = write_eval_outputs(tmp_path, result, np.asarray(env.frame_bins), 50.0, eval_layout(env))
     noise_free = [e for e in out["episodes"] if e["group"] == "noise_free"]
+    # the noise-free start moves as the reference's root does at frame 0
+    speed = float(np.linalg.norm(shifted.body_lin_vel_w[0, g1.TRACKED_BODIES.index(g1.ROOT_BODY), :2]))
+    assert noise_free[0].pop("start_speed_xy_m_s") == pytest.approx(speed, abs=1e-4) and speed > 0.01
     assert noise_free == [{"group": "noise_free", "start_frame": 0, "end_frame": first, "termination": "foot_pos_xy"}]
     with open(tmp_path / "eval_steps.csv") as f:
         rows = list(csv.DictReader(f))
@@ -322,3 +325,8 @@ def test_episode_rows_and_termination_counts_from_a_result():
     assert rows[2] == {"group": "first_frame", "start_frame": 0, "end_frame": 61, "termination": "nonfinite"}
     assert rows[3]["group"] == "bin" and rows[3]["termination"] is None and rows[4]["group"] == "noise_free"
     assert termination_counts(rows) == {"anchor_height": 1, "nonfinite": 1, "reached_end": 1}
+    # with the start velocities recorded, each row has the start's horizontal speed
+    vel = np.zeros((5, 3))
+    vel[2] = (0.3, -0.4, 2.0)  # 0.5 m/s in xy, whatever its vertical part
+    rows = episode_table(result | {"episode_start_root_vel_w": vel}, ("anchor_height", "gravity", "nonfinite"))
+    assert rows[2]["start_speed_xy_m_s"] == pytest.approx(0.5) and rows[0]["start_speed_xy_m_s"] == 0.0
