@@ -10,7 +10,7 @@
 #       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
 #   MODE=eval  EVAL_ENVS=2048 bash benchmarks/main_job_gpu.sh
-#   MODE=first_step BUDGET_MIN=4 bash benchmarks/main_job_gpu.sh
+#   MODE=first_step BUDGET_MIN=4 [FS_ENVS=4096] bash benchmarks/main_job_gpu.sh   # FS_ENVS: ppo.num_envs
 set -uo pipefail
 source benchmarks/device_env.sh
 root=/tmp/main_job
@@ -58,7 +58,8 @@ case $mode in
   first_step)
     fs=/tmp/first_step
     python train.py --task tasks/climb_box_up_first_step.toml --out "$fs" --time-budget-min "${BUDGET_MIN:-4}" \
-      --set ppo.num_evals="${NUM_EVALS:-16}" --set ppo.eval_envs="${FS_EVAL_ENVS:-1024}" 2>&1 \
+      --set ppo.num_evals="${NUM_EVALS:-16}" --set ppo.eval_envs="${FS_EVAL_ENVS:-1024}" \
+      ${FS_ENVS:+--set ppo.num_envs="$FS_ENVS"} 2>&1 \
       | grep -v "^Module \|cpu_aot_loader" | tee "$OUT/first_step.log" | tail -n 8
     python benchmarks/run_summary.py "$fs"
     pack_run "$fs" first_step.tar
