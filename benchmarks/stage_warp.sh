@@ -18,6 +18,11 @@
 #                                                         # site and warp into SITE (default /tmp/site), the
 #                                                         # extra files into .warp-stage/extra/
 # Each call prints how many parts are staged, so a lost machine (a fresh one has none) shows at once.
+# Warp's compiled kernels travel as an extra file too: a work call with KEEP_KERNELS=1 sends back
+# warp_kernels.tar.xz (benchmarks/device_env.sh); unpack it here into .warp-kernels/warp_kernels/ (ignored)
+# and pack with it, so that the next machine loads the kernels instead of compiling them:
+#   mkdir -p .warp-kernels/warp_kernels && tar -xJf warp_kernels.tar.xz -C .warp-kernels/warp_kernels
+#   bash benchmarks/stage_warp.sh pack /tmp/scenes .warp-kernels/warp_kernels
 # A second package set to compare against travels too when pack is given ALT_SITE (a pack-site.sh
 # archive built with other PACKAGES) and ALT_WARP_VERSION; install unpacks it into SITE-alt:
 #   PACKAGES="mujoco==4.1.0 ..." ../shared/device/pack-site.sh .device41
