@@ -24,11 +24,9 @@ import jax
 import numpy as np
 
 from egohtr_rl.envs.config import ResetNoise
-from egohtr_rl.envs.native import usable_cores
-from egohtr_rl.envs.physics import resolve_physics
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
-from egohtr_rl.train.evaluate_run import load_run, make_inference
+from egohtr_rl.train.evaluate_run import load_run, make_inference, on_physics_here
 
 EARLY_FRAME = 200
 SPEED_BINS = ((0.0, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, 0.5), (0.5, 0.6), (0.6, 0.8))  # m/s, root xy at the start
@@ -53,7 +51,7 @@ def main() -> None:
     args = parser.parse_args()
 
     cfg, ckpt = load_run(args.run)
-    env_cfg = resolve_physics(dataclasses.replace(cfg.env, physics=args.physics, native_threads=usable_cores()))
+    env_cfg = on_physics_here(cfg, args.physics).env
     parts = build_parts(cfg.task)
     key = evaluation_key(cfg.ppo.seed, int(ckpt["step"]))
     rows = []

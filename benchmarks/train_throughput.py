@@ -81,21 +81,18 @@ def whole_data_copies():
 
         return frozenset(types.DATA_NON_VMAP)
 
+    def leaf(path) -> str:
+        return str(getattr(path[-1], "name", path[-1]))
+
     def where_whole(physics, mask, new, old):
         names = shared(physics)
-
-        def pick(path, a, b):
-            if str(getattr(path[-1], "name", path[-1])) in names:
-                return b
-            return jmath.where_leading(mask, a, b)
-
-        return jax.tree_util.tree_map_with_path(pick, new, old)
+        return jax.tree_util.tree_map_with_path(
+            lambda path, a, b: b if leaf(path) in names else jmath.where_leading(mask, a, b), new, old
+        )
 
     def take_whole(physics, pool, index, rest):
         names = shared(physics)
-        return jax.tree_util.tree_map_with_path(
-            lambda path, x, y: y if str(getattr(path[-1], "name", path[-1])) in names else x[index], pool, rest
-        )
+        return jax.tree_util.tree_map_with_path(lambda path, x, y: y if leaf(path) in names else x[index], pool, rest)
 
     Physics.restart = lambda self, done, fresh, data: where_whole(self, done, fresh, data)
     Physics.revert_nonfinite = lambda self, finite, data, previous: where_whole(self, finite, data, previous)

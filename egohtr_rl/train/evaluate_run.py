@@ -36,6 +36,13 @@ def load_run(run_dir: Path, allow_changed_reference: bool = False):
     return cfg, load_checkpoint(ckpt_path)
 
 
+def on_physics_here(cfg, physics: str):
+    """``cfg`` evaluated on ``physics`` (``auto`` resolved) with this machine's CPU threads, e.g. a GPU
+    run on a laptop."""
+    env_cfg = dataclasses.replace(cfg.env, physics=physics, native_threads=usable_cores())
+    return dataclasses.replace(cfg, env=resolve_physics(env_cfg))
+
+
 def make_inference(cfg, env):
     """brax's make_policy for this run's networks and the env's observation sizes."""
 
@@ -56,8 +63,7 @@ def evaluate_run(
 
     cfg, ckpt = load_run(run_dir, allow_changed_reference)
     if physics is not None:
-        env_cfg = dataclasses.replace(cfg.env, physics=physics, native_threads=usable_cores())  # this machine's
-        cfg = dataclasses.replace(cfg, env=resolve_physics(env_cfg))
+        cfg = on_physics_here(cfg, physics)
     env = make_env(
         cfg.task, cfg.env, num_worlds=num_envs
     )  # the run's own reference (a noisy copy for a noise ablation)
