@@ -9,6 +9,7 @@ site directory of its own, so that its MuJoCo (3.11) never meets ours (4.0).
     python benchmarks/peers/mjlab.py motion TASK OUT.npz     # a task's reference in mjlab's motion format
     python benchmarks/peers/mjlab.py train --site DIR --motion OUT.npz --envs 4096 --iterations N --log LOG
     python benchmarks/peers/mjlab.py parse LOG [--json OUT]  # its per-iteration figures from its own log
+    python benchmarks/peers/mjlab.py evaluate --onnx RUN.onnx --motion OUT.npz --mjlab-src SITE [--json OUT]
 
 ``pack`` needs the package index (this machine), ``train`` the GPU machine, where PyTorch is installed
 and warp-lang is staged by ``benchmarks/stage_warp.sh``; ``train --warp-from SITE`` links that site's
@@ -16,8 +17,14 @@ and warp-lang is staged by ``benchmarks/stage_warp.sh``; ``train --warp-from SIT
 each iteration (rsl_rl 5.4.2, ``rsl_rl/utils/logger.py``): the env steps so far, the steps per second,
 the collection and learning times, the mean reward and episode length, and the elapsed time.
 
-Not here yet: the shared evaluation of both policies (SR over noisy whole-clip trials in plain
-MuJoCo), which issue 55 asks for; mjlab's ONNX export carries its observation names for it.
+``evaluate`` (``mjlab_eval.py`` beside this file) replays the ``policy.onnx`` that mjlab's training
+writes (``LOG_ROOT/g1_tracking/RUN/RUN.onnx``) in plain MuJoCo, on mjlab's own G1 model read from SITE
+(pack's site or the unpacked wheel; mjlab is not imported), from the clip's first frame: N episodes
+with this project's reset noise and one without, failing on this project's terminations. It prints
+and writes what ``egohtr-rl eval`` reports for the project's own policies: the success rate, the body
+error (mm), the mean episode fraction, the terminations, each episode's end (``--trials N``, default
+64; ``--seed``; ``--task TASK``: that task's reset noise and terminations; ``--mjlab-obs-noise``: mjlab's
+own actor noise on top). It runs on any machine with this project installed (CPU: ~1.2 ms a step).
 """
 
 from __future__ import annotations
@@ -282,6 +289,17 @@ def train_command(site: Path, motion: Path, envs: int, iterations: int, seed: in
     ]
 
 
+def _evaluation():
+    """benchmarks/peers/mjlab_eval.py, the shared evaluation (loaded by path: benchmarks/ is no package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mjlab_eval", Path(__file__).with_name("mjlab_eval.py"))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -302,6 +320,15 @@ def main() -> int:
     p = sub.add_parser("parse")
     p.add_argument("log", type=Path)
     p.add_argument("--json", type=Path, default=None)
+    p = sub.add_parser("evaluate", help="mjlab's policy.onnx in plain MuJoCo, scored as egohtr-rl eval scores")
+    p.add_argument("--onnx", type=Path, required=True, help="a policy.onnx that mjlab's tracking training wrote")
+    p.add_argument("--motion", type=Path, required=True, help="the clip it was trained on (mjlab's motion npz)")
+    p.add_argument("--mjlab-src", type=Path, required=True, help="the unpacked mjlab wheel or pack's site (its G1 XML)")
+    p.add_argument("--trials", type=int, default=64, help="noisy episodes from the first frame (default 64)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--task", type=Path, default=None, help="take reset noise and terminations from this task's [env]")
+    p.add_argument("--mjlab-obs-noise", action="store_true", help="add mjlab's actor observation noise")
+    p.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     from egohtr_rl.errors import InputError
 
@@ -317,6 +344,18 @@ def main() -> int:
             cmd = train_command(args.site, args.motion, args.envs, args.iterations, args.seed, args.log_root)
             with open(args.log, "w") as log:
                 return subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
+        elif args.what == "evaluate":
+            out = _evaluation().evaluate(
+                args.onnx, args.motion, args.mjlab_src, args.trials, args.seed, args.task, args.mjlab_obs_noise
+            )
+            print(
+                f"{out['trials']} noisy trials over {out['frames']} frames: SR {out['success_rate']:.3f}, "
+                f"noise-free to frame {out['noise_free_end_frame']} ({out['noise_free_termination'] or 'the end'}), "
+                f"body error {out['body_pos_error_mm']:.1f} mm, "
+                f"episode fraction {out['mean_episode_fraction']:.3f}; {json.dumps(out['terminations_first_frame'])}"
+            )
+            if args.json is not None:
+                args.json.write_text(json.dumps(out, indent=1))
         else:
             if not args.log.is_file():
                 raise PeerError(f"{args.log}: no such log")
