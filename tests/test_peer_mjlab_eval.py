@@ -4,8 +4,8 @@ MuJoCo on mjlab's G1, scored with this project's start noise and failure rules.
 The policies here are ONNX files built as mjlab 1.6.0's tracking export lays them out (inputs ``obs`` and
 ``time_step``, the action and the clip's frame as outputs, the metadata keys of
 ``mjlab/rl/exporter_utils.py`` and ``mjlab/tasks/tracking/rl/runner.py``, lists as 3-decimal text) with
-zero or chosen weights. The G1 is mjlab 1.6.0's own XML, committed under ``tests/data`` (NOTICE), so
-that nothing is downloaded."""
+zero or chosen weights. The G1 is mjlab 1.6.0's own XML, read from its wheel on the package index
+(downloaded once into the project's cache, never committed: the repository holds no copy of a G1 model)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ import os
 import re
 import subprocess
 import sys
+import zipfile
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -22,11 +24,11 @@ import onnx
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
+from egohtr_rl.cache import cache_base
 from egohtr_rl.envs.config import ResetNoise
 from egohtr_rl.errors import InputError
 from tests.conftest import REPO
 
-MJLAB_SRC = REPO / "tests" / "data" / "mjlab-1.6.0"
 SCRIPT = REPO / "benchmarks" / "peers" / "mjlab.py"
 
 
@@ -76,8 +78,25 @@ def csv(values) -> str:
 
 
 @pytest.fixture(scope="module")
-def model():
-    return ev.build_model(ev.find_g1_xml(MJLAB_SRC))
+def mjlab_src() -> Path:
+    """mjlab's package files (only its G1 XML is used), from its wheel: ``pip download`` once into the
+    project's cache; a machine that cannot reach the package index skips these tests, saying why."""
+    src = cache_base() / "peers" / f"mjlab-{peer.MJLAB_VERSION}"
+    member = f"mjlab/{ev.G1_XML.as_posix()}"
+    if not (src / member).is_file():
+        wheels = src.parent / "wheels"
+        cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels)]
+        done = subprocess.run([*cmd, f"mjlab=={peer.MJLAB_VERSION}"], capture_output=True, text=True)
+        if done.returncode != 0:
+            pytest.skip(f"mjlab {peer.MJLAB_VERSION}'s wheel could not be downloaded: {done.stderr.strip()[-200:]}")
+        with zipfile.ZipFile(next(wheels.glob(f"mjlab-{peer.MJLAB_VERSION}-*.whl"))) as zf:
+            zf.extract(member, src)
+    return src
+
+
+@pytest.fixture(scope="module")
+def model(mjlab_src):
+    return ev.build_model(ev.find_g1_xml(mjlab_src))
 
 
 def joint_names(model) -> list[str]:
@@ -372,13 +391,13 @@ def test_zero_actions_fall_and_fail_where_an_independent_replay_says(model, tmp_
     assert data.qpos[2] < 0.3  # the pelvis (0.76 m standing) lies on the ground
 
 
-def test_evaluate_scores_noisy_trials_and_writes_its_json(model, tmp_path):
+def test_evaluate_scores_noisy_trials_and_writes_its_json(model, mjlab_src, tmp_path):
     """The CLI on a short standing clip: SR, body error, episode fraction and each trial's end, as JSON."""
     motion = standing_motion(model, 30)
     clip = save_motion(tmp_path / "motion.npz", motion)
     policy = write_policy(tmp_path / "policy.onnx", model, motion)
     out = tmp_path / "eval.json"
-    args = ["evaluate", "--onnx", str(policy), "--motion", str(clip), "--mjlab-src", str(MJLAB_SRC)]
+    args = ["evaluate", "--onnx", str(policy), "--motion", str(clip), "--mjlab-src", str(mjlab_src)]
     done = run_cli(*args, "--trials", "3", "--seed", "1", "--json", str(out))
     assert done.returncode == 0, done.stderr
     assert "3 noisy trials over 30 frames: SR" in done.stdout
@@ -398,7 +417,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, env=env)
 
 
-def test_a_policy_or_clip_it_cannot_read_is_one_line_naming_the_file_and_field(model, tmp_path):
+def test_a_policy_or_clip_it_cannot_read_is_one_line_naming_the_file_and_field(model, mjlab_src, tmp_path):
     motion = standing_motion(model, 20)
     clip = save_motion(tmp_path / "motion.npz", motion)
     meta = metadata(model)
@@ -411,7 +430,7 @@ def test_a_policy_or_clip_it_cannot_read_is_one_line_naming_the_file_and_field(m
         (bad_policy, clip, ("no_scale.onnx", "metadata.action_scale", "missing")),
         (policy, bad_clip, ("no_quat.npz", "body_quat_w", "missing")),
     ):
-        done = run_cli("evaluate", "--onnx", str(onnx_file), "--motion", str(npz), "--mjlab-src", str(MJLAB_SRC))
+        done = run_cli("evaluate", "--onnx", str(onnx_file), "--motion", str(npz), "--mjlab-src", str(mjlab_src))
         assert done.returncode == 2, done.stderr
         assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
         assert all(n in done.stderr for n in names), done.stderr
