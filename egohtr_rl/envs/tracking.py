@@ -78,6 +78,29 @@ _THRESHOLD = {
 SIDES = ("left", "right")  # g1.FOOT_BODIES' order
 
 
+def enabled_terminations(t) -> tuple[str, ...]:
+    """The failure conditions a TerminationConfig ``t`` turns on (nonfinite always), in TERMINATIONS' order."""
+    return tuple(n for n in TERMINATIONS if n == "nonfinite" or float(getattr(t, _THRESHOLD[n])) != 0)
+
+
+def failure_conditions(q: dict, t, anchor: int, ee, enabled: tuple[str, ...]) -> dict:
+    """Each of the ``enabled`` conditions but nonfinite, as a bool: ``q`` holds the tracked bodies'
+    ``pos``/``quat`` and the reference's ``ref_pos``/``ref_quat`` (world frame) and ``foot_xy_err_m``;
+    ``anchor`` and ``ee`` index the tracked bodies; ``t`` is the TerminationConfig. Pure: any replay
+    of the G1 (the peers' harness included) scores failures with it."""
+    g_robot = jmath.quat_rotate_inv(q["quat"][anchor], T.GRAVITY_W)[2]
+    g_ref = jmath.quat_rotate_inv(q["ref_quat"][anchor], T.GRAVITY_W)[2]
+    conditions = {
+        "anchor_height": lambda: jnp.abs(q["pos"][anchor, 2] - q["ref_pos"][anchor, 2]) > t.anchor_height_m,
+        "gravity": lambda: jnp.abs(g_robot - g_ref) > t.gravity_z,
+        "end_effector_height": lambda: jnp.any(
+            jnp.abs(q["pos"][ee, 2] - q["ref_pos"][ee, 2]) > t.end_effector_height_m
+        ),
+        "foot_pos_xy": lambda: jnp.any(q["foot_xy_err_m"] > t.foot_pos_xy_m),
+    }
+    return {k: conditions[k]() for k in enabled if k != "nonfinite"}
+
+
 class TrackingEnv(Env):
     """One expert's environment: a G1 model with terrain geoms, a reference clip, a heightmap."""
 
@@ -165,9 +188,7 @@ class TrackingEnv(Env):
             {t.name: t for t in (*self.actor_terms, *self.critic_terms)}.values()
         )  # each computed once
         self.reward_terms = T.active_rewards(config.rewards)
-        self.terminations = tuple(
-            n for n in TERMINATIONS if n == "nonfinite" or float(getattr(config.terminations, _THRESHOLD[n])) != 0
-        )
+        self.terminations = enabled_terminations(config.terminations)
         self._reset_shape = None
         self._obs_sizes = None
         self._term_sizes = None
@@ -500,19 +521,7 @@ class TrackingEnv(Env):
 
     def _terminations(self, q) -> dict:
         """Each enabled failure condition (``self.terminations`` but nonfinite) of a step's quantities."""
-        t = self.cfg.terminations
-        a = self.anchor
-        g_robot = jmath.quat_rotate_inv(q["quat"][a], T.GRAVITY_W)[2]
-        g_ref = jmath.quat_rotate_inv(q["ref_quat"][a], T.GRAVITY_W)[2]
-        conditions = {
-            "anchor_height": lambda: jnp.abs(q["pos"][a, 2] - q["ref_pos"][a, 2]) > t.anchor_height_m,
-            "gravity": lambda: jnp.abs(g_robot - g_ref) > t.gravity_z,
-            "end_effector_height": lambda: jnp.any(
-                jnp.abs(q["pos"][self.ee, 2] - q["ref_pos"][self.ee, 2]) > t.end_effector_height_m
-            ),
-            "foot_pos_xy": lambda: jnp.any(q["foot_xy_err_m"] > t.foot_pos_xy_m),
-        }
-        return {k: conditions[k]() for k in self.terminations if k != "nonfinite"}
+        return failure_conditions(q, self.cfg.terminations, self.anchor, self.ee, self.terminations)
 
     # ------------------------------------------------------------------ observations
 
