@@ -9,12 +9,12 @@ fi
 export PYTHONPATH=$site:$PWD PYTHONUNBUFFERED=1 MUJOCO_GL=${MUJOCO_GL:-disable} PATH=$PATH:$site/bin
 export EGOHTR_RL_CACHE=/tmp/ecache
 # Warp's compiled CUDA kernels live under WARP_CACHE_PATH. A fresh machine compiles them (77 s of the
-# first call's start-up on one H100, 2026-12-23; 0.4 s once cached): extra/warp_kernels, a copy of an
+# first call's start-up on one H100, 2026-12-23; 0.4 s once cached): extra/warp_kernels.tar.xz, an
 # earlier machine's cache packed as an extra file, spares it that. KEEP_KERNELS=1 sends the cache back
 # as $OUT/warp_kernels.tar.xz when the call's script ends (stage_warp.sh's header says how to pack it).
 export WARP_CACHE_PATH=/tmp/warp_cache
-if [[ -d .warp-stage/extra/warp_kernels && ! -d $WARP_CACHE_PATH ]]; then
-  cp -r .warp-stage/extra/warp_kernels "$WARP_CACHE_PATH"
+if [[ -f .warp-stage/extra/warp_kernels.tar.xz && ! -d $WARP_CACHE_PATH ]]; then
+  mkdir -p "$WARP_CACHE_PATH" && tar -xJf .warp-stage/extra/warp_kernels.tar.xz -C "$WARP_CACHE_PATH"
 fi
 if [[ ${KEEP_KERNELS:-0} == 1 ]]; then
   trap 'tar -cJf "$OUT/warp_kernels.tar.xz" -C "$WARP_CACHE_PATH" . && ls -l "$OUT/warp_kernels.tar.xz"' EXIT

@@ -19,10 +19,11 @@
 #                                                         # extra files into .warp-stage/extra/
 # Each call prints how many parts are staged, so a lost machine (a fresh one has none) shows at once.
 # Warp's compiled kernels travel as an extra file too: a work call with KEEP_KERNELS=1 sends back
-# warp_kernels.tar.xz (benchmarks/device_env.sh); unpack it here into .warp-kernels/warp_kernels/ (ignored)
-# and pack with it, so that the next machine loads the kernels instead of compiling them:
-#   mkdir -p .warp-kernels/warp_kernels && tar -xJf warp_kernels.tar.xz -C .warp-kernels/warp_kernels
-#   bash benchmarks/stage_warp.sh pack /tmp/scenes .warp-kernels/warp_kernels
+# warp_kernels.tar.xz (benchmarks/device_env.sh); keep it as it came in .warp-kernels/ (ignored; xz'd, 12 MB
+# against 33 MB unpacked on 2026-12-23) and pack with it, so that the next machine loads the kernels
+# instead of compiling them (the same GPU architecture: H100 and H200 are both sm_90):
+#   mkdir -p .warp-kernels && cp warp_kernels.tar.xz .warp-kernels/
+#   bash benchmarks/stage_warp.sh pack /tmp/scenes .warp-kernels/warp_kernels.tar.xz
 # A second package set to compare against travels too when pack is given ALT_SITE (a pack-site.sh
 # archive built with other PACKAGES) and ALT_WARP_VERSION; install unpacks it into SITE-alt:
 #   PACKAGES="mujoco==4.1.0 ..." ../shared/device/pack-site.sh .device41
