@@ -17,7 +17,7 @@ and warp-lang is staged by ``benchmarks/stage_warp.sh``; ``train --warp-from SIT
 each iteration (rsl_rl 5.4.2, ``rsl_rl/utils/logger.py``): the env steps so far, the steps per second,
 the collection and learning times, the mean reward and episode length, and the elapsed time.
 
-``evaluate`` (``mjlab_eval.py`` beside this file) replays the ``policy.onnx`` that mjlab's training
+``evaluate`` (``mjlab_eval.py`` beside this file) replays the ONNX policy that mjlab's training
 writes (``LOG_ROOT/g1_tracking/RUN/RUN.onnx``) in plain MuJoCo, on mjlab's own G1 model read from SITE
 (pack's site or the unpacked wheel; mjlab is not imported), from the clip's first frame: N episodes
 with this project's reset noise and one without, failing on this project's terminations. It prints
@@ -320,8 +320,8 @@ def main() -> int:
     p = sub.add_parser("parse")
     p.add_argument("log", type=Path)
     p.add_argument("--json", type=Path, default=None)
-    p = sub.add_parser("evaluate", help="mjlab's policy.onnx in plain MuJoCo, scored as egohtr-rl eval scores")
-    p.add_argument("--onnx", type=Path, required=True, help="a policy.onnx that mjlab's tracking training wrote")
+    p = sub.add_parser("evaluate", help="mjlab's ONNX policy in plain MuJoCo, scored as egohtr-rl eval scores")
+    p.add_argument("--onnx", type=Path, required=True, help="mjlab's g1_tracking/RUN/RUN.onnx")
     p.add_argument("--motion", type=Path, required=True, help="the clip it was trained on (mjlab's motion npz)")
     p.add_argument("--mjlab-src", type=Path, required=True, help="the unpacked mjlab wheel or pack's site (its G1 XML)")
     p.add_argument("--trials", type=int, default=64, help="noisy episodes from the first frame (default 64)")

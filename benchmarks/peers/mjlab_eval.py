@@ -1,6 +1,6 @@
 """mjlab's exported G1 tracking policy, replayed in plain MuJoCo and scored as this project scores its own.
 
-``python benchmarks/peers/mjlab.py evaluate`` calls :func:`evaluate`. The policy is the ``policy.onnx``
+``python benchmarks/peers/mjlab.py evaluate`` calls :func:`evaluate`. The policy is the ``RUN.onnx``
 that mjlab 1.6.0 writes beside each checkpoint of ``Mjlab-Tracking-Flat-Unitree-G1``; the robot is
 mjlab's own G1 (``mjlab/asset_zoo/robots/unitree_g1/xmls/g1.xml``, read from an unpacked mjlab wheel or
 ``pack``'s site), with mjlab's actuators, collisions, ground plane and physics options rebuilt here from
@@ -295,7 +295,7 @@ def _floats(path: Path, meta: dict, key: str, n: int | None) -> np.ndarray:
 
 
 def load_policy(path: Path) -> MjlabPolicy:
-    """An mjlab tracking ``policy.onnx``: its metadata parsed and checked against its graph."""
+    """An mjlab tracking policy (its ``RUN.onnx``): its metadata parsed and checked against its graph."""
     import onnx
     import onnxruntime as ort
 
