@@ -330,6 +330,7 @@ def main() -> int:
     p.add_argument("--mjlab-obs-noise", action="store_true", help="add mjlab's actor observation noise")
     p.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
+    from egohtr_rl.atomic import write_json
     from egohtr_rl.errors import InputError
 
     try:
@@ -355,7 +356,7 @@ def main() -> int:
                 f"episode fraction {out['mean_episode_fraction']:.3f}; {json.dumps(out['terminations_first_frame'])}"
             )
             if args.json is not None:
-                args.json.write_text(json.dumps(out, indent=1))
+                write_json(args.json, out)
         else:
             if not args.log.is_file():
                 raise PeerError(f"{args.log}: no such log")
@@ -365,7 +366,7 @@ def main() -> int:
             last = rows[-1]
             print(f"{len(rows)} iterations; last: {json.dumps(last)}")
             if args.json is not None:
-                args.json.write_text(json.dumps(rows, indent=1))
+                write_json(args.json, rows)
     except (PeerError, InputError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
