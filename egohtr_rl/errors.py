@@ -16,3 +16,12 @@ class InputError(ValueError):
         if field:
             where += f": field '{field}'"
         super().__init__(f"{where}: {problem}")
+
+
+class ConfigFieldError(ValueError):
+    """A config value out of range, at ``field`` (its dotted path, e.g. ``env.pushes.interval_s``), where
+    no file is known yet: a task file's loader turns it into an :class:`InputError` naming the file."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}")
+        self.field, self.message = field, message

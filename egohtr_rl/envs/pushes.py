@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from egohtr_rl.errors import ConfigFieldError
+
 
 @dataclass(frozen=True)
 class PushConfig:
@@ -25,12 +27,8 @@ class PushConfig:
     ang_vel_rad_s: tuple[float, float, float] = (0.52, 0.52, 0.78)  # about the world's x, y, z
 
 
-class PushError(ValueError):
+class PushError(ConfigFieldError):
     """A push option out of range, at ``field`` of the env config."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(f"{field}: {message}")
-        self.field, self.message = field, message
 
 
 def check_pushes(cfg: PushConfig) -> None:

@@ -13,6 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from egohtr_rl.errors import ConfigFieldError
+
 
 @dataclass(frozen=True)
 class SamplingConfig:
@@ -35,12 +37,8 @@ class SamplingConfig:
 FAILURE_BINS = ("end", "start", "both")
 
 
-class SamplingError(ValueError):
+class SamplingError(ConfigFieldError):
     """A sampling option out of range, at ``field`` of the env config."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(f"{field}: {message}")
-        self.field, self.message = field, message
 
 
 def check_sampling(cfg: SamplingConfig) -> None:

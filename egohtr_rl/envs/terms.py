@@ -26,6 +26,7 @@ import numpy as np
 
 from egohtr_rl.envs import jmath
 from egohtr_rl.envs import rewards as R
+from egohtr_rl.errors import ConfigFieldError
 from egohtr_rl.scene.scan import height_scan
 
 GRAVITY_W = np.array([0.0, 0.0, -1.0], np.float32)  # NumPy: importing the module runs no XLA computation
@@ -359,12 +360,8 @@ def active_rewards(rewards_cfg) -> list[RewardTerm]:
     return [REWARDS[name] for name in rewards_cfg.terms if float(getattr(rewards_cfg, name)) != 0.0]
 
 
-class TermError(ValueError):
+class TermError(ConfigFieldError):
     """An unknown term name or a reward term without a weight, at ``field`` of the env config."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(f"{field}: {message}")
-        self.field, self.message = field, message
 
 
 def check_terms(env_cfg) -> None:

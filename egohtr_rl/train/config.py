@@ -9,10 +9,10 @@ from pathlib import Path
 
 from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics, runnable_here
-from egohtr_rl.envs.pushes import PushError, check_pushes
-from egohtr_rl.envs.sampling import SamplingError, check_sampling
-from egohtr_rl.envs.terms import TermError, check_terms
-from egohtr_rl.errors import InputError
+from egohtr_rl.envs.pushes import check_pushes
+from egohtr_rl.envs.sampling import check_sampling
+from egohtr_rl.envs.terms import check_terms
+from egohtr_rl.errors import ConfigFieldError, InputError
 from egohtr_rl.project import recorded_path, resolve_recorded, where_recorded
 from egohtr_rl.schema import Table, load_json_object, load_toml, override_dataclass
 from egohtr_rl.tasks import DEFAULT_PAIR_MARGIN_M, TaskSpec, load_task
@@ -87,7 +87,7 @@ def _check_env(env: EnvConfig, source: str) -> EnvConfig:
         check_physics(env)
         check_sampling(env.sampling)
         check_pushes(env.pushes)
-    except (TermError, PhysicsError, SamplingError, PushError) as err:
+    except (ConfigFieldError, PhysicsError) as err:
         raise InputError(source, err.field, err.message) from None
     return env
 
