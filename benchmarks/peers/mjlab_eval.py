@@ -554,8 +554,8 @@ class Replay:
         def noise(shape, scale):
             return np.zeros(shape) if rng is None else rng.uniform(-1.0, 1.0, shape) * scale
 
-        pos = m["body_pos_w"][frame, root] + noise(3, np.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m]))
-        rpy = noise(3, np.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
+        pos = m["body_pos_w"][frame, root] + noise(3, np.array(n.pos_range_m))
+        rpy = noise(3, np.array(n.rpy_range_rad))
         quat = rot.quat_mul(np.asarray(self._quat_from_euler(*rpy), np.float64), m["body_quat_w"][frame, root])
         lower, upper = R.soft_limits_at(
             self.soft_lower, self.soft_upper, m["joint_pos"][frame], self.cfg.rewards.joint_limit_covers_reference
@@ -563,7 +563,7 @@ class Replay:
         joints = np.clip(
             m["joint_pos"][frame] + noise(len(self.joints), n.joint_pos_rad), np.asarray(lower), np.asarray(upper)
         )
-        lin = m["body_lin_vel_w"][frame, root] + noise(3, np.array([n.lin_vel_m_s, n.lin_vel_m_s, n.lin_vel_z_m_s]))
+        lin = m["body_lin_vel_w"][frame, root] + noise(3, np.array(n.lin_vel_range_m_s))
         ang_w = m["body_ang_vel_w"][frame, root] + noise(3, n.ang_vel_rad_s)
         mujoco.mj_resetData(self.model, data)
         data.qpos[0:3], data.qpos[3:7], data.qpos[self.qadr] = pos, quat, joints

@@ -91,6 +91,19 @@ class ResetNoise:
     lin_vel_z_m_s: float = 0.5
     ang_vel_rad_s: float = 0.5
 
+    # each drawn vector's per-axis half-width, as every reset draws it (the env's, the peers' harness)
+    @property
+    def pos_range_m(self) -> tuple[float, float, float]:
+        return (self.pos_xy_m, self.pos_xy_m, self.pos_z_m)
+
+    @property
+    def rpy_range_rad(self) -> tuple[float, float, float]:
+        return (self.rot_rad, self.rot_rad, self.yaw_rad)
+
+    @property
+    def lin_vel_range_m_s(self) -> tuple[float, float, float]:
+        return (self.lin_vel_m_s, self.lin_vel_m_s, self.lin_vel_z_m_s)
+
 
 @dataclass(frozen=True)
 class HardwareConfig:

@@ -248,14 +248,13 @@ class TrackingEnv(Env):
         def noise(key, shape, scale):
             return noise_scale * jax.random.uniform(key, shape, minval=-1, maxval=1) * scale
 
-        pos = pos + noise(keys[0], (3,), jnp.array([n.pos_xy_m, n.pos_xy_m, n.pos_z_m]))
-        rpy = noise(keys[1], (3,), jnp.array([n.rot_rad, n.rot_rad, n.yaw_rad]))
+        pos = pos + noise(keys[0], (3,), jnp.array(n.pos_range_m))
+        rpy = noise(keys[1], (3,), jnp.array(n.rpy_range_rad))
         quat = jmath.quat_mul(jmath.quat_from_euler_small(rpy[0], rpy[1], rpy[2]), quat)
         joints = jnp.clip(
             self.ref.joint_pos[frame] + noise(keys[2], (self.action_size,), n.joint_pos_rad), *self._soft_limits(frame)
         )
-        lin_range = jnp.array([n.lin_vel_m_s, n.lin_vel_m_s, n.lin_vel_z_m_s])
-        lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), lin_range)
+        lin = self.ref.body_lin_vel_w[frame, root] + noise(keys[3], (3,), jnp.array(n.lin_vel_range_m_s))
         ang_w = self.ref.body_ang_vel_w[frame, root] + noise(keys[4], (3,), n.ang_vel_rad_s)
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[0:3].set(pos).at[3:7].set(quat).at[self.qadr].set(joints)
