@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import csv
 import dataclasses
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from egohtr_rl.atomic import write_csv
 from egohtr_rl.envs.config import ResetNoise
 from egohtr_rl.envs.setup import build_parts, make_env
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn
@@ -91,12 +91,7 @@ def main() -> None:
             flush=True,
         )
     if args.out is not None:
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(args.out)
+        write_csv(args.out, list(rows[0]), rows)
         print(f"wrote {args.out}")
 
 
