@@ -5,7 +5,8 @@
 # follows it for up to WAIT_S seconds; `eval` scores the finished run over EVAL_ENVS noisy episodes
 # (half from the first frame) and sends the run back; `first_step` trains the first-step task for
 # BUDGET_MIN minutes with frequent evaluations (time to SR >= 0.8). Each mode sends back what it has in
-# $OUT (train.log, metrics.csv; eval and first_step: a tar with the newest checkpoint, xz).
+# $OUT (train.log, metrics.csv; once train.py has ended, and after eval and first_step: a tar of the
+# run with its newest checkpoint, xz).
 #   MODE=start WAIT_S=540 [WARM=1] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
 #       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
@@ -21,7 +22,8 @@ follow() {  # until the training process ends or $1 seconds pass; then what it w
   local pid t0=$SECONDS
   pid=$(cat "$root/pid")
   while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
-  kill -0 "$pid" 2>/dev/null && echo "train.py still running after ${1}s (pid $pid)" || echo "train.py ended"
+  if kill -0 "$pid" 2>/dev/null; then echo "train.py still running after ${1}s (pid $pid)"; else
+    echo "train.py ended"; pack_run "$run" main_job.tar; fi
   cp "$root/train.log" "$OUT/train.log"
   [[ -f $run/metrics.csv ]] && cp "$run/metrics.csv" "$OUT/metrics.csv" && cut -d, -f1-5,7 "$run/metrics.csv" | tail -n 8
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" "$root/train.log" | tail -n 6
