@@ -7,11 +7,13 @@
 # BUDGET_MIN minutes with frequent evaluations (time to SR >= 0.8). Each mode sends back what it has in
 # $OUT (train.log, metrics.csv; once train.py has ended, and after eval and first_step: a tar of the
 # run with its newest checkpoint, xz).
-#   MODE=start WAIT_S=540 [WARM=1] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
-#       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them)
+#   MODE=start WAIT_S=540 [WARM=1] [TASK=tasks/...toml] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
+#       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them;
+#       TASK: `python train.py --task TASK --time-budget-min 15`, the same run for a one-variable variant)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
 #   MODE=eval  EVAL_ENVS=2048 bash benchmarks/main_job_gpu.sh
-#   MODE=first_step BUDGET_MIN=4 [FS_ENVS=4096] bash benchmarks/main_job_gpu.sh   # FS_ENVS: ppo.num_envs
+#   MODE=first_step BUDGET_MIN=4 [FS_ENVS=4096] [FS_SET="ppo.num_minibatches=8"] bash benchmarks/main_job_gpu.sh
+#       FS_ENVS: ppo.num_envs; FS_SET: more --set KEY=VALUE for the first-step run, space-separated
 set -uo pipefail
 source benchmarks/device_env.sh
 root=/tmp/main_job
@@ -48,7 +50,7 @@ case $mode in
       python train.py --out /tmp/main_job_warm --steps 1 --time-budget-min 10 >"$root/warm.log" 2>&1  # one iteration
       echo "warmed in $((SECONDS - t0)) s"
     fi
-    setsid nohup python train.py --out "$run" >"$root/train.log" 2>&1 </dev/null &
+    setsid nohup python train.py ${TASK:+--task "$TASK" --time-budget-min 15} --out "$run" >"$root/train.log" 2>&1 </dev/null &
     echo $! >"$root/pid"
     follow "${WAIT_S:-540}"
     ;;
@@ -61,7 +63,7 @@ case $mode in
     fs=/tmp/first_step
     python train.py --task tasks/climb_box_up_first_step.toml --out "$fs" --time-budget-min "${BUDGET_MIN:-4}" \
       --set ppo.num_evals="${NUM_EVALS:-16}" --set ppo.eval_envs="${FS_EVAL_ENVS:-1024}" \
-      ${FS_ENVS:+--set ppo.num_envs="$FS_ENVS"} 2>&1 \
+      ${FS_ENVS:+--set ppo.num_envs="$FS_ENVS"} $(for kv in ${FS_SET:-}; do printf -- '--set %s ' "$kv"; done) 2>&1 \
       | grep -v "^Module \|cpu_aot_loader" | tee "$OUT/first_step.log" | tail -n 8
     python benchmarks/run_summary.py "$fs"
     pack_run "$fs" first_step.tar

@@ -40,6 +40,14 @@ def add_eval(sub) -> None:
         help="evaluate on this physics instead of the run's own (auto: MJX-Warp on a GPU, MuJoCo C on a CPU), e.g. a "
         "GPU run on a laptop",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="env.KEY=VALUE",
+        help="evaluate under this env option instead of the run's own (e.g. env.terminations.foot_pos_xy_m=0, "
+        "env.reset_noise.lin_vel_m_s=0); eval.json records it",
+    )
     p.set_defaults(func=cmd_eval)
 
 
@@ -54,7 +62,12 @@ def default_eval_envs() -> int:
 def cmd_eval(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.evaluate_run import evaluate_run
+    from egohtr_rl.train.presets import parse_set
 
+    try:
+        overrides = parse_set(args.set)
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None
     if args.video is not None and args.video.suffix.lower() != ".mp4":
         raise InputError(args.video, "--video", "expected a .mp4 path")
     check_output_file(args.video, "--video")
@@ -73,6 +86,7 @@ def cmd_eval(args) -> int:
         noisy=not args.noise_free,
         allow_changed_reference=args.allow_changed_reference,
         physics=args.physics,
+        env_overrides=overrides,
     )
     print(json.dumps({k: v for k, v in result.items() if not isinstance(v, list)}, indent=1))
     for row in result["bins"]:

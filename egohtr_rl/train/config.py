@@ -111,6 +111,26 @@ def load_run_config(
     return RunConfig(task, resolve_physics(env), ppo)  # config.json names the physics that runs
 
 
+# Env options that shape what the policy observes: an evaluation may not change them (the run's
+# networks read the observation layout it trained with).
+OBSERVATION_FIELDS = ("observations", "height_scan", "scan_size_m", "scan_spacing_m", "command_frames")
+
+
+def with_env_overrides(cfg: RunConfig, overrides: dict, source: str = "--set") -> RunConfig:
+    """``cfg`` with ``overrides`` (``{"env": {...}}``, as ``--set env.KEY=VALUE`` parses) over its env
+    options, checked as a task file's are: an evaluation of a trained run under other conditions (a
+    termination off, other reset noise). Keys outside ``env``, and env options that would change the
+    policy's observations, are ``InputError``s naming ``source``."""
+    over = Table(overrides, source).only(("env",))
+    env = _check_env(override_dataclass(cfg.env, over.table("env")), source)
+    observed = [(f, getattr(cfg.env, f), getattr(env, f)) for f in OBSERVATION_FIELDS]
+    observed.append(("hardware.actor_hidden", cfg.env.hardware.actor_hidden, env.hardware.actor_hidden))
+    for name, before, after in observed:
+        if before != after:
+            raise InputError(source, f"env.{name}", "changes what the policy observes; the run's networks read its own")
+    return dataclasses.replace(cfg, env=resolve_physics(env))
+
+
 # The run's input files, recorded with their content hashes in config.json.
 INPUT_FIELDS = ("reference", "world_reference", "terrain_mesh")
 # Task keys naming where a file lives: a resume compares the inputs by their recorded hashes instead (the

@@ -16,7 +16,7 @@ from egohtr_rl.envs.setup import make_env
 from egohtr_rl.errors import InputError
 from egohtr_rl.render import render_qpos
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
-from egohtr_rl.train.config import read_run_config
+from egohtr_rl.train.config import read_run_config, with_env_overrides
 from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import eval_layout, evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import make_networks
@@ -56,12 +56,16 @@ def evaluate_run(
     noisy: bool = True,
     allow_changed_reference: bool = False,
     physics: str | None = None,
+    env_overrides: dict | None = None,
 ) -> dict:
     """Evaluate the latest checkpoint (see ``egohtr_rl.train.evaluate``) on the run's physics or
-    ``physics``; writes eval.json, eval_bins.csv, eval_bins.png and eval_steps.csv into the run
-    directory and returns eval.json's content."""
+    ``physics``, under the run's env options or those with ``env_overrides`` (``{"env": {...}}``, as
+    ``--set`` parses) over them; writes eval.json (which records the overrides), eval_bins.csv,
+    eval_bins.png and eval_steps.csv into the run directory and returns eval.json's content."""
 
     cfg, ckpt = load_run(run_dir, allow_changed_reference)
+    if env_overrides:
+        cfg = with_env_overrides(cfg, env_overrides)
     if physics is not None:
         cfg = on_physics_here(cfg, physics)
     env = make_env(
@@ -78,6 +82,8 @@ def evaluate_run(
         result = jax.device_get(eval_fn(ckpt["params"], evaluation_key(cfg.ppo.seed, int(ckpt["step"]))))
     extra = {"checkpoint_step": int(ckpt["step"]), "eval_envs": num_envs, "noise": "training" if noisy else "none"}
     extra["physics"] = cfg.env.physics
+    if env_overrides:
+        extra["env_overrides"] = env_overrides["env"]
     out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)
     if video is not None:
         render_rollout(env, noise_free_rollout(result), video)

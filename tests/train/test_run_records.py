@@ -184,3 +184,33 @@ def test_inputs_are_recorded_relative_to_the_project_and_read_in_the_current_che
     recorded["inputs"]["world_reference"]["path"] = str(elsewhere)
     (run / "config.json").write_text(json.dumps(recorded))
     assert read_run_config(run).task.world_reference == elsewhere
+
+
+def test_eval_under_an_env_override_scores_with_it_and_records_it(tmp_path):
+    """``egohtr-rl eval --set env.KEY=VALUE``: a negative anchor-height threshold ends every episode at
+    its first step (TerminationConfig's rule), so every episode, the noise-free one included, fails by
+    ``anchor_height`` one frame after its start; without the override the noise-free episode runs on.
+    eval.json records the override, and the run's own config.json stays as it was."""
+    from egohtr_rl.envs.setup import make_env
+    from egohtr_rl.envs.wrappers import AdaptiveStartWrapper
+    from egohtr_rl.train.checkpoint import save_checkpoint
+    from egohtr_rl.train.evaluate_run import evaluate_run
+    from egohtr_rl.train.learner import Learner
+
+    run, cfg = noisy_run_dir(tmp_path)
+    env = make_env(cfg.task, cfg.env)
+    learner = Learner(AdaptiveStartWrapper(env), cfg.ppo, 1)
+    state = learner.init(cfg.ppo.seed)
+    save_checkpoint(run, 8, learner.inference_params(state), state, np.zeros(env.num_bins), {})
+    recorded = (run / "config.json").read_bytes()
+
+    own = evaluate_run(run, 4)
+    assert own["noise_free_end_frame"] > 1 and "env_overrides" not in own
+    over = {"env": {"terminations": {"anchor_height_m": -1.0}}}
+    result = evaluate_run(run, 4, env_overrides=over)
+    assert result["success_rate"] == 0 and result["success_noise_free"] == 0
+    assert [e["end_frame"] - e["start_frame"] for e in result["episodes"]] == [1] * 5
+    assert {e["termination"] for e in result["episodes"]} == {"anchor_height"}
+    assert result["env_overrides"] == over["env"]
+    assert json.loads((run / "eval.json").read_text())["env_overrides"] == over["env"]
+    assert (run / "config.json").read_bytes() == recorded
