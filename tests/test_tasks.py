@@ -66,3 +66,15 @@ def test_the_demo_stops_by_its_budget_not_by_its_step_ceiling():
     assert demo.ppo.eval_envs // 2 >= 1024  # the last evaluation scores >= 1,024 first-frame episodes
     cpu = load_run_config(train_main.DEMO_TASK, CPU)
     assert (cpu.ppo.eval_envs, cpu.ppo.num_evals) == (CPU["ppo"]["eval_envs"], CPU["ppo"]["num_evals"])
+
+
+def test_the_minibatch_variant_is_the_demo_task_with_one_change():
+    """tasks/demo_fixes/minibatches_8.toml is compared against the demo's own runs: it must train the
+    demo task's configuration (its inputs, env and PPO options) but for ``ppo.num_minibatches``."""
+    from egohtr_rl.train.config import config_differences, load_run_config, to_dict
+
+    demo = to_dict(load_run_config(REPO / "tasks/climb_box_up.toml"))
+    variant = to_dict(load_run_config(REPO / "tasks/demo_fixes/minibatches_8.toml"))
+    changed = config_differences(demo, variant)
+    assert [k for k in changed if not k.startswith(("task.name", "task.path"))] == ["ppo.num_minibatches"]
+    assert variant["ppo"]["num_minibatches"] == 2 * demo["ppo"]["num_minibatches"]
