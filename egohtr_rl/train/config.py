@@ -111,9 +111,16 @@ def load_run_config(
     return RunConfig(task, resolve_physics(env), ppo)  # config.json names the physics that runs
 
 
-# Env options that shape what the policy observes: an evaluation may not change them (the run's
-# networks read the observation layout it trained with).
-OBSERVATION_FIELDS = ("observations", "height_scan", "scan_size_m", "scan_spacing_m", "command_frames")
+# Env options (dotted, under env) that shape what the policy observes: an evaluation may not change
+# them (the run's networks read the observation layout it trained with).
+OBSERVED_ENV_KEYS = (
+    "observations",
+    "height_scan",
+    "scan_size_m",
+    "scan_spacing_m",
+    "command_frames",
+    "hardware.actor_hidden",
+)
 
 
 def with_env_overrides(cfg: RunConfig, overrides: dict, source: str = "--set") -> RunConfig:
@@ -123,11 +130,9 @@ def with_env_overrides(cfg: RunConfig, overrides: dict, source: str = "--set") -
     policy's observations, are ``InputError``s naming ``source``."""
     over = Table(overrides, source).only(("env",))
     env = _check_env(override_dataclass(cfg.env, over.table("env")), source)
-    observed = [(f, getattr(cfg.env, f), getattr(env, f)) for f in OBSERVATION_FIELDS]
-    observed.append(("hardware.actor_hidden", cfg.env.hardware.actor_hidden, env.hardware.actor_hidden))
-    for name, before, after in observed:
-        if before != after:
-            raise InputError(source, f"env.{name}", "changes what the policy observes; the run's networks read its own")
+    for key in config_differences(dataclasses.asdict(cfg.env), dataclasses.asdict(env)):
+        if key in OBSERVED_ENV_KEYS:
+            raise InputError(source, f"env.{key}", "changes what the policy observes; the run's networks read its own")
     return dataclasses.replace(cfg, env=resolve_physics(env))
 
 
