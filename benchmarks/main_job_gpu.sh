@@ -9,7 +9,7 @@
 # run with its newest checkpoint, xz).
 #   MODE=start WAIT_S=540 [WARM=1] [TASK=tasks/...toml] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
 #       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them;
-#       TASK: `python train.py --task TASK --time-budget-min 15`, the same run for a one-variable variant)
+#       TASK: `python train.py --task TASK --time-budget-min 15` (train.py's DEMO_BUDGET_MIN), the same run for a one-variable variant)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
 #   MODE=eval  EVAL_ENVS=2048 bash benchmarks/main_job_gpu.sh
 #   MODE=first_step BUDGET_MIN=4 [FS_ENVS=4096] [FS_SET="ppo.num_minibatches=8"] bash benchmarks/main_job_gpu.sh
@@ -50,7 +50,8 @@ case $mode in
       python train.py --out /tmp/main_job_warm --steps 1 --time-budget-min 10 >"$root/warm.log" 2>&1  # one iteration
       echo "warmed in $((SECONDS - t0)) s"
     fi
-    setsid nohup python train.py ${TASK:+--task "$TASK" --time-budget-min 15} --out "$run" >"$root/train.log" 2>&1 </dev/null &
+    budget=$(python -c "import train; print(train.DEMO_BUDGET_MIN)")  # a variant gets the demo's own budget
+    setsid nohup python train.py ${TASK:+--task "$TASK" --time-budget-min "$budget"} --out "$run" >"$root/train.log" 2>&1 </dev/null &
     echo $! >"$root/pid"
     follow "${WAIT_S:-540}"
     ;;
