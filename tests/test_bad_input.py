@@ -262,6 +262,10 @@ def _map_case(name, *needles):
     )
 
 
+def _eval_set_case(name, setting, *needles):
+    return C("schema", f"eval_set_{name}", lambda f, o: ["eval", f.run_ok, "--set", setting], *needles)
+
+
 def _option(name, argv, option, *needles):
     return C("option", name, argv, f"argument {option}", "expected", *needles)
 
@@ -562,34 +566,12 @@ CASES = [
     _option("width_zero", lambda f, o: _view(f, o, "--width", "0"), "--width"),
     _option("width_huge", lambda f, o: _view(f, o, "--width", "20000"), "--width", "<= 4096"),
     _option("height_text", lambda f, o: _view(f, o, "--height", "abc"), "--height"),
-    C(
-        "schema",
-        "eval_set_ppo",
-        lambda f, o: ["eval", f.run_ok, "--set", "ppo.num_envs=4"],
-        "--set",
-        "expected one of ['env']",
-    ),
-    C(
-        "schema",
-        "eval_set_typo",
-        lambda f, o: ["eval", f.run_ok, "--set", "env.terminations.foot_pos=0"],
-        "env.terminations.foot_pos",
-        "did you mean `foot_pos_xy_m`?",
-    ),
-    C(
-        "schema",
-        "eval_set_observation",
-        lambda f, o: ["eval", f.run_ok, "--set", "env.height_scan=false"],
-        "env.height_scan",
-        "changes what the policy observes",
-    ),
-    C(
-        "schema",
-        "eval_set_no_value",
-        lambda f, o: ["eval", f.run_ok, "--set", "env.terminations"],
-        "--set",
-        "section.key=value",
-    ),
+    _eval_set_case("ppo", "ppo.num_envs=4", "--set", "expected one of ['env']"),
+    _eval_set_case("typo", "env.terminations.foot_pos=0", "env.terminations.foot_pos", "did you mean `foot_pos_xy_m`?"),
+    _eval_set_case("observation", "env.height_scan=false", "env.height_scan", "changes what the policy observes"),
+    # the hardware variant hides the base velocity from the actor: another observation layout
+    _eval_set_case("hardware", "env.hardware.enabled=true", "env.hardware.enabled", "changes what the policy observes"),
+    _eval_set_case("no_value", "env.terminations", "--set", "section.key=value"),
     _option("eval_envs_zero", lambda f, o: ["eval", f.run_ok, "--envs", "0"], "--envs", ">= 2"),
     _option("eval_envs_one", lambda f, o: ["eval", f.run_ok, "--envs", "1"], "--envs"),
     _option("train_steps_zero", lambda f, o: _train(FLAT_TASK, o, "--steps", "0"), "--steps"),

@@ -388,3 +388,11 @@ def observation_terms(env_cfg, group: str) -> list[ObsTerm]:
             continue
         out.append(term)
     return out
+
+
+def observation_layout(env_cfg) -> tuple:
+    """What fixes the layout of the actor's and the critic's vectors for one task: each group's terms in
+    order, and the options that size the joint command and the height scan. Two env configs with the
+    same layout feed the same networks."""
+    terms = tuple(tuple(t.name for t in observation_terms(env_cfg, g)) for g in (ACTOR, CRITIC))
+    return terms, env_cfg.command_frames, tuple(env_cfg.scan_size_m), env_cfg.scan_spacing_m

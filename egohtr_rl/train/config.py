@@ -11,7 +11,7 @@ from egohtr_rl.envs.config import EnvConfig
 from egohtr_rl.envs.physics import PhysicsError, check_physics, resolve_physics, runnable_here
 from egohtr_rl.envs.pushes import check_pushes
 from egohtr_rl.envs.sampling import check_sampling
-from egohtr_rl.envs.terms import check_terms
+from egohtr_rl.envs.terms import check_terms, observation_layout
 from egohtr_rl.errors import ConfigFieldError, InputError
 from egohtr_rl.project import recorded_path, resolve_recorded, where_recorded
 from egohtr_rl.schema import Table, load_json_object, load_toml, override_dataclass
@@ -111,28 +111,18 @@ def load_run_config(
     return RunConfig(task, resolve_physics(env), ppo)  # config.json names the physics that runs
 
 
-# Env options (dotted, under env) that shape what the policy observes: an evaluation may not change
-# them (the run's networks read the observation layout it trained with).
-OBSERVED_ENV_KEYS = (
-    "observations",
-    "height_scan",
-    "scan_size_m",
-    "scan_spacing_m",
-    "command_frames",
-    "hardware.actor_hidden",
-)
-
-
 def with_env_overrides(cfg: RunConfig, overrides: dict, source: str = "--set") -> RunConfig:
     """``cfg`` with ``overrides`` (``{"env": {...}}``, as ``--set env.KEY=VALUE`` parses) over its env
     options, checked as a task file's are: an evaluation of a trained run under other conditions (a
     termination off, other reset noise). Keys outside ``env``, and env options that would change the
-    policy's observations, are ``InputError``s naming ``source``."""
+    policy's observations (``observation_layout``: the run's networks read its own), are
+    ``InputError``s naming ``source`` and the changed options."""
     over = Table(overrides, source).only(("env",))
     env = _check_env(override_dataclass(cfg.env, over.table("env")), source)
-    for key in config_differences(dataclasses.asdict(cfg.env), dataclasses.asdict(env)):
-        if key in OBSERVED_ENV_KEYS:
-            raise InputError(source, f"env.{key}", "changes what the policy observes; the run's networks read its own")
+    if observation_layout(env) != observation_layout(cfg.env):
+        changed = config_differences(dataclasses.asdict(cfg.env), dataclasses.asdict(env))
+        fields = ", ".join(f"env.{key}" for key in changed)
+        raise InputError(source, fields, "changes what the policy observes; the run's networks read its own")
     return dataclasses.replace(cfg, env=resolve_physics(env))
 
 
