@@ -50,8 +50,9 @@ case $mode in
       python train.py --out /tmp/main_job_warm --steps 1 --time-budget-min 10 >"$root/warm.log" 2>&1  # one iteration
       echo "warmed in $((SECONDS - t0)) s"
     fi
-    budget=$(python -c "import train; print(train.DEMO_BUDGET_MIN)")  # a variant gets the demo's own budget
-    setsid nohup python train.py ${TASK:+--task "$TASK" --time-budget-min "$budget"} --out "$run" >"$root/train.log" 2>&1 </dev/null &
+    variant=()  # TASK: the demo's own budget (train.py gives it only to the demo task)
+    [[ -n ${TASK:-} ]] && variant=(--task "$TASK" --time-budget-min "$(python -c "import train; print(train.DEMO_BUDGET_MIN)")")
+    setsid nohup python train.py "${variant[@]}" --out "$run" >"$root/train.log" 2>&1 </dev/null &
     echo $! >"$root/pid"
     follow "${WAIT_S:-540}"
     ;;
