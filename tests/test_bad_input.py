@@ -310,6 +310,13 @@ CASES = [
         "--set",
         "did you mean `ppo`?",
     ),
+    C(
+        "schema",
+        "set_first_frame_share",
+        lambda f, o: _train(FLAT_TASK, o, "--set", "env.sampling.first_frame_share=1.5"),
+        "env.sampling.first_frame_share",
+        "expected a share in [0, 1], got 1.5",
+    ),
     _map_case("typo_top", "bodys", "did you mean `bodies`?"),
     _map_case("typo_source", "source.joint_name", "did you mean `joint_names`?"),
     _map_case("typo_body", "bodies[0].pos_wieght", "did you mean `pos_weight`?"),

@@ -68,13 +68,21 @@ def test_the_demo_stops_by_its_budget_not_by_its_step_ceiling():
     assert (cpu.ppo.eval_envs, cpu.ppo.num_evals) == (CPU["ppo"]["eval_envs"], CPU["ppo"]["num_evals"])
 
 
-def test_the_minibatch_variant_is_the_demo_task_with_one_change():
-    """tasks/demo_fixes/minibatches_8.toml is compared against the demo's own runs: it must train the
-    demo task's configuration (its inputs, env and PPO options) but for ``ppo.num_minibatches``."""
+@pytest.mark.parametrize(
+    "variant_file, key, value",
+    [("minibatches_8", "ppo.num_minibatches", 8), ("first_frame_020", "env.sampling.first_frame_share", 0.2)],
+)
+def test_a_current_demo_variant_is_the_demo_task_with_one_change(variant_file, key, value):
+    """The variants in tasks/demo_fixes/ that are compared against today's demo runs must train the demo
+    task's configuration (its inputs, env and PPO options) but for their one key."""
     from egohtr_rl.train.config import config_differences, load_run_config, to_dict
 
     demo = to_dict(load_run_config(REPO / "tasks/climb_box_up.toml"))
-    variant = to_dict(load_run_config(REPO / "tasks/demo_fixes/minibatches_8.toml"))
+    variant = to_dict(load_run_config(REPO / f"tasks/demo_fixes/{variant_file}.toml"))
     changed = config_differences(demo, variant)
-    assert [k for k in changed if not k.startswith(("task.name", "task.path"))] == ["ppo.num_minibatches"]
-    assert variant["ppo"]["num_minibatches"] == 2 * demo["ppo"]["num_minibatches"]
+    assert [k for k in changed if not k.startswith(("task.name", "task.path"))] == [key]
+    section, name = key.rsplit(".", 1)
+    node = variant
+    for part in section.split("."):
+        node = node[part]
+    assert node[name] == value

@@ -32,6 +32,10 @@ class SamplingConfig:
     # fresh start states computed once per iteration, as a fraction of the batch; finished episodes
     # take the next one (0: compute a reset for every env at every step and keep those that ended)
     reset_pool_fraction: float = 1.0
+    # share of the fresh starts put at the clip's first valid frame, the one the noisy evaluation starts
+    # from, whatever the bins' weights (0: every start drawn from the bins; the adaptive sampler gave the
+    # demo's first bin 5.7 % of the starts, docs/results/demo_fixes/)
+    first_frame_share: float = 0.0
 
 
 FAILURE_BINS = ("end", "start", "both")
@@ -45,6 +49,10 @@ def check_sampling(cfg: SamplingConfig) -> None:
     if cfg.failure_bin not in FAILURE_BINS:
         raise SamplingError(
             "env.sampling.failure_bin", f"expected one of {', '.join(map(repr, FAILURE_BINS))}, got {cfg.failure_bin!r}"
+        )
+    if not 0.0 <= cfg.first_frame_share <= 1.0:
+        raise SamplingError(
+            "env.sampling.first_frame_share", f"expected a share in [0, 1], got {cfg.first_frame_share!r}"
         )
 
 
@@ -111,3 +119,8 @@ def sample_frames(
     ok = valid_frame[idx]
     first = jnp.argmax(ok, axis=1)
     return jnp.where(ok.any(axis=1), idx[jnp.arange(n), first], frame)
+
+
+def with_first_frame_share(rng: jax.Array, frames: jnp.ndarray, first_frame: int, share: float) -> jnp.ndarray:
+    """``frames`` (N,) with each entry replaced by ``first_frame``, independently, with probability ``share``."""
+    return jnp.where(jax.random.uniform(rng, frames.shape) < share, jnp.int32(first_frame), frames)

@@ -25,6 +25,7 @@ from egohtr_rl.envs.sampling import (
     charged_failure_counts,
     sample_frames,
     update_failures,
+    with_first_frame_share,
 )
 from egohtr_rl.envs.tracking import TrackingEnv
 
@@ -43,6 +44,7 @@ class AdaptiveStartWrapper(Wrapper):
         self.bin_start = jnp.asarray(start, jnp.int32)
         self.bin_len = jnp.asarray(length, jnp.int32)
         self.valid_bins = jnp.asarray(np.logical_or.reduceat(valid, start))  # any valid start frame per bin
+        self.first_frame = int(np.argmax(valid))  # where the noisy evaluation starts
 
     def pool_size(self, num_envs: int) -> int:
         """Fresh states per iteration for a batch of ``num_envs`` (0: a reset per env per step)."""
@@ -50,8 +52,13 @@ class AdaptiveStartWrapper(Wrapper):
         return 0 if fraction <= 0 else max(1, math.ceil(fraction * num_envs))
 
     def _sample(self, rng, failures, n):
-        probs = bin_probabilities(failures, self.valid_bins, self.tenv.cfg.sampling.uniform_floor)
-        return sample_frames(rng, probs, self.bin_start, self.bin_len, self.tenv.valid_start, n)
+        cfg = self.tenv.cfg.sampling
+        probs = bin_probabilities(failures, self.valid_bins, cfg.uniform_floor)
+        if cfg.first_frame_share <= 0:  # the key unsplit: the same draws as before the option existed
+            return sample_frames(rng, probs, self.bin_start, self.bin_len, self.tenv.valid_start, n)
+        k_bins, k_share = jax.random.split(rng)
+        frames = sample_frames(k_bins, probs, self.bin_start, self.bin_len, self.tenv.valid_start, n)
+        return with_first_frame_share(k_share, frames, self.first_frame, cfg.first_frame_share)
 
     def _fresh(self, rng, failures, n) -> dict:
         """``n`` fresh episodes at frames drawn from ``failures``: their physics state, obs and env info."""

@@ -16,6 +16,7 @@ from egohtr_rl.envs.sampling import (
     bin_probabilities,
     sample_frames,
     update_failures,
+    with_first_frame_share,
 )
 
 
@@ -115,6 +116,15 @@ def test_sampled_frames_follow_the_distribution_and_skip_invalid_frames():
     hist = np.bincount(bins[frames], minlength=4) / len(frames)
     np.testing.assert_allclose(hist, [0.1, 0.2, 0.3, 0.4], atol=0.015)
     assert valid[frames].all()
+
+
+def test_first_frame_share_replaces_that_share_of_the_draws_and_leaves_the_rest():
+    frames = jnp.full(40000, 50, jnp.int32)
+    out = np.asarray(with_first_frame_share(jax.random.PRNGKey(3), frames, 7, 0.25))
+    assert set(np.unique(out)) == {7, 50}
+    assert abs((out == 7).mean() - 0.25) < 0.01  # binomial sd 0.0022
+    assert (np.asarray(with_first_frame_share(jax.random.PRNGKey(3), frames, 7, 0.0)) == 50).all()
+    assert (np.asarray(with_first_frame_share(jax.random.PRNGKey(3), frames, 7, 1.0)) == 7).all()
 
 
 def test_undesired_contacts_count_bodies_not_points_and_exempt_reference_touches():

@@ -96,3 +96,24 @@ def test_an_unknown_failure_bin_is_an_error_naming_the_field():
         SamplingError, match=r"env.sampling.failure_bin: expected one of 'end', 'start', 'both', got 'middle'"
     ):
         check_sampling(SamplingConfig(failure_bin="middle"))
+
+
+def test_first_frame_share_one_starts_every_episode_at_the_first_valid_frame(wrapped):
+    """``first_frame_share = 1`` puts the first episodes and the whole reset pool at the clip's first
+    valid start frame (the noisy evaluation's); the default draws them from the bins (one frame each)."""
+    w, reset, begin, _ = wrapped
+    s = begin(reset(jax.random.split(jax.random.PRNGKey(2), N)))
+    assert len(set(np.asarray(s.info["pool"]["info"]["start_frame"]).tolist())) > 1
+    cfg = dataclasses.replace(w.tenv.cfg, sampling=dataclasses.replace(w.tenv.cfg.sampling, first_frame_share=1.0))
+    w1 = AdaptiveStartWrapper(make_env(load_task(REPO / "tasks" / "flat_cmu_01_01.toml"), cfg))
+    s1 = jax.jit(w1.begin_iteration)(jax.jit(w1.reset)(jax.random.split(jax.random.PRNGKey(2), N)))
+    first = int(np.argmax(np.asarray(w1.tenv.valid_start)))
+    assert (np.asarray(s1.info["start_frame"]) == first).all()
+    assert (np.asarray(s1.info["pool"]["info"]["start_frame"]) == first).all()
+
+
+def test_a_first_frame_share_outside_0_1_is_an_error_naming_the_field():
+    from egohtr_rl.envs.sampling import SamplingError, check_sampling
+
+    with pytest.raises(SamplingError, match=r"env.sampling.first_frame_share: expected a share in \[0, 1\], got -0.1"):
+        check_sampling(SamplingConfig(first_frame_share=-0.1))
