@@ -10,17 +10,34 @@
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/ or root_noise/ here);
 #       cells already in the store that came with this checkout are skipped
+#       BACKGROUND=1 [WAIT_S=540]: the sweep runs in a process session of its own (setsid), which a warm
+#       machine keeps between calls, and this call follows it for WAIT_S seconds; then
+#   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows it again
+#       every call sends back the store as it stands (finished cells) and the runs' combined env steps/s
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
 set -uo pipefail
 source benchmarks/device_env.sh
-python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
+[[ ${MODE:-} == wait ]] ||  # the running sweep reads the tasks built by the call that started it
+  python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 evals=(--set ppo.num_evals="${NUM_EVALS:-12}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
 # ENVS=N trains each run with N envs (default: the task's 8,192): smaller runs packed RUNS_PER_DEVICE to
 # a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to SR 0.8 with 256
 # envs on the CPU, 94-110 M with 8,192 on one GPU)
 [[ -n ${ENVS:-} ]] && evals+=(--set ppo.num_envs="$ENVS")
-case ${MODE:?MODE=calibrate|contact-reward|root-noise} in
+follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then the store as it is
+  local pid t0=$SECONDS name sweep
+  source /tmp/sweep/vars
+  pid=$(cat /tmp/sweep/pid)
+  while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
+  kill -0 "$pid" 2>/dev/null && echo "the sweep is still running after ${1}s (pid $pid)" || echo "the sweep ended"
+  cp /tmp/sweep/queue.log "$OUT/queue.log"
+  grep -v "^Module \|cpu_aot_loader\|it/s\]$" /tmp/sweep/queue.log | tail -n 12
+  python benchmarks/sweep_throughput.py "$sweep"
+  [[ -d /tmp/store/$name ]] && tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+}
+
+case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait} in
   calibrate)
     read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
     out=/tmp/calibrate
@@ -35,11 +52,23 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise} in
     mkdir -p /tmp/store && [[ -d docs/results/ablations/$name && ! -d $store ]] && cp -r "docs/results/ablations/$name" "$store"
     extra=()
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0,0.025,0.05,0.1,0.2}")
-    python -m egohtr_rl.cli ablate "$MODE" --task "${TASK:?}" --seeds "${SEEDS:-3}" --steps "${STEPS:?}" \
-      --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" \
-      --out "/tmp/sweeps/$MODE/$(basename "$TASK" .toml)" 2>&1 | tee "$OUT/queue.log" | tail -n 20
-    tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+    sweep=/tmp/sweeps/$MODE/$(basename "${TASK:?}" .toml)
+    cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "$TASK" --seeds "${SEEDS:-3}" --steps "${STEPS:?}"
+      --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" --out "$sweep")
+    if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
+      [[ -f /tmp/sweep/pid ]] && kill -0 "$(cat /tmp/sweep/pid)" 2>/dev/null && { echo "a sweep is running"; exit 1; }
+      rm -rf /tmp/sweep && mkdir -p /tmp/sweep
+      printf 'name=%q\nsweep=%q\n' "$name" "$sweep" >/tmp/sweep/vars
+      setsid "${cmd[@]}" >/tmp/sweep/queue.log 2>&1 < /dev/null &
+      echo $! >/tmp/sweep/pid
+      follow_sweep "${WAIT_S:-540}"
+    else
+      "${cmd[@]}" 2>&1 | tee "$OUT/queue.log" | tail -n 20
+      python benchmarks/sweep_throughput.py "$sweep"
+      tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+    fi
     ;;
+  wait) follow_sweep "${WAIT_S:-560}" ;;
   *) echo "MODE must be calibrate, contact-reward or root-noise, not $MODE"; exit 2 ;;
 esac
 nvidia-smi --query-gpu=memory.used --format=csv
