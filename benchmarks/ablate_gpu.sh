@@ -69,6 +69,6 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait} in
     fi
     ;;
   wait) follow_sweep "${WAIT_S:-560}" ;;
-  *) echo "MODE must be calibrate, contact-reward or root-noise, not $MODE"; exit 2 ;;
+  *) echo "MODE must be calibrate, contact-reward, root-noise or wait, not $MODE"; exit 2 ;;
 esac
 nvidia-smi --query-gpu=memory.used --format=csv
