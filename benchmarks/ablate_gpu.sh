@@ -8,8 +8,9 @@
 #       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
 #   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] [ENVS=E] bash benchmarks/ablate_gpu.sh
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
-#       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/ or root_noise/ here);
-#       cells already in the store that came with this checkout are skipped
+#       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/TASK/ or
+#       root_noise/TASK/ here, TASK the task file's name); cells already in the store that came with this
+#       checkout are skipped
 #       BACKGROUND=1 [WAIT_S=540]: the sweep runs in a process session of its own (setsid), which a warm
 #       machine keeps between calls, and this call follows it for WAIT_S seconds; then
 #   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows it again
@@ -48,11 +49,13 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait} in
     ;;
   contact-reward | root-noise)
     name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
-    store=/tmp/store/$name
-    mkdir -p /tmp/store && [[ -d docs/results/ablations/$name && ! -d $store ]] && cp -r "docs/results/ablations/$name" "$store"
+    task_name=$(basename "${TASK:?}" .toml)
+    store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
+    mkdir -p "/tmp/store/$name"
+    [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
     extra=()
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0,0.025,0.05,0.1,0.2}")
-    sweep=/tmp/sweeps/$MODE/$(basename "${TASK:?}" .toml)
+    sweep=/tmp/sweeps/$MODE/$task_name
     cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "$TASK" --seeds "${SEEDS:-3}" --steps "${STEPS:?}"
       --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" --out "$sweep")
     if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls

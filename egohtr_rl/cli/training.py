@@ -288,7 +288,13 @@ def add_ablate(sub) -> None:
         )
         q.add_argument("--smoke", action="store_true", help="tiny CPU runs")
         add_cpu_option(q)
-        add_queue_options(q, "run", "", default_runs_per_device=1, store_example="docs/results/ablations/NAME")
+        add_queue_options(
+            q,
+            "run",
+            "",
+            default_runs_per_device=1,
+            store_example="docs/results/ablations/NAME/TASK, one task per store",
+        )
         if name == "root-noise":
             q.add_argument(
                 "--sigmas",
@@ -324,6 +330,16 @@ def cmd_ablate(args) -> int:
     budget_s = None if args.time_budget_min is None else 60.0 * args.time_budget_min
     if args.store is not None:
         check_output_dir(args.store, "--store")
+        # an ablation's run names are its arms and seeds, not its task: two tasks in one store would
+        # overwrite each other's rows and retrain them
+        others = ResultStore(args.store).tasks() - {cfg.task.name}
+        if others:
+            raise InputError(
+                None,
+                "--store",
+                f"{args.store} holds runs of task {', '.join(sorted(others))}; an ablation's store holds one "
+                f"task's runs: give this one its own, e.g. {args.store / cfg.task.name}",
+            )
     cluster = connect_cluster(args)
     if args.ablation == "root-noise":
         noise = RootNoise(0.0, args.noise, args.corr_time)

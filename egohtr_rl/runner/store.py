@@ -46,6 +46,18 @@ class ResultStore:
                 legacy.append(path)
         return legacy
 
+    def tasks(self) -> set[str]:
+        """The task names of the rows stored here (of any release; unreadable files are skipped)."""
+        names = set()
+        for path in sorted(self.runs_dir.glob("*.json")):
+            try:
+                row = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue
+            if isinstance(row, dict) and isinstance(row.get("task"), str):
+                names.add(row["task"])
+        return names
+
     def get(self, spec: RunSpec) -> RunResult | None:
         """The stored row of ``spec``, or None (never stored, stored with other arguments or by an
         earlier release)."""

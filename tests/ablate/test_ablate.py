@@ -235,6 +235,29 @@ def test_store_keys_runs_by_their_arguments(tmp_path):
     assert store.get(spec) is None and [p.name for p in store.legacy_rows()] == ["sigma_0.1__seed2.json"]
 
 
+def test_a_store_holding_another_tasks_runs_is_refused_before_anything_trains(tmp_path, capsys):
+    """An ablation's run names are arms and seeds, so two tasks in one store would overwrite each
+    other's rows: the second task's sweep is refused with one line naming the store and the other task."""
+    from egohtr_rl.cli import main
+    from egohtr_rl.runner.store import ResultStore
+
+    spec = RunSpec("pi1 + contact reward", 0, str(REPO / "tasks" / "climb_box_up.toml"), num_timesteps=100)
+    fake_run(tmp_path / "run", [0, 50, 100], [0.0, 0.25, 0.5])
+    store = ResultStore(tmp_path / "store")
+    store.put(spec, run_result(tmp_path / "run", spec))
+    assert store.tasks() == {"climb_box_up"}
+    flat = str(REPO / "tasks" / "flat_cmu_01_01.toml")
+    argv = ["ablate", "contact-reward", "--task", flat, "--smoke", "--out", str(tmp_path / "sweep")]
+    assert main([*argv, "--store", str(tmp_path / "store")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "field '--store'" in err[0] and "holds runs of task climb_box_up" in err[0], err
+    assert f"e.g. {tmp_path / 'store' / 'flat_cmu_01_01'}" in err[0]
+    assert not (tmp_path / "sweep").exists() and sorted(p.name for p in store.runs_dir.iterdir()) == [
+        "pi1 + contact reward__seed0.csv",
+        "pi1 + contact reward__seed0.json",
+    ]
+
+
 @pytest.mark.slow(suite_s=100)
 def test_cpu_smoke_sweep_of_two_tiny_runs(tmp_path, monkeypatch):
     from egohtr_rl.cli import main
