@@ -309,7 +309,46 @@ def add_ablate(sub) -> None:
                 "--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time"
             )
         q.set_defaults(func=cmd_ablate)
+    c = kinds.add_parser("compare", help="the committed results beside the paper's: its table, its figure")
+    c.add_argument("result", choices=list(COMPARE_ROOTS), help="which of the paper's two results")
+    c.add_argument(
+        "--root",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the folder of the per-task stores (default: docs/results/ablations/contact or root_noise)",
+    )
+    c.add_argument(
+        "--contact",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="root-noise: the contact-reward stores, whose pi1 runs are the sigma = 0 cells of a task "
+        "that has none of its own (default: docs/results/ablations/contact when it exists)",
+    )
+    c.set_defaults(func=cmd_ablate_compare)
     p.set_defaults(func=cmd_ablate)
+
+
+COMPARE_ROOTS = {"contact-reward": "contact", "root-noise": "root_noise"}  # under docs/results/ablations/
+
+
+def cmd_ablate_compare(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.ablate.compare import write_contact_comparison, write_noise_comparison
+    from egohtr_rl.project import project_root
+
+    results = (project_root() or Path.cwd()) / "docs" / "results" / "ablations"
+    root = args.root or results / COMPARE_ROOTS[args.result]
+    if args.result == "contact-reward":
+        paths = write_contact_comparison(root)
+    else:
+        contact = args.contact or (results / "contact" if (results / "contact").is_dir() else None)
+        paths = write_noise_comparison(root, contact)
+    for path in paths:
+        print(f"wrote {path}")
+    print(paths[0].read_text())
+    return 0
 
 
 def cmd_ablate(args) -> int:

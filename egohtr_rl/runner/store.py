@@ -77,6 +77,23 @@ class ResultStore:
         except TypeError:  # hand-edited or from a newer release: train it again rather than guess
             return None
 
+    def rows(self) -> list[RunResult]:
+        """Every row of this release stored here, by run name (rows of other releases are left out)."""
+        rows = []
+        for path in sorted(self.runs_dir.glob("*.json")):
+            try:
+                row = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue
+            if not isinstance(row, dict) or row.pop("format", None) != STORE_FORMAT:
+                continue
+            row.pop("key", None)
+            try:
+                rows.append(RunResult.from_dict(row))
+            except TypeError:
+                continue
+        return rows
+
     def put(self, spec: RunSpec, row: RunResult) -> None:
         """Store ``row`` and its SR curve (``<run>.csv``: env_steps, wall_s, success_rate)."""
         curve = row.curve()

@@ -1,0 +1,229 @@
+"""Our ablation results beside the paper's, from the committed stores (one per task, ``ROOT/TASK/runs``):
+the contact-reward table (``paper_table.md`` / ``.csv``, ``contact_vs_paper.png``) and the root-noise
+figure (``sr_vs_sigma_paper.png`` with the paper's two regimes, ``paper_table.md`` / ``.csv``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from egohtr_rl.ablate.paper import (
+    ARM_POLICIES,
+    PAPER_COLLAPSE_SIGMA_M,
+    PAPER_CONTACT,
+    PAPER_TOLERATED_SIGMA_M,
+    TASK_MOTIONS,
+)
+from egohtr_rl.ablate.sweeps import CONTACT_ARMS, sigma_of
+from egohtr_rl.atomic import atomic_paths, write_csv
+from egohtr_rl.errors import InputError
+from egohtr_rl.plots import pyplot, save_figure
+from egohtr_rl.runner.curves import summarize
+from egohtr_rl.runner.results import RunResult
+from egohtr_rl.runner.store import ResultStore
+
+COMPARISON_FILES = ("paper_table.md", "paper_table.csv")
+CONTACT_FIELDS = (
+    "motion",
+    "task",
+    "policy",
+    "seeds",
+    "max_sr_pct",
+    "max_sr_std_pct",
+    "paper_max_sr_pct",
+    "paper_max_sr_std_pct",
+    "conv_1e8",
+    "conv_std_1e8",
+    "conv_reached",
+    "paper_conv_1e8",
+    "paper_conv_std_1e8",
+)
+NOISE_FIELDS = ("task", "sigma_m", "seeds", "max_sr_pct", "max_sr_std_pct", "clean_sr_pct", "clean_sr_std_pct")
+
+
+def task_rows(root: Path, option: str = "--root") -> dict[str, list[RunResult]]:
+    """The stored rows of each task store below ``root`` (``root/<dir>/runs/*.json``), by task name."""
+    stores = sorted(d for d in Path(root).iterdir() if (d / "runs").is_dir()) if Path(root).is_dir() else []
+    by_task: dict[str, list[RunResult]] = {}
+    for store in stores:
+        for row in ResultStore(store).rows():
+            by_task.setdefault(row.task, []).append(row)
+    if not by_task:
+        raise InputError(root, option, "no result store below it (expected TASK/runs/*.json, as ablate --store writes)")
+    return by_task
+
+
+def _stat(values: list[float | None], scale: float) -> tuple[float | None, float | None, int]:
+    s = summarize(values)
+    if s["mean"] is None:
+        return None, None, 0
+    return s["mean"] * scale, s["std"] * scale, s["n"]
+
+
+def contact_comparison(by_task: dict[str, list[RunResult]]) -> list[dict]:
+    """One row per motion of the paper and policy (pi0, pi1): ours (mean ± std over the stored seeds;
+    Conv over the seeds that reached SR 50 %) beside the paper's."""
+    rows = []
+    for task, motion in TASK_MOTIONS.items():
+        for arm, _ in CONTACT_ARMS:
+            policy = ARM_POLICIES[arm]
+            runs = [r for r in by_task.get(task, []) if r.arm == arm]
+            sr, sr_std, _ = _stat([r.best_success_rate for r in runs], 100.0)
+            conv, conv_std, reached = _stat([r.env_steps_to_sr50 for r in runs], 1e-8)
+            (p_sr, p_sr_std), (p_conv, p_conv_std) = PAPER_CONTACT[motion][policy]
+            rows.append(
+                {
+                    "motion": motion,
+                    "task": task,
+                    "policy": policy,
+                    "seeds": len(runs),
+                    "max_sr_pct": sr,
+                    "max_sr_std_pct": sr_std,
+                    "paper_max_sr_pct": p_sr,
+                    "paper_max_sr_std_pct": p_sr_std,
+                    "conv_1e8": conv,
+                    "conv_std_1e8": conv_std,
+                    "conv_reached": reached,
+                    "paper_conv_1e8": p_conv,
+                    "paper_conv_std_1e8": p_conv_std,
+                }
+            )
+    return rows
+
+
+def _pm(mean, std, digits: int) -> str:
+    return "–" if mean is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def contact_markdown(rows: list[dict]) -> str:
+    lines = [
+        "| motion (our task) | policy | seeds | Max SR (%), ours | Max SR (%), paper | Conv (1e8 env steps), ours "
+        "| Conv (1e8), paper |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        conv = _pm(r["conv_1e8"], r["conv_std_1e8"], 2)
+        if r["seeds"] and r["conv_reached"] < r["seeds"]:
+            conv += f" ({r['conv_reached']}/{r['seeds']} reached)"
+        lines.append(
+            f"| {r['motion']} (`{r['task']}`) | π{r['policy'][-1]} | {r['seeds']} "
+            f"| {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
+            f"| {_pm(r['paper_max_sr_pct'], r['paper_max_sr_std_pct'], 1)} "
+            f"| {conv} | {_pm(r['paper_conv_1e8'], r['paper_conv_std_1e8'], 2)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_contact(rows: list[dict], path: Path) -> Path:
+    """Max SR and Conv per motion: the paper's pi0 and pi1 beside ours (error bars: std over seeds)."""
+    plt = pyplot()
+    motions = list(dict.fromkeys(r["motion"] for r in rows))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    width = 0.2
+    bars = (
+        ("pi0", "paper", "#9ecae1"),
+        ("pi0", "ours", "#3182bd"),
+        ("pi1", "paper", "#fdae6b"),
+        ("pi1", "ours", "#e6550d"),
+    )
+    for ax, (key, label) in zip(axes, (("max_sr_pct", "Max SR (%)"), ("conv_1e8", "Conv (1e8 env steps)"))):
+        for k, (policy, who, colour) in enumerate(bars):
+            mean_key = key if who == "ours" else f"paper_{key}"
+            std_key = mean_key.replace("_pct", "_std_pct").replace("_1e8", "_std_1e8")
+            picked = [next(r for r in rows if r["motion"] == m and r["policy"] == policy) for m in motions]
+            means = [np.nan if r[mean_key] is None else r[mean_key] for r in picked]
+            stds = [0.0 if r[std_key] is None else r[std_key] for r in picked]
+            xs = np.arange(len(motions)) + (k - 1.5) * width
+            ax.bar(xs, means, width, yerr=stds, capsize=2, color=colour, label=f"π{policy[-1]}, {who}")
+        ax.set_xticks(np.arange(len(motions)), motions)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylim(0, 105)
+    axes[1].legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def write_contact_comparison(root: Path) -> list[Path]:
+    rows = contact_comparison(task_rows(root))
+    md, csv_path, png = (root / n for n in (*COMPARISON_FILES, "contact_vs_paper.png"))
+    with atomic_paths(md, csv_path, png) as (md_tmp, csv_tmp, png_tmp):
+        md_tmp.write_text(contact_markdown(rows))
+        write_csv(csv_tmp, CONTACT_FIELDS, rows)
+        plot_contact(rows, png_tmp)
+    return [md, csv_path, png]
+
+
+def noise_comparison(by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]]) -> list[dict]:
+    """Per task and sigma: Max SR (on the noisy clip it trained on) and the final SR on the clean clip,
+    mean ± std over seeds. A task without its own sigma = 0 runs takes the contact table's pi1 runs."""
+    pi1 = next(name for name, policy in ARM_POLICIES.items() if policy == "pi1")
+    rows = []
+    for task in sorted(by_task):
+        runs = list(by_task[task])
+        if not any(sigma_of(r.reference_origin) == 0.0 for r in runs):
+            runs += [r for r in pi1_by_task.get(task, []) if r.arm == pi1]
+        for sigma in sorted({sigma_of(r.reference_origin) for r in runs}):
+            at = [r for r in runs if sigma_of(r.reference_origin) == sigma]
+            sr, sr_std, _ = _stat([r.best_success_rate for r in at], 100.0)
+            clean, clean_std, _ = _stat([r.success_rate_task_reference for r in at], 100.0)
+            rows.append(
+                {
+                    "task": task,
+                    "sigma_m": sigma,
+                    "seeds": len(at),
+                    "max_sr_pct": sr,
+                    "max_sr_std_pct": sr_std,
+                    "clean_sr_pct": clean,
+                    "clean_sr_std_pct": clean_std,
+                }
+            )
+    return rows
+
+
+def noise_markdown(rows: list[dict]) -> str:
+    lines = [
+        f"Paper: training tolerates σ up to about {PAPER_TOLERATED_SIGMA_M:g} m and collapses above "
+        f"{PAPER_COLLAPSE_SIGMA_M:g} m, on the beam and the stepping stones alike.",
+        "",
+        "| task | σ (m) | seeds | Max SR (%), noisy reference | final SR (%), clean reference |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| `{r['task']}` | {r['sigma_m']:g} | {r['seeds']} | {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
+            f"| {_pm(r['clean_sr_pct'], r['clean_sr_std_pct'], 1)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_noise(rows: list[dict], path: Path) -> Path:
+    """Max SR against sigma per task, over the paper's regimes (tolerated, collapsed)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    top = max([r["sigma_m"] for r in rows] + [2 * PAPER_COLLAPSE_SIGMA_M])
+    ax.axvspan(0, PAPER_TOLERATED_SIGMA_M, color="#c7e9c0", alpha=0.6, label="paper: tolerated")
+    ax.axvspan(PAPER_COLLAPSE_SIGMA_M, top * 1.05, color="#fcbba1", alpha=0.6, label="paper: collapses")
+    for task in dict.fromkeys(r["task"] for r in rows):
+        at = [r for r in rows if r["task"] == task]
+        sr = [np.nan if r["max_sr_pct"] is None else r["max_sr_pct"] for r in at]
+        std = [0.0 if r["max_sr_std_pct"] is None else r["max_sr_std_pct"] for r in at]
+        ax.errorbar([r["sigma_m"] for r in at], sr, yerr=std, marker="o", capsize=3, label=TASK_MOTIONS.get(task, task))
+    ax.set_xlim(0, top * 1.05)
+    ax.set_ylim(-2, 102)
+    ax.set_xlabel("root-position noise σ (m)")
+    ax.set_ylabel("Max SR (%), noisy reference")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return save_figure(fig, path)
+
+
+def write_noise_comparison(root: Path, contact_root: Path | None) -> list[Path]:
+    pi1 = task_rows(contact_root, "--contact") if contact_root is not None else {}
+    rows = noise_comparison(task_rows(root), pi1)
+    md, csv_path, png = (root / n for n in (*COMPARISON_FILES, "sr_vs_sigma_paper.png"))
+    with atomic_paths(md, csv_path, png) as (md_tmp, csv_tmp, png_tmp):
+        md_tmp.write_text(noise_markdown(rows))
+        write_csv(csv_tmp, NOISE_FIELDS, rows)
+        plot_noise(rows, png_tmp)
+    return [md, csv_path, png]

@@ -1,0 +1,110 @@
+"""`egohtr-rl ablate compare`: our stored ablation rows beside the paper's numbers, as a table, a CSV and
+a figure, from per-task stores; the sigma = 0 cells of the precision figure from the contact table's pi1."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+
+from egohtr_rl.runner.results import RunResult
+from egohtr_rl.runner.spec import RunSpec
+from egohtr_rl.runner.store import ResultStore
+
+
+def _row(task: str, arm: str, seed: int, best: float, conv: float | None, sigma: float | None = None) -> RunResult:
+    return RunResult(
+        run=f"{arm}__seed{seed}",
+        arm=arm,
+        seed=seed,
+        task=task,
+        terrain="flat",
+        clip_s=4.6,
+        success_rate=best,
+        success_rate_task_reference=best - 0.1,
+        bin_success_rate=[best],
+        best_success_rate=best,
+        env_steps_to_best=1e8,
+        wall_s_to_best=300.0,
+        env_steps_to_sr50=conv,
+        wall_s_to_sr50=None if conv is None else 100.0,
+        body_pos_error_mm=50.0,
+        contact_agreement_pct=80.0,
+        env_steps=100_000_000,
+        wall_s=300.0,
+        device="NVIDIA H200",
+        reference_origin=None if sigma is None else {"sigma_m": sigma, "kind": "iid", "corr_time_s": 1.0, "seed": 7},
+        curve_env_steps=[0.0, 1e8],
+        curve_wall_s=[0.0, 300.0],
+        curve_success_rate=[0.0, best],
+    )
+
+
+def _store(root, task: str, rows: list[RunResult]) -> None:
+    store = ResultStore(root / task)
+    for r in rows:
+        store.put(RunSpec(r.arm, r.seed, f"tasks/suite/{task}.toml", run_name=r.run), r)
+
+
+PI0, PI1 = "pi0 tracking only", "pi1 + contact reward"
+
+
+def test_the_contact_table_puts_our_mean_and_std_beside_table_3(tmp_path, capsys):
+    from egohtr_rl.cli import main
+
+    flat = [_row("atomic_flat_jumps", PI0, s, b, c) for s, (b, c) in enumerate([(0.97, 5e7), (0.99, 6e7)])]
+    flat += [_row("atomic_flat_jumps", PI1, s, b, c) for s, (b, c) in enumerate([(0.98, 4e7), (0.96, None)])]
+    _store(tmp_path, "atomic_flat_jumps", flat)
+    assert main(["ablate", "compare", "contact-reward", "--root", str(tmp_path)]) == 0
+    with open(tmp_path / "paper_table.csv") as f:
+        rows = {(r["motion"], r["policy"]): r for r in csv.DictReader(f)}
+    assert len(rows) == 8  # four motions x two policies, whether run or not
+    pi0 = rows[("Flat", "pi0")]
+    assert float(pi0["max_sr_pct"]) == np.mean([97.0, 99.0]) and np.isclose(float(pi0["max_sr_std_pct"]), 1.0)
+    assert np.isclose(float(pi0["conv_1e8"]), 0.55) and (pi0["paper_max_sr_pct"], pi0["paper_conv_1e8"]) == (
+        "99.0",
+        "0.9",
+    )
+    pi1 = rows[("Flat", "pi1")]  # Conv over the one seed that reached SR 50 %
+    assert np.isclose(float(pi1["conv_1e8"]), 0.4) and pi1["conv_reached"] == "1" and pi1["seeds"] == "2"
+    stones = rows[("Stepping stones", "pi1")]
+    assert stones["seeds"] == "0" and stones["max_sr_pct"] == "" and stones["paper_conv_1e8"] == "5.72"
+    table = (tmp_path / "paper_table.md").read_text()
+    assert (
+        "| Flat (`atomic_flat_jumps`) | π1 | 2 | 97.0 ± 1.0 | 99.0 ± 0.1 | 0.40 ± 0.00 (1/2 reached) | 0.84 ± 0.01 |"
+        in table
+    )
+    assert "| Box up (`climb_box_up_first_step`) | π0 | 0 | – | 89.0 ± 0.1 | – | 1.23 ± 0.07 |" in table
+    assert (tmp_path / "contact_vs_paper.png").read_bytes()[:4] == b"\x89PNG"
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_the_precision_figure_takes_sigma_0_from_the_contact_tables_pi1(tmp_path):
+    from egohtr_rl.cli import main
+
+    noise, contact = tmp_path / "root_noise", tmp_path / "contact"
+    beam = [
+        _row("atomic_beam_jumps", f"sigma={s:g}", k, b, 5e7, s) for s, b in ((0.05, 0.9), (0.2, 0.1)) for k in (0, 1)
+    ]
+    _store(noise, "atomic_beam_jumps", beam)
+    _store(
+        contact,
+        "atomic_beam_jumps",
+        [_row("atomic_beam_jumps", PI1, 0, 0.95, 4e7), _row("atomic_beam_jumps", PI0, 0, 0.5, 4e7)],
+    )
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise), "--contact", str(contact)]) == 0
+    with open(noise / "paper_table.csv") as f:
+        rows = [(r["sigma_m"], r["seeds"], r["max_sr_pct"], r["clean_sr_pct"]) for r in csv.DictReader(f)]
+    assert [(s, n) for s, n, _, _ in rows] == [("0.0", "1"), ("0.05", "2"), ("0.2", "2")]
+    assert float(rows[0][2]) == 95.0 and np.isclose(float(rows[2][3]), 0.0)  # pi1's 95 %, not pi0's 50 %
+    assert "collapses above 0.1 m" in (noise / "paper_table.md").read_text()
+    assert (noise / "sr_vs_sigma_paper.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_folder_without_stores_is_one_line_naming_the_option(tmp_path, capsys):
+    from egohtr_rl.cli import main
+
+    assert main(["ablate", "compare", "contact-reward", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tmp_path}: field '--root': no result store below it" in err[0]
+    assert list(tmp_path.iterdir()) == []
