@@ -144,14 +144,19 @@ def plot_contact(rows: list[dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def _write(root: Path, figure: str, markdown: str, fields: tuple[str, ...], rows: list[dict], plot) -> list[Path]:
+    """paper_table.md, paper_table.csv and ``figure`` (drawn by ``plot(rows, path)``) in ``root``, together."""
+    paths = [root / n for n in (*COMPARISON_FILES, figure)]
+    with atomic_paths(*paths) as (md_tmp, csv_tmp, png_tmp):
+        md_tmp.write_text(markdown)
+        write_csv(csv_tmp, fields, rows)
+        plot(rows, png_tmp)
+    return paths
+
+
 def write_contact_comparison(root: Path) -> list[Path]:
     rows = contact_comparison(task_rows(root))
-    md, csv_path, png = (root / n for n in (*COMPARISON_FILES, "contact_vs_paper.png"))
-    with atomic_paths(md, csv_path, png) as (md_tmp, csv_tmp, png_tmp):
-        md_tmp.write_text(contact_markdown(rows))
-        write_csv(csv_tmp, CONTACT_FIELDS, rows)
-        plot_contact(rows, png_tmp)
-    return [md, csv_path, png]
+    return _write(root, "contact_vs_paper.png", contact_markdown(rows), CONTACT_FIELDS, rows, plot_contact)
 
 
 def noise_comparison(by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]]) -> list[dict]:
@@ -221,9 +226,4 @@ def plot_noise(rows: list[dict], path: Path) -> Path:
 def write_noise_comparison(root: Path, contact_root: Path | None) -> list[Path]:
     pi1 = task_rows(contact_root, "--contact") if contact_root is not None else {}
     rows = noise_comparison(task_rows(root), pi1)
-    md, csv_path, png = (root / n for n in (*COMPARISON_FILES, "sr_vs_sigma_paper.png"))
-    with atomic_paths(md, csv_path, png) as (md_tmp, csv_tmp, png_tmp):
-        md_tmp.write_text(noise_markdown(rows))
-        write_csv(csv_tmp, NOISE_FIELDS, rows)
-        plot_noise(rows, png_tmp)
-    return [md, csv_path, png]
+    return _write(root, "sr_vs_sigma_paper.png", noise_markdown(rows), NOISE_FIELDS, rows, plot_noise)
