@@ -15,6 +15,8 @@
 #       machine keeps between calls, and this call follows it for WAIT_S seconds; then
 #   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows it again
 #       every call sends back the store as it stands (finished cells) and the runs' combined env steps/s
+#   MODE=packing [TASK=T] [PACKS="1 2 4"] [PACK_ENVS=4096] [PACK_SECONDS=45] bash benchmarks/ablate_gpu.sh
+#       benchmarks/packing.py: the combined PPO env steps/s of K runs at once on the GPU, each K in turn
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
 set -uo pipefail
 source benchmarks/device_env.sh
@@ -38,7 +40,7 @@ follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then 
   [[ -d /tmp/store/$name ]] && tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
 }
 
-case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait} in
+case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
   calibrate)
     read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
     out=/tmp/calibrate
@@ -72,6 +74,12 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait} in
     fi
     ;;
   wait) follow_sweep "${WAIT_S:-560}" ;;
-  *) echo "MODE must be calibrate, contact-reward, root-noise or wait, not $MODE"; exit 2 ;;
+  packing)  # what packing runs on the GPU buys, before a sweep picks RUNS_PER_DEVICE (benchmarks/packing.py)
+    read -ra packs <<< "${PACKS:-1 2 4}"
+    read -ra pack_envs <<< "${PACK_ENVS:-4096}"
+    python benchmarks/packing.py --task "${TASK:-tasks/suite/atomic_flat_jumps.toml}" --packs "${packs[@]}" \
+      --envs "${pack_envs[@]}" --seconds "${PACK_SECONDS:-45}" 2>&1 | grep -v "pjrt_executable" | tee "$OUT/packing.log" | tail -n 8
+    ;;
+  *) echo "MODE must be calibrate, contact-reward, root-noise, wait or packing, not $MODE"; exit 2 ;;
 esac
 nvidia-smi --query-gpu=memory.used --format=csv
