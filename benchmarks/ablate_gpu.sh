@@ -30,6 +30,7 @@ evals=(--set ppo.num_evals="${NUM_EVALS:-12}" --set ppo.eval_envs="${EVAL_ENVS:-
 [[ -n ${ENVS:-} ]] && evals+=(--set ppo.num_envs="$ENVS")
 follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then the store as it is
   local pid t0=$SECONDS name sweep
+  [[ -f /tmp/sweep/vars ]] || { echo "no background sweep on this machine (a fresh one?): start it again with BACKGROUND=1"; exit 1; }
   source /tmp/sweep/vars
   pid=$(cat /tmp/sweep/pid)
   while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
