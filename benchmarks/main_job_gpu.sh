@@ -22,6 +22,7 @@ mode=${MODE:-wait}
 
 follow() {  # until the training process ends or $1 seconds pass; then what it wrote so far
   local pid t0=$SECONDS
+  [[ -f $root/pid ]] || { echo "no train.py started on this machine (a fresh one?): MODE=start again"; exit 1; }
   pid=$(cat "$root/pid")
   while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
   if kill -0 "$pid" 2>/dev/null; then echo "train.py still running after ${1}s (pid $pid)"; else
