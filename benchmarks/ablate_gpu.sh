@@ -7,7 +7,7 @@
 #       one pi1 run per task (the task's own settings), all at once on the GPU, each for M minutes of
 #       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
 #   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] [ENVS=E] bash benchmarks/ablate_gpu.sh
-#   MODE=root-noise TASK=T SEEDS=N STEPS=S SIGMAS=... bash benchmarks/ablate_gpu.sh
+#   MODE=root-noise TASK=T SEEDS=N STEPS=S [SIGMAS=0.025,0.05,0.1,0.2] bash benchmarks/ablate_gpu.sh
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/TASK/ or
 #       root_noise/TASK/ here, TASK the task file's name); cells already in the store that came with this
 #       checkout are skipped
@@ -57,7 +57,9 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     mkdir -p "/tmp/store/$name"
     [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
     extra=()
-    [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0,0.025,0.05,0.1,0.2}")
+    # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there): the
+    # same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
+    [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
     sweep=/tmp/sweeps/$MODE/$task_name
     cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "$TASK" --seeds "${SEEDS:-3}" --steps "${STEPS:?}"
       --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" --out "$sweep")
