@@ -34,29 +34,25 @@ class ResultStore:
         self.root = Path(root)
         self.runs_dir = self.root / "runs"
 
-    def legacy_rows(self) -> list[Path]:
-        """Rows written by an earlier release (no ``format``), which no run matches any more."""
-        legacy = []
+    def _stored(self) -> list[tuple[Path, dict]]:
+        """(file, row) of every readable JSON object under ``runs/``, by file name."""
+        stored = []
         for path in sorted(self.runs_dir.glob("*.json")):
             try:
                 row = json.loads(path.read_text())
             except (OSError, ValueError):
                 continue
-            if isinstance(row, dict) and "format" not in row:
-                legacy.append(path)
-        return legacy
+            if isinstance(row, dict):
+                stored.append((path, row))
+        return stored
+
+    def legacy_rows(self) -> list[Path]:
+        """Rows written by an earlier release (no ``format``), which no run matches any more."""
+        return [path for path, row in self._stored() if "format" not in row]
 
     def tasks(self) -> set[str]:
         """The task names of the rows stored here (of any release; unreadable files are skipped)."""
-        names = set()
-        for path in sorted(self.runs_dir.glob("*.json")):
-            try:
-                row = json.loads(path.read_text())
-            except (OSError, ValueError):
-                continue
-            if isinstance(row, dict) and isinstance(row.get("task"), str):
-                names.add(row["task"])
-        return names
+        return {row["task"] for _, row in self._stored() if isinstance(row.get("task"), str)}
 
     def get(self, spec: RunSpec) -> RunResult | None:
         """The stored row of ``spec``, or None (never stored, stored with other arguments or by an
@@ -80,17 +76,13 @@ class ResultStore:
     def rows(self) -> list[RunResult]:
         """Every row of this release stored here, by run name (rows of other releases are left out)."""
         rows = []
-        for path in sorted(self.runs_dir.glob("*.json")):
-            try:
-                row = json.loads(path.read_text())
-            except (OSError, ValueError):
-                continue
-            if not isinstance(row, dict) or row.pop("format", None) != STORE_FORMAT:
+        for _, row in self._stored():
+            if row.pop("format", None) != STORE_FORMAT:
                 continue
             row.pop("key", None)
             try:
                 rows.append(RunResult.from_dict(row))
-            except TypeError:
+            except TypeError:  # hand-edited or from a newer release
                 continue
         return rows
 
