@@ -23,7 +23,9 @@ source benchmarks/device_env.sh
 [[ ${MODE:-} == wait ]] ||  # the running sweep reads the tasks built by the call that started it
   python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-evals=(--set ppo.num_evals="${NUM_EVALS:-12}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
+# 20 evaluations of 1,024 noisy whole-clip episodes: at the calibrated budgets (80-100 M env steps) they
+# are ~5 M apart, which is Conv's resolution (the calibration runs' spacing; one takes ~2 s of a 4.6 s clip)
+evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
 # ENVS=N trains each run with N envs (default: the task's 8,192): smaller runs packed RUNS_PER_DEVICE to
 # a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to SR 0.8 with 256
 # envs on the CPU, 94-110 M with 8,192 on one GPU)
