@@ -26,10 +26,12 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false
 # 20 evaluations of 1,024 noisy whole-clip episodes: at the calibrated budgets (80-100 M env steps) they
 # are ~5 M apart, which is Conv's resolution (the calibration runs' spacing; one takes ~2 s of a 4.6 s clip)
 evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
-# ENVS=N trains each run with N envs (default: the task's 8,192): smaller runs packed RUNS_PER_DEVICE to
-# a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to SR 0.8 with 256
-# envs on the CPU, 94-110 M with 8,192 on one GPU)
-[[ -n ${ENVS:-} ]] && evals+=(--set ppo.num_envs="$ENVS")
+# ENVS=N trains each run with N envs (default 4,096, as the calibration runs that fixed each task's
+# budget, docs/results/ablations/calibrate/; ENVS=task: the task's own 8,192): smaller runs packed
+# RUNS_PER_DEVICE to a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to
+# SR 0.8 with 256 envs on the CPU, 94-110 M with 8,192 on one GPU)
+ENVS=${ENVS:-4096}
+[[ $ENVS != task ]] && evals+=(--set ppo.num_envs="$ENVS")
 follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then the store as it is
   local pid t0=$SECONDS name sweep
   [[ -f /tmp/sweep/vars ]] || { echo "no background sweep on this machine (a fresh one?): start it again with BACKGROUND=1"; exit 1; }
