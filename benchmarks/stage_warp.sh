@@ -12,6 +12,7 @@
 # 64 MiB leaves beside the tracked tree, less MARGIN_MB (the tree grows as results are committed).
 #
 #   bash benchmarks/stage_warp.sh pack [EXTRA_FILE ...]   # here: .warp-parts/part-00, ... + SHA256SUMS
+#   bash benchmarks/stage_warp.sh check                   # here, before a window: each part still fits a call
 #   # device call k (carry [".warp-parts/part-0k", ".warp-parts/SHA256SUMS"]):
 #   bash benchmarks/stage_warp.sh receive                 # device: moves the carried part into .warp-stage/
 #   bash benchmarks/stage_warp.sh install [SITE]          # device, after the last part: check, join, unpack
@@ -68,10 +69,18 @@ case ${1:-} in
     ls -l "$parts"
     echo "tracked tree $((tree / 1048576)) MiB; parts of up to $((part / 1048576)) MiB"
     ;;
+  check)  # here, before a window: does each part still fit one call beside today's tree?
+    tree=$( (git ls-files -z; git ls-files -z --others --exclude-standard) | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+    largest=$(ls -l "$parts"/part-* 2>/dev/null | awk '{print $5}' | sort -n | tail -1)
+    [[ -n $largest ]] || { echo "no parts in $parts: run pack first"; exit 1; }
+    left=$(( 64 * 1048576 - tree - largest - $(wc -c < "$parts/SHA256SUMS") ))
+    echo "tree $tree bytes + largest part $largest bytes: $(( left / 1024 )) KiB left of a call's 64 MiB"
+    ((left > 0)) || { echo "a part no longer fits beside the tree: pack again (MARGIN_MB=... bash $0 pack ...)"; exit 1; }
+    ;;
   receive)
     mkdir -p "$stage"
-    for part in "$parts"/part-*; do
-      [[ -f $part ]] && mv "$part" "$stage/"
+    for part in "$parts"/part-*; do  # a copy: a smoke test of the device scripts here keeps the parts
+      [[ -f $part ]] && cp "$part" "$stage/"
     done
     [[ -f $parts/SHA256SUMS ]] && cp "$parts"/SHA256SUMS "$stage/"
     echo "staged: $(ls "$stage" | grep -c '^part-') part(s) of $(wc -l < "$stage/SHA256SUMS" 2>/dev/null || echo '?')"
