@@ -23,7 +23,8 @@ source benchmarks/device_env.sh
 [[ ${MODE:-} == wait ]] ||  # the running sweep reads the tasks built by the call that started it
   python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-# 20 evaluations of 1,024 noisy whole-clip episodes: at the calibrated budgets (80-100 M env steps) they
+# 20 evaluations of 1,024 episodes (SR over the 512 noisy whole-clip ones from the first frame, the rest
+# over the start bins): at the calibrated budgets (80-100 M env steps) they
 # are ~5 M apart, which is Conv's resolution (the calibration runs' spacing; one takes ~2 s of a 4.6 s clip)
 evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
 # ENVS=N trains each run with N envs (default 4,096, as the calibration runs that fixed each task's
