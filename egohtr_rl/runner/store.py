@@ -62,29 +62,11 @@ class ResultStore:
             row = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if (
-            not isinstance(row, dict)
-            or row.pop("format", None) != STORE_FORMAT
-            or row.pop("key", None) != run_key(spec)
-        ):
-            return None
-        try:
-            return RunResult.from_dict(row)
-        except TypeError:  # hand-edited or from a newer release: train it again rather than guess
-            return None
+        return _result(row, run_key(spec)) if isinstance(row, dict) else None
 
     def rows(self) -> list[RunResult]:
         """Every row of this release stored here, by run name (rows of other releases are left out)."""
-        rows = []
-        for _, row in self._stored():
-            if row.pop("format", None) != STORE_FORMAT:
-                continue
-            row.pop("key", None)
-            try:
-                rows.append(RunResult.from_dict(row))
-            except TypeError:  # hand-edited or from a newer release
-                continue
-        return rows
+        return [r for _, row in self._stored() if (r := _result(row)) is not None]
 
     def put(self, spec: RunSpec, row: RunResult) -> None:
         """Store ``row`` and its SR curve (``<run>.csv``: env_steps, wall_s, success_rate)."""
@@ -94,3 +76,15 @@ class ResultStore:
             self.runs_dir / f"{spec.name}.csv", columns, [dict(zip(columns, values)) for values in zip(*curve.values())]
         )
         write_json(self.runs_dir / f"{spec.name}.json", row.to_dict() | {"key": run_key(spec), "format": STORE_FORMAT})
+
+
+def _result(row: dict, key: str | None = None) -> RunResult | None:
+    """A stored row as a ``RunResult``: None if it is of another release, or (with ``key``) of a run
+    with other arguments."""
+    row = dict(row)
+    if row.pop("format", None) != STORE_FORMAT or (row.pop("key", None) != key and key is not None):
+        return None
+    try:
+        return RunResult.from_dict(row)
+    except TypeError:  # hand-edited or from a newer release: train it again rather than guess
+        return None
