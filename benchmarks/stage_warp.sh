@@ -35,6 +35,8 @@ VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `gpu` extra
 MARGIN_MB=${MARGIN_MB:-2}
 parts=.warp-parts
 stage=.warp-stage
+# what a device call carries beside a part: the tracked files and the untracked ones git does not ignore
+tree_bytes() { (git ls-files -z; git ls-files -z --others --exclude-standard) | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1; }
 case ${1:-} in
   pack)
     shift
@@ -60,7 +62,7 @@ case ${1:-} in
       warp_tar "${ALT_WARP_VERSION:?ALT_WARP_VERSION with ALT_SITE}" "$work/bundle/alt/warp.tar.xz"
     fi
     for f in "$@"; do cp -r "$f" "$work/bundle/extra/"; done
-    tree=$(git ls-files -z | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+    tree=$(tree_bytes)
     part=$(( 64 * 1048576 - tree - MARGIN_MB * 1048576 ))
     mkdir -p "$parts"
     rm -f "$parts"/part-*
@@ -70,7 +72,7 @@ case ${1:-} in
     echo "tracked tree $((tree / 1048576)) MiB; parts of up to $((part / 1048576)) MiB"
     ;;
   check)  # here, before a window: does each part still fit one call beside today's tree?
-    tree=$( (git ls-files -z; git ls-files -z --others --exclude-standard) | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+    tree=$(tree_bytes)
     largest=$(ls -l "$parts"/part-* 2>/dev/null | awk '{print $5}' | sort -n | tail -1)
     [[ -n $largest ]] || { echo "no parts in $parts: run pack first"; exit 1; }
     left=$(( 64 * 1048576 - tree - largest - $(wc -c < "$parts/SHA256SUMS") ))
