@@ -5,12 +5,18 @@
 # follows it for up to WAIT_S seconds; `eval` scores the finished run over EVAL_ENVS noisy episodes
 # (half from the first frame) and sends the run back; `first_step` trains the first-step task for
 # BUDGET_MIN minutes with frequent evaluations (time to SR >= 0.8). Each mode sends back what it has in
-# $OUT (train.log, metrics.csv; once train.py has ended, and after eval and first_step: a tar of the
-# run with its newest checkpoint, xz).
+# $OUT (train.log, metrics.csv, and a tar of the run with its newest checkpoint, xz).
 #   MODE=start WAIT_S=540 [WARM=1] [TASK=tasks/...toml] bash benchmarks/main_job_gpu.sh   # the call with the last warp part
 #       (WARM=1 first compiles the same programs in a throwaway run, as a user's second run finds them;
 #       TASK: `python train.py --task TASK --time-budget-min 15` (train.py's DEMO_BUDGET_MIN), the same run for a one-variable variant)
 #   MODE=wait  WAIT_S=560 bash benchmarks/main_job_gpu.sh
+#       every start, resume and wait call sends back main_job.tar: the run's records and its newest
+#       checkpoint, also while train.py still runs. If the machine is lost (taken back, a session's end),
+#       unpack that here (mkdir -p runs/NAME && tar -xf main_job.tar -C runs/NAME) and go on from it on a
+#       fresh machine, in the call with the last warp part, carrying runs/NAME/run too:
+#   MODE=resume RESUME=runs/NAME/run WAIT_S=540 [TASK=...] bash benchmarks/main_job_gpu.sh
+#       (metrics.csv's wall_s sums the sessions, the new session's compilation included; what the lost
+#       machine trained after that checkpoint counts neither steps nor seconds)
 #   MODE=eval  EVAL_ENVS=2048 bash benchmarks/main_job_gpu.sh
 #   MODE=first_step BUDGET_MIN=4 [FS_ENVS=4096] [FS_SET="ppo.num_minibatches=8"] bash benchmarks/main_job_gpu.sh
 #       FS_ENVS: ppo.num_envs; FS_SET: more --set KEY=VALUE for the first-step run, space-separated
@@ -22,27 +28,56 @@ mode=${MODE:-wait}
 
 follow() {  # until the training process ends or $1 seconds pass; then what it wrote so far
   local pid t0=$SECONDS
-  [[ -f $root/pid ]] || { echo "no train.py started on this machine (a fresh one?): MODE=start again"; exit 1; }
+  [[ -f $root/pid ]] || { echo "no train.py started on this machine (a fresh one?): MODE=start again, or MODE=resume from the last main_job.tar"; exit 1; }
   pid=$(cat "$root/pid")
   while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
   if kill -0 "$pid" 2>/dev/null; then echo "train.py still running after ${1}s (pid $pid)"; else
-    echo "train.py ended"; pack_run "$run" main_job.tar; fi
+    echo "train.py ended"; fi
+  # the run as it stands, its newest checkpoint included, also while train.py runs: a machine taken
+  # back before the next call loses only what came after that checkpoint (MODE=resume goes on from it)
+  pack_run "$run" main_job.tar
   cp "$root/train.log" "$OUT/train.log"
   [[ -f $run/metrics.csv ]] && cp "$run/metrics.csv" "$OUT/metrics.csv" && cut -d, -f1-5,7 "$run/metrics.csv" | tail -n 8
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" "$root/train.log" | tail -n 6
 }
 
 pack_run() {  # $1: run dir, $2: tar name; the run's records and its newest checkpoint (xz)
-  local newest back=/tmp/back/$(basename "$1")
+  local newest back=/tmp/back/$(basename "$1") try
   rm -rf /tmp/back && mkdir -p "$back"
-  newest=$(ls "$1"/checkpoints/step_*.msgpack 2>/dev/null | tail -1)
-  [[ -n $newest ]] && xz -T0 -3 -c "$newest" >"$back/$(basename "$newest").xz"
+  for try in 1 2; do  # a running train.py may replace its checkpoint between ls and xz: look again
+    newest=$(ls "$1"/checkpoints/step_*.msgpack 2>/dev/null | tail -1)
+    [[ -z $newest ]] && break
+    xz -T0 -3 -c "$newest" >"$back/$(basename "$newest").xz" && break
+    rm -f "$back/$(basename "$newest").xz"
+  done
   tar -cf "$OUT/$2" -C "$(dirname "$1")" --exclude checkpoints --exclude 'events.*' "$(basename "$1")" -C /tmp/back .
 }
 
+launch() {  # train.py into $run in a process session of its own, then follow it
+  local variant=()  # TASK: the demo's own budget (train.py gives it only to the demo task)
+  [[ -n ${TASK:-} ]] && variant=(--task "$TASK" --time-budget-min "$(python -c "import train; print(train.DEMO_BUDGET_MIN)")")
+  # TRAIN_ARGS: more train.py options, space-separated (--smoke checks this script on a CPU)
+  read -ra more <<< "${TRAIN_ARGS:-}"
+  setsid nohup python train.py "${variant[@]}" "${more[@]}" --out "$run" >"$root/train.log" 2>&1 </dev/null &
+  echo $! >"$root/pid"
+  follow "${WAIT_S:-540}"
+}
+
+running() { [[ -f $root/pid ]] && kill -0 "$(cat "$root/pid")" 2>/dev/null; }
+
 case $mode in
+  resume)  # RESUME: a run that an earlier call sent back (main_job.tar unpacked here, carried to the machine)
+    running && { echo "already running"; follow "${WAIT_S:-540}"; exit; }
+    [[ -f ${RESUME:?RESUME=runs/.../run, the unpacked main_job.tar of an earlier call}/config.json ]] ||
+      { echo "$RESUME: no config.json there (carry the run folder that main_job.tar holds)"; exit 2; }
+    rm -rf "$root" && mkdir -p "$root" && cp -r "$RESUME" "$run" && mkdir -p "$run/checkpoints"
+    for f in "$run"/step_*.msgpack.xz; do  # where train.py keeps its own, so that its next one replaces it
+      [[ -f $f ]] && xz -dc "$f" >"$run/checkpoints/$(basename "$f" .xz)" && rm "$f"
+    done
+    launch
+    ;;
   start)
-    [[ -f $root/pid ]] && kill -0 "$(cat "$root/pid")" 2>/dev/null && { echo "already running"; follow "${WAIT_S:-540}"; exit; }
+    running && { echo "already running"; follow "${WAIT_S:-540}"; exit; }
     rm -rf "$root" && mkdir -p "$root"
     if [[ ${WARM:-0} == 1 ]]; then  # a machine as a user's after a first run: Warp's kernels and the
       # programs of the same shapes compiled and cached (2026-12-23 on a fresh H100: 171 s to the first
@@ -51,11 +86,7 @@ case $mode in
       python train.py --out /tmp/main_job_warm --steps 1 --time-budget-min 10 >"$root/warm.log" 2>&1  # one iteration
       echo "warmed in $((SECONDS - t0)) s"
     fi
-    variant=()  # TASK: the demo's own budget (train.py gives it only to the demo task)
-    [[ -n ${TASK:-} ]] && variant=(--task "$TASK" --time-budget-min "$(python -c "import train; print(train.DEMO_BUDGET_MIN)")")
-    setsid nohup python train.py "${variant[@]}" --out "$run" >"$root/train.log" 2>&1 </dev/null &
-    echo $! >"$root/pid"
-    follow "${WAIT_S:-540}"
+    launch
     ;;
   wait) follow "${WAIT_S:-560}" ;;
   eval)
@@ -71,5 +102,5 @@ case $mode in
     python benchmarks/run_summary.py "$fs"
     pack_run "$fs" first_step.tar
     ;;
-  *) echo "MODE must be start, wait, eval or first_step (got $mode)" >&2; exit 2 ;;
+  *) echo "MODE must be start, resume, wait, eval or first_step (got $mode)" >&2; exit 2 ;;
 esac
