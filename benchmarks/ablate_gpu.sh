@@ -5,7 +5,10 @@
 #
 #   MODE=calibrate TASKS="..." BUDGET_MIN=M bash benchmarks/ablate_gpu.sh
 #       one pi1 run per task (the task's own settings), all at once on the GPU, each for M minutes of
-#       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate)
+#       training wall-clock (summed over calls: a second call resumes the runs in /tmp/calibrate); each
+#       run also comes back with its newest checkpoint as $OUT/run-K.tar (benchmarks/device_env.sh), so
+#       that a lost machine's runs go on on a fresh one: put those files in a folder here (mkdir -p
+#       runs/cal && cp run-*.tar runs/cal/), carry it and add FROM=runs/cal
 #   MODE=contact-reward TASK=T SEEDS=N STEPS=S [RUNS_PER_DEVICE=K] [ENVS=E] bash benchmarks/ablate_gpu.sh
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S [SIGMAS=0.025,0.05,0.1,0.2] bash benchmarks/ablate_gpu.sh
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/TASK/ or
@@ -14,7 +17,11 @@
 #       BACKGROUND=1 [WAIT_S=540]: the sweep runs in a process session of its own (setsid), which a warm
 #       machine keeps between calls, and this call follows it for WAIT_S seconds; then
 #   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows it again
-#       every call sends back the store as it stands (finished cells) and the runs' combined env steps/s
+#       every call sends back the store as it stands (finished cells) and the runs' combined env steps/s,
+#       and each run still training with its newest checkpoint ($OUT/run-K.tar). If the machine is lost
+#       mid-sweep, commit the store, put those files in a folder here (mkdir -p runs/sweep && cp run-*.tar
+#       runs/sweep/), carry it, and start the sweep again on the fresh machine with FROM=runs/sweep: the
+#       cells in the store are skipped and those runs resume from their checkpoints
 #   MODE=packing [TASK=T] [PACKS="1 2 4"] [PACK_ENVS=4096] [PACK_SECONDS=45] bash benchmarks/ablate_gpu.sh
 #       benchmarks/packing.py: the combined PPO env steps/s of K runs at once on the GPU, each K in turn
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
@@ -44,16 +51,19 @@ follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then 
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" /tmp/sweep/queue.log | tail -n 12
   python benchmarks/sweep_throughput.py "$sweep"
   [[ -d /tmp/store/$name ]] && tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+  send_runs "$sweep" unfinished  # benchmarks/device_env.sh
 }
 
 case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
   calibrate)
     read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
     out=/tmp/calibrate
+    [[ -n ${FROM:-} && ! -d $out ]] && { seed_runs "$FROM" "$out" || exit 2; }  # benchmarks/device_env.sh
     python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" --steps "${STEPS:-300000000}" \
       --time-budget-min "${BUDGET_MIN:?}" "${evals[@]}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
     python benchmarks/run_summary.py "$out"
     tar -cf "$OUT/ablate.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
+    send_runs "$out"
     ;;
   contact-reward | root-noise)
     name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
@@ -66,6 +76,7 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     # same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
     sweep=/tmp/sweeps/$MODE/$task_name
+    [[ -n ${FROM:-} && ! -d $sweep ]] && { seed_runs "$FROM" "$sweep" || exit 2; }  # runs a lost machine had begun
     cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "$TASK" --seeds "${SEEDS:-3}" --steps "${STEPS:?}"
       --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" --out "$sweep")
     if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls

@@ -4,8 +4,8 @@
 # minutes of training wall-clock (summed over calls: a second call with a larger BUDGET_MIN resumes
 # the runs it finds in RUNS on the warm machine). FRESH=1 starts them from scratch; otherwise they
 # fine-tune the checkpoint in .warp-stage/extra/ (the 378 M-step Warp run of the demo,
-# ../shared/results/demo_warp_h100). The runs' records come back in $OUT/demo_fixes.tar, with each
-# run's newest checkpoint (xz) beside it.
+# ../shared/results/demo_warp_h100). The runs' records come back in $OUT/demo_fixes.tar, and each run
+# with its newest checkpoint (xz) as $OUT/run-K.tar.
 set -uo pipefail
 source benchmarks/device_env.sh
 init=()
@@ -23,11 +23,8 @@ python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" "${
   --set ppo.eval_envs="${EVAL_ENVS:-1024}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
 nvidia-smi --query-gpu=memory.used --format=csv
 python benchmarks/run_summary.py "$out"
-# the records in one tar, each run's newest checkpoint (xz) in a file of its own: a file that comes
-# back holds at most 16 MiB, and two checkpoints together are more
+# the records in one tar, and each run with its newest checkpoint (xz) in a file of its own, run-K.tar
+# (benchmarks/device_env.sh): a file that comes back holds at most 16 MiB, and two checkpoints together are more
 tar -cf "$OUT/demo_fixes.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
-for ck in "$out"/*/checkpoints; do
-  newest=$(ls "$ck"/step_*.msgpack 2>/dev/null | tail -1)
-  [[ -n $newest ]] && xz -T0 -3 -c "$newest" > "$OUT/$(basename "$(dirname "$ck")")-$(basename "$newest").xz"
-done
+send_runs "$out"
 ls -l "$OUT"

@@ -24,3 +24,46 @@ mkdir -p /tmp/ecache
 for d in .warp-stage/extra/scenes*; do [[ -d $d && ! -d /tmp/ecache/scenes ]] && cp -r "$d" /tmp/ecache/scenes; done
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python -c "import jax, mujoco, warp; print(\"jax\", jax.__version__, jax.devices(), \"mujoco\", mujoco.__version__, \"warp\", warp.__version__)" 2>&1 | grep -v "^Warp\|^   " || true
+
+# Runs that outlive their machine (one device call lasts 10 min; a machine can be taken back between
+# calls). pack_run RUN TAR: RUN's records (no checkpoints/, no TensorBoard events) and its newest
+# checkpoint, xz'd beside config.json (~9 MB; a file that comes back holds at most 16 MiB), as one tar.
+# send_runs ROOT [unfinished]: that for each run folder under ROOT, as $OUT/run-K.tar (with
+# `unfinished`, only the runs without eval.json yet: train writes it when it ends). checkpoint_in RUN:
+# such a run unpacked, its checkpoint where train keeps its own, so that it resumes and its next
+# checkpoint replaces that one. seed_runs FROM DEST: the run-K.tar files in FROM (carried to a fresh
+# machine) unpacked into DEST, each run ready to resume.
+pack_run() {
+  local back=/tmp/back/$(basename "$1") newest try
+  rm -rf /tmp/back && mkdir -p "$back"
+  for try in 1 2; do  # a running train may replace its checkpoint between ls and xz: look again
+    newest=$(ls "$1"/checkpoints/step_*.msgpack 2>/dev/null | tail -1)
+    [[ -z $newest ]] && break
+    xz -T0 -3 -c "$newest" >"$back/$(basename "$newest").xz" && break
+    rm -f "$back/$(basename "$newest").xz"
+  done
+  tar -cf "$2" -C "$(dirname "$1")" --exclude checkpoints --exclude 'events.*' "$(basename "$1")" -C /tmp/back .
+}
+send_runs() {
+  local run k=0
+  for run in "$1"/*/; do
+    [[ -f ${run}config.json ]] || continue
+    [[ ${2:-} == unfinished && -f ${run}eval.json ]] && continue
+    pack_run "${run%/}" "$OUT/run-$k.tar" && k=$((k + 1))
+  done
+}
+checkpoint_in() {
+  local f
+  mkdir -p "$1/checkpoints"
+  for f in "$1"/step_*.msgpack.xz; do
+    [[ -f $f ]] && xz -dc "$f" >"$1/checkpoints/$(basename "$f" .xz)" && rm "$f"
+  done
+  return 0
+}
+seed_runs() {
+  local t f
+  mkdir -p "$2"
+  for t in "$1"/run-*.tar; do [[ -f $t ]] && { tar -xf "$t" -C "$2" || return 2; }; done
+  for f in "$2"/*/config.json; do [[ -f $f ]] && checkpoint_in "$(dirname "$f")"; done
+  return 0
+}

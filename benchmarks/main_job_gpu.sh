@@ -35,22 +35,10 @@ follow() {  # until the training process ends or $1 seconds pass; then what it w
     echo "train.py ended"; fi
   # the run as it stands, its newest checkpoint included, also while train.py runs: a machine taken
   # back before the next call loses only what came after that checkpoint (MODE=resume goes on from it)
-  pack_run "$run" main_job.tar
+  pack_run "$run" "$OUT/main_job.tar"
   cp "$root/train.log" "$OUT/train.log"
   [[ -f $run/metrics.csv ]] && cp "$run/metrics.csv" "$OUT/metrics.csv" && cut -d, -f1-5,7 "$run/metrics.csv" | tail -n 8
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" "$root/train.log" | tail -n 6
-}
-
-pack_run() {  # $1: run dir, $2: tar name; the run's records and its newest checkpoint (xz)
-  local newest back=/tmp/back/$(basename "$1") try
-  rm -rf /tmp/back && mkdir -p "$back"
-  for try in 1 2; do  # a running train.py may replace its checkpoint between ls and xz: look again
-    newest=$(ls "$1"/checkpoints/step_*.msgpack 2>/dev/null | tail -1)
-    [[ -z $newest ]] && break
-    xz -T0 -3 -c "$newest" >"$back/$(basename "$newest").xz" && break
-    rm -f "$back/$(basename "$newest").xz"
-  done
-  tar -cf "$OUT/$2" -C "$(dirname "$1")" --exclude checkpoints --exclude 'events.*' "$(basename "$1")" -C /tmp/back .
 }
 
 launch() {  # train.py into $run in a process session of its own, then follow it
@@ -70,10 +58,7 @@ case $mode in
     running && { echo "already running"; follow "${WAIT_S:-540}"; exit; }
     [[ -f ${RESUME:?RESUME=runs/.../run, the unpacked main_job.tar of an earlier call}/config.json ]] ||
       { echo "$RESUME: no config.json there (carry the run folder that main_job.tar holds)"; exit 2; }
-    rm -rf "$root" && mkdir -p "$root" && cp -r "$RESUME" "$run" && mkdir -p "$run/checkpoints"
-    for f in "$run"/step_*.msgpack.xz; do  # where train.py keeps its own, so that its next one replaces it
-      [[ -f $f ]] && xz -dc "$f" >"$run/checkpoints/$(basename "$f" .xz)" && rm "$f"
-    done
+    rm -rf "$root" && mkdir -p "$root" && cp -r "$RESUME" "$run" && checkpoint_in "$run"
     launch
     ;;
   start)
@@ -91,7 +76,7 @@ case $mode in
   wait) follow "${WAIT_S:-560}" ;;
   eval)
     python -m egohtr_rl.cli eval "$run" --envs "${EVAL_ENVS:-2048}" 2>&1 | grep -v "^Module \|cpu_aot_loader" | tee "$OUT/eval.log" | tail -n 20
-    pack_run "$run" main_job.tar
+    pack_run "$run" "$OUT/main_job.tar"
     ;;
   first_step)
     fs=/tmp/first_step
@@ -100,7 +85,7 @@ case $mode in
       ${FS_ENVS:+--set ppo.num_envs="$FS_ENVS"} $(for kv in ${FS_SET:-}; do printf -- '--set %s ' "$kv"; done) 2>&1 \
       | grep -v "^Module \|cpu_aot_loader" | tee "$OUT/first_step.log" | tail -n 8
     python benchmarks/run_summary.py "$fs"
-    pack_run "$fs" first_step.tar
+    pack_run "$fs" "$OUT/first_step.tar"
     ;;
   *) echo "MODE must be start, resume, wait, eval or first_step (got $mode)" >&2; exit 2 ;;
 esac
