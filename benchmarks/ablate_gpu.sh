@@ -24,7 +24,7 @@
 #       cells in the store are skipped and those runs resume from their checkpoints
 #   MODE=packing [TASK=T] [PACKS="1 2 4"] [PACK_ENVS=4096] [PACK_SECONDS=45] bash benchmarks/ablate_gpu.sh
 #       benchmarks/packing.py: the combined PPO env steps/s of K runs at once on the GPU, each K in turn
-# What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log.
+# What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log, run-K.tar.
 set -uo pipefail
 source benchmarks/device_env.sh
 [[ ${MODE:-} == wait ]] ||  # the running sweep reads the tasks built by the call that started it

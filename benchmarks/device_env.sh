@@ -29,7 +29,8 @@ python -c "import jax, mujoco, warp; print(\"jax\", jax.__version__, jax.devices
 # calls). pack_run RUN TAR: RUN's records (no checkpoints/, no TensorBoard events) and its newest
 # checkpoint, xz'd beside config.json (~9 MB; a file that comes back holds at most 16 MiB), as one tar.
 # send_runs ROOT [unfinished]: that for each run folder under ROOT, as $OUT/run-K.tar (with
-# `unfinished`, only the runs without eval.json yet: train writes it when it ends). checkpoint_in RUN:
+# `unfinished`, only the runs without eval.json yet: train writes it when it ends; at most 8 files come
+# back from a call, so six runs beside a tar and a log). checkpoint_in RUN:
 # such a run unpacked, its checkpoint where train keeps its own, so that it resumes and its next
 # checkpoint replaces that one. seed_runs FROM DEST: the run-K.tar files in FROM (carried to a fresh
 # machine) unpacked into DEST, each run ready to resume.
