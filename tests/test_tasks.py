@@ -70,7 +70,7 @@ def test_the_demo_stops_by_its_budget_not_by_its_step_ceiling():
 
 @pytest.mark.parametrize(
     "variant_file, key, value",
-    [("minibatches_8", "ppo.num_minibatches", 8), ("first_frame_020", "env.sampling.first_frame_share", 0.2)],
+    [("first_frame_000", "env.sampling.first_frame_share", 0.0)],
 )
 def test_a_current_demo_variant_is_the_demo_task_with_one_change(variant_file, key, value):
     """The variants in tasks/demo_fixes/ that are compared against today's demo runs must train the demo
