@@ -69,15 +69,20 @@ def test_the_demo_stops_by_its_budget_not_by_its_step_ceiling():
 
 
 @pytest.mark.parametrize(
-    "variant_file, key, value",
-    [("first_frame_000", "env.sampling.first_frame_share", 0.0)],
+    "variant_file, base_file, key, value",
+    [
+        ("first_frame_000", "climb_box_up", "env.sampling.first_frame_share", 0.0),
+        # against the demo task of its day, before first_frame_share = 0.2, which first_frame_000 keeps
+        ("minibatches_8", "demo_fixes/first_frame_000", "ppo.num_minibatches", 8),
+    ],
 )
-def test_a_current_demo_variant_is_the_demo_task_with_one_change(variant_file, key, value):
-    """The variants in tasks/demo_fixes/ that are compared against today's demo runs must train the demo
-    task's configuration (its inputs, env and PPO options) but for their one key."""
+def test_a_current_demo_variant_is_the_demo_task_with_one_change(variant_file, base_file, key, value):
+    """The variants in tasks/demo_fixes/ that are compared against the demo's runs must train the
+    configuration of the demo task they were compared with (its inputs, env and PPO options) but for
+    their one key."""
     from egohtr_rl.train.config import config_differences, load_run_config, to_dict
 
-    demo = to_dict(load_run_config(REPO / "tasks/climb_box_up.toml"))
+    demo = to_dict(load_run_config(REPO / f"tasks/{base_file}.toml"))
     variant = to_dict(load_run_config(REPO / f"tasks/demo_fixes/{variant_file}.toml"))
     changed = config_differences(demo, variant)
     assert [k for k in changed if not k.startswith(("task.name", "task.path"))] == [key]
