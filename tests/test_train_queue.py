@@ -187,3 +187,34 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
     assert again.returncode == 0 and "3 of 3 tasks already finished" in again.stdout, again.stderr[-3000:]
     assert not any(p.is_dir() for p in out.iterdir())  # no run directory made
     assert json.loads((out / "results.json").read_text()) == summary
+
+
+class _Ended:
+    """A run process that has already ended with ``returncode``."""
+
+    def __init__(self, returncode: int):
+        self.returncode = returncode
+
+    def poll(self) -> int:
+        return self.returncode
+
+
+def test_the_queue_prints_each_start_and_end_when_its_output_is_a_file(tmp_path, monkeypatch, capsys):
+    """On the device the queue's output goes to a file, where tqdm's bar is off: the start and end
+    lines are all that shows where a sweep is."""
+    from egohtr_rl.runner import queue
+
+    codes = {"a__seed0": 0, "b__seed0": 2}
+    monkeypatch.setattr(queue, "_spawn", lambda spec, out_dir, device, per: _Ended(codes[spec.name]))
+    runs = [RunSpec(arm=arm, seed=0, task="t.toml") for arm in ("a", "b")]
+    done = []
+    with pytest.raises(queue.RunsFailed, match="b__seed0"):
+        queue.run_local(runs, tmp_path, devices=["0"], on_finish=lambda spec, _: done.append(spec.name))
+    lines = [line.split(" ", 1)[1] for line in capsys.readouterr().out.splitlines()]
+    assert lines == [
+        "[0/2 ended] start a__seed0 on device 0",
+        "[1/2 ended] end a__seed0",
+        "[1/2 ended] start b__seed0 on device 0",
+        f"[2/2 ended] failed b__seed0 (exit 2, see {tmp_path / 'b__seed0' / 'log.txt'})",
+    ]
+    assert done == ["a__seed0"]

@@ -69,19 +69,29 @@ def run_local(
     devices: list[str] | None = None,
     on_finish: OnFinish | None = None,
 ) -> None:
-    """Run every unfinished run as a subprocess, ``runs_per_device`` at a time per device."""
+    """Run every unfinished run as a subprocess, ``runs_per_device`` at a time per device.
+
+    Each start and end is also a line of its own (with the time, and how many runs have ended), so
+    that a queue whose output goes to a file, where the progress bar is off, still shows where it is."""
     devices = devices or local_devices()
     todo = unfinished(runs, out_dir)
     queues = assign(todo, devices, runs_per_device)
     procs: dict[int, tuple[subprocess.Popen, RunSpec]] = {}
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs", unit="run", disable=None)
     failures = []
+    ended = len(runs) - len(todo)
+
+    def say(what: str) -> None:
+        tqdm.write(f"{time.strftime('%H:%M:%S')} [{ended}/{len(runs)} ended] {what}")
+
     while any(queues) or procs:
         for slot, queue in enumerate(queues):
             if slot not in procs and queue:
                 spec = queue.pop(0)
-                procs[slot] = (_spawn(spec, out_dir, devices[slot // runs_per_device], runs_per_device), spec)
+                device = devices[slot // runs_per_device]
+                procs[slot] = (_spawn(spec, out_dir, device, runs_per_device), spec)
                 bar.set_postfix_str(", ".join(s.name for _, s in procs.values()))
+                say(f"start {spec.name} on device {device}")
         time.sleep(0.5)
         for slot in list(procs):
             proc, spec = procs[slot]
@@ -89,10 +99,14 @@ def run_local(
                 continue
             del procs[slot]
             bar.update(1)
+            ended += 1
             if proc.returncode != 0:
                 failures.append(f"{spec.name} ({exit_reason(out_dir / spec.name, proc.returncode)})")
-            elif on_finish is not None:
-                on_finish(spec, out_dir / spec.name)
+                say(f"failed {failures[-1]}")
+            else:
+                say(f"end {spec.name}")
+                if on_finish is not None:
+                    on_finish(spec, out_dir / spec.name)
     bar.close()
     if failures:
         raise RunsFailed("runs failed: " + "; ".join(failures))
