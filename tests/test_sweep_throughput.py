@@ -42,3 +42,28 @@ def test_the_command_prints_the_total_and_refuses_a_missing_directory(tmp_path):
     assert "combined: 1 runs (at most 1 at once), 30.0 M env steps in 100 s = 300 k env steps/s" in done.stdout
     missing = subprocess.run([sys.executable, script, str(tmp_path / "nope")], capture_output=True, text=True)
     assert missing.returncode == 2 and "nope: not a directory" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_since_counts_a_resumed_run_from_its_resume_only(tmp_path):
+    # a: 30 M in 100 s on day 1, resumed on day 2 from its 30 M checkpoint to 50 M at 180 s summed wall;
+    # b: day 1 only. Since day 2: a's 20 M over its 80 s there, b left out.
+    _run(tmp_path, "a", "2026-12-24T06:00:00+00:00", [(0, 10, 0), (30e6, 100, 3e5), (50e6, 180, 2.5e5)])
+    config = json.loads((tmp_path / "a" / "config.json").read_text())
+    config["segments"].append({"start_step": 30e6, "device": "NVIDIA H100", "started_utc": "2026-12-25T07:00:00+00:00"})
+    (tmp_path / "a" / "config.json").write_text(json.dumps(config))
+    _run(tmp_path, "b", "2026-12-24T06:00:30+00:00", [(20e6, 100, 2e5)])
+    day2 = sweep_throughput.datetime.fromisoformat("2026-12-25T06:59:00+00:00").timestamp()
+    (span,) = sweep_throughput.run_spans(tmp_path, day2)
+    assert (span["run"], span["env_steps"], span["end_s"] - span["start_s"], span["device"]) == (
+        "a",
+        20e6,
+        80.0,
+        "NVIDIA H100",
+    )
+    c = sweep_throughput.combined(sweep_throughput.run_spans(tmp_path))  # no since: from each first start
+    assert (c["runs"], c["env_steps"], c["span_s"]) == (2, 70e6, 180.0)
+    script = str(REPO / "benchmarks" / "sweep_throughput.py")
+    bad = subprocess.run(
+        [sys.executable, script, str(tmp_path), "--since-utc", "yesterday"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "--since-utc 'yesterday': expected an ISO time" in bad.stderr
