@@ -13,15 +13,20 @@
 #   MODE=root-noise TASK=T SEEDS=N STEPS=S [SIGMAS=0.025,0.05,0.1,0.2] bash benchmarks/ablate_gpu.sh
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/TASK/ or
 #       root_noise/TASK/ here, TASK the task file's name); cells already in the store that came with this
-#       checkout are skipped
-#       BACKGROUND=1 [WAIT_S=540]: the sweep runs in a process session of its own (setsid), which a warm
-#       machine keeps between calls, and this call follows it for WAIT_S seconds; then
-#   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows it again
-#       every call sends back the store as it stands (finished cells) and the runs' combined env steps/s,
-#       and each run still training with its newest checkpoint ($OUT/run-K.tar). If the machine is lost
-#       mid-sweep, commit the store, put those files in a folder here (mkdir -p runs/sweep && cp run-*.tar
-#       runs/sweep/), carry it, and start the sweep again on the fresh machine with FROM=runs/sweep: the
-#       cells in the store are skipped and those runs resume from their checkpoints
+#       checkout are skipped. TASK="T1 T2" STEPS="S1 S2": one sweep after the other, each task its budget;
+#       ABLATE_ARGS: more options for each `egohtr-rl ablate` (--set KEY=VALUE ...)
+#       BACKGROUND=1 [WAIT_S=540]: the sweeps run in a process session of their own (setsid), which a warm
+#       machine keeps between calls, and this call follows them for WAIT_S seconds; then
+#   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows them again
+#       every call sends back the store as it stands (finished cells), the queue's log (a line per run's
+#       start and end) and the combined env steps/s of what trained on this machine, and each run still
+#       training with its newest checkpoint ($OUT/run-K.tar); following stops in time for that to fit
+#       the call's CALL_LIMIT_S (600). If the machine is lost mid-sweep, commit the store, put those
+#       files in a folder (mkdir -p runs/sweep && cp run-*.tar runs/sweep/) and start the sweep again on
+#       the fresh machine with FROM=DIR: the cells in the store are skipped and those runs resume from
+#       their checkpoints, each in the sweep of its own task. Three or more run-K.tar (~9 MB each) no
+#       longer fit a call beside the tree: pack the folder into the staging parts instead
+#       (bash benchmarks/stage_warp.sh pack /tmp/scenes runs/sweep) and give FROM=.warp-stage/extra/sweep
 #   MODE=packing [TASK=T] [PACKS="1 2 4"] [PACK_ENVS=4096] [PACK_SECONDS=45] bash benchmarks/ablate_gpu.sh
 #       benchmarks/packing.py: the combined PPO env steps/s of K runs at once on the GPU, each K in turn
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log, run-K.tar.
@@ -40,18 +45,33 @@ evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-
 # SR 0.8 with 256 envs on the CPU, 94-110 M with 8,192 on one GPU)
 ENVS=${ENVS:-4096}
 [[ $ENVS != task ]] && evals+=(--set ppo.num_envs="$ENVS")
+# A call lasts at most CALL_LIMIT_S (the device's 600 s): following a sweep stops early enough that
+# the store, the log and each unfinished run's checkpoint (~6 s each to pack while runs train) go back
+# before then, whatever WAIT_S asks for
+CALL_LIMIT_S=${CALL_LIMIT_S:-600}
+unfinished_runs() {  # run folders under the sweeps that have begun and not ended
+  local n=0 run sweep
+  for sweep in "$@"; do
+    for run in "$sweep"/*/; do [[ -f ${run}config.json && ! -f ${run}eval.json ]] && n=$((n + 1)); done
+  done
+  echo "$n"
+}
 follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then the store as it is
-  local pid t0=$SECONDS name sweep
+  local pid t0=$SECONDS name sweeps started sweep reserve
   [[ -f /tmp/sweep/vars ]] || { echo "no background sweep on this machine (a fresh one?): start it again with BACKGROUND=1"; exit 1; }
   source /tmp/sweep/vars
   pid=$(cat /tmp/sweep/pid)
-  while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
-  kill -0 "$pid" 2>/dev/null && echo "the sweep is still running after ${1}s (pid $pid)" || echo "the sweep ended"
+  while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do
+    reserve=$((30 + 10 * $(unfinished_runs $sweeps)))
+    ((SECONDS + reserve >= CALL_LIMIT_S)) && { echo "stopped following at ${SECONDS}s of the call, to send what there is"; break; }
+    sleep 5
+  done
+  kill -0 "$pid" 2>/dev/null && echo "the sweep is still running after $((SECONDS - t0))s (pid $pid)" || echo "the sweep ended"
   cp /tmp/sweep/queue.log "$OUT/queue.log"
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" /tmp/sweep/queue.log | tail -n 12
-  python benchmarks/sweep_throughput.py "$sweep"
+  for sweep in $sweeps; do [[ -d $sweep ]] && python benchmarks/sweep_throughput.py "$sweep" --since-utc "$started"; done
   [[ -d /tmp/store/$name ]] && tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
-  send_runs "$sweep" unfinished  # benchmarks/device_env.sh
+  for sweep in $sweeps; do [[ -d $sweep ]] && send_runs "$sweep" unfinished; done  # benchmarks/device_env.sh
 }
 
 case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
@@ -66,29 +86,53 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     send_runs "$out"
     ;;
   contact-reward | root-noise)
+    # TASK may name several tasks, STEPS one budget each: one sweep after another in the same call (or
+    # background session), each into its own store, so that the GPU does not wait between them
     name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
-    task_name=$(basename "${TASK:?}" .toml)
-    store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
+    read -ra tasks <<< "${TASK:?}"
+    read -ra budgets <<< "${STEPS:?}"
+    ((${#tasks[@]} == ${#budgets[@]})) || { echo "TASK names ${#tasks[@]} task(s), STEPS ${#budgets[@]} budget(s): give one budget per task"; exit 2; }
     mkdir -p "/tmp/store/$name"
-    [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
     extra=()
     # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there): the
     # same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
-    sweep=/tmp/sweeps/$MODE/$task_name
-    [[ -n ${FROM:-} && ! -d $sweep ]] && { seed_runs "$FROM" "$sweep" || exit 2; }  # runs a lost machine had begun
-    cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "$TASK" --seeds "${SEEDS:-3}" --steps "${STEPS:?}"
-      --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" --store "$store" --out "$sweep")
-    if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
+    read -ra ablate_args <<< "${ABLATE_ARGS:-}"  # more `ablate` options (a CPU smoke: ABLATE_ARGS=--smoke)
+    # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
+    [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
+    if [[ ${BACKGROUND:-0} == 1 ]]; then
       [[ -f /tmp/sweep/pid ]] && kill -0 "$(cat /tmp/sweep/pid)" 2>/dev/null && { echo "a sweep is running"; exit 1; }
       rm -rf /tmp/sweep && mkdir -p /tmp/sweep
-      printf 'name=%q\nsweep=%q\n' "$name" "$sweep" >/tmp/sweep/vars
-      setsid "${cmd[@]}" >/tmp/sweep/queue.log 2>&1 < /dev/null &
+    fi
+    chain=/tmp/sweep_chain.sh sweeps=""
+    echo 'status=0' >"$chain"
+    for i in "${!tasks[@]}"; do
+      task_name=$(basename "${tasks[$i]}" .toml)
+      store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
+      [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
+      sweep=/tmp/sweeps/$MODE/$task_name
+      sweeps+="$sweep "
+      for run in /tmp/from/*/; do
+        [[ -f ${run}spec.json ]] || continue
+        from_task=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "${run}spec.json")
+        [[ $(basename "$from_task" .toml) == "$task_name" && ! -d $sweep/$(basename "$run") ]] || continue
+        mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
+      done
+      cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "${tasks[$i]}" --seeds "${SEEDS:-3}" --steps "${budgets[$i]}"
+        --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" "${ablate_args[@]}" --store "$store" --out "$sweep")
+      printf '%q ' "${cmd[@]}" >>"$chain"
+      echo '|| status=1' >>"$chain"
+    done
+    echo 'exit $status' >>"$chain"
+    if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
+      printf 'name=%q\nsweeps=%q\nstarted=%q\n' "$name" "$sweeps" "$(date -u +%Y-%m-%dT%H:%M:%S+00:00)" >/tmp/sweep/vars
+      setsid bash "$chain" >/tmp/sweep/queue.log 2>&1 < /dev/null &
       echo $! >/tmp/sweep/pid
       follow_sweep "${WAIT_S:-540}"
     else
-      "${cmd[@]}" 2>&1 | tee "$OUT/queue.log" | tail -n 20
-      python benchmarks/sweep_throughput.py "$sweep"
+      started=$(date -u +%Y-%m-%dT%H:%M:%S+00:00)
+      bash "$chain" 2>&1 | tee "$OUT/queue.log" | tail -n 20
+      for sweep in $sweeps; do [[ -d $sweep ]] && python benchmarks/sweep_throughput.py "$sweep" --since-utc "$started"; done
       tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
     fi
     ;;

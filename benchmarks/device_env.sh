@@ -28,7 +28,8 @@ python -c "import jax, mujoco, warp; print(\"jax\", jax.__version__, jax.devices
 # Runs that outlive their machine (one device call lasts 10 min; a machine can be taken back between
 # calls). pack_run RUN TAR: RUN's records (no checkpoints/, no TensorBoard events) and its newest
 # checkpoint, xz'd beside config.json (~9 MB; a file that comes back holds at most 16 MiB), as one tar.
-# send_runs ROOT [unfinished]: that for each run folder under ROOT, as $OUT/run-K.tar (with
+# send_runs ROOT [unfinished]: that for each run folder under ROOT, as $OUT/run-K.tar, K numbered on over
+# the call's send_runs (with
 # `unfinished`, only the runs without eval.json yet: train writes it when it ends; at most 8 files come
 # back from a call, so six runs beside a tar and a log). checkpoint_in RUN:
 # such a run unpacked, its checkpoint where train keeps its own, so that it resumes and its next
@@ -45,12 +46,13 @@ pack_run() {
   done
   tar -cf "$2" -C "$(dirname "$1")" --exclude checkpoints --exclude 'events.*' "$(basename "$1")" -C /tmp/back .
 }
+SENT=0  # run-K.tar files this call has written: send_runs numbers on from there
 send_runs() {
-  local run k=0
+  local run
   for run in "$1"/*/; do
     [[ -f ${run}config.json ]] || continue
     [[ ${2:-} == unfinished && -f ${run}eval.json ]] && continue
-    pack_run "${run%/}" "$OUT/run-$k.tar" && k=$((k + 1))
+    pack_run "${run%/}" "$OUT/run-$SENT.tar" && SENT=$((SENT + 1))
   done
 }
 checkpoint_in() {
