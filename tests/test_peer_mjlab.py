@@ -119,3 +119,44 @@ def test_mjlabs_log_is_read_per_iteration():
     assert rows[0]["Metrics/motion/error_body_pos"] == pytest.approx(0.2113)
     assert rows[0]["elapsed_s"] == 2 and rows[1]["elapsed_s"] == 86400 + 3600 + 2 * 60 + 3
     assert rows[1]["mean_episode_length"] == pytest.approx(14.02) and "Metrics/motion/error_body_pos" not in rows[1]
+
+
+def _mjlab_sources() -> dict[str, str]:
+    """mjlab's own source files that declare what train_command sets, read from its wheel (``pip
+    download`` once into the project's cache; without the package index the test is skipped)."""
+    import zipfile
+
+    from egohtr_rl.cache import cache_base
+
+    wheels = cache_base() / "peers" / "wheels"
+    found = list(wheels.glob(f"mjlab-{mjlab.MJLAB_VERSION}-*.whl"))
+    if not found:
+        cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels)]
+        done = subprocess.run([*cmd, f"mjlab=={mjlab.MJLAB_VERSION}"], capture_output=True, text=True)
+        if done.returncode != 0:
+            pytest.skip(f"mjlab {mjlab.MJLAB_VERSION}'s wheel could not be downloaded: {done.stderr.strip()[-200:]}")
+        found = list(wheels.glob(f"mjlab-{mjlab.MJLAB_VERSION}-*.whl"))
+    names = ("rl/config.py", "scene/scene.py", "tasks/tracking/mdp/commands.py", "scripts/train.py")
+    with zipfile.ZipFile(found[0]) as zf:
+        return {n: zf.read(f"mjlab/{n}").decode() for n in names}
+
+
+def test_the_train_command_sets_fields_that_mjlab_declares(tmp_path):
+    """Each option of mjlab's training command is a field of mjlab 1.6.0's own config dataclasses, as
+    tyro spells it (underscores as hyphens): a misspelt one would stop the run on the GPU machine."""
+    cmd = mjlab.train_command(tmp_path, tmp_path / "m.npz", 4096, 10, 3, tmp_path / "logs", save_interval=2)
+    assert cmd[1:4] == ["-m", "mjlab.scripts.train", mjlab.TASK_ID]
+    assert "--agent.save-interval=2" in cmd and "--agent.max-iterations=10" in cmd
+    assert not any("save-interval" in a for a in mjlab.train_command(tmp_path, tmp_path, 1, 1, 0, tmp_path))
+    sources = _mjlab_sources()
+    where = {
+        "agent": "rl/config.py",
+        "env.scene": "scene/scene.py",
+        "env.commands.motion": "tasks/tracking/mdp/commands.py",
+        "": "scripts/train.py",
+    }
+    for option in cmd[4:]:
+        key = option.split("=", 1)[0].removeprefix("--")
+        section, _, field = key.rpartition(".")
+        text = sources[where[section]]
+        assert f"  {field.replace('-', '_')}:" in text, f"{option}: no field {field} in mjlab/{where[section]}"

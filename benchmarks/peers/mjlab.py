@@ -8,6 +8,7 @@ site directory of its own, so that its MuJoCo (3.11) never meets ours (4.0).
     python benchmarks/peers/mjlab.py pack OUT_DIR            # here: its wheels -> OUT_DIR/mjlab_site.tar.xz
     python benchmarks/peers/mjlab.py motion TASK OUT.npz     # a task's reference in mjlab's motion format
     python benchmarks/peers/mjlab.py train --site DIR --motion OUT.npz --envs 4096 --iterations N --log LOG
+        [--save-interval K] [--mjlab-arg=--gpu-ids=None ...]
     python benchmarks/peers/mjlab.py parse LOG [--json OUT]  # its per-iteration figures from its own log
     python benchmarks/peers/mjlab.py evaluate --onnx RUN.onnx --motion OUT.npz --mjlab-src SITE [--json OUT]
 
@@ -272,9 +273,13 @@ def pack(out_dir: Path) -> Path:
     return archive
 
 
-def train_command(site: Path, motion: Path, envs: int, iterations: int, seed: int, log_root: Path) -> list[str]:
+def train_command(
+    site: Path, motion: Path, envs: int, iterations: int, seed: int, log_root: Path, save_interval: int | None = None
+) -> list[str]:
     """mjlab's own training script on ``motion`` with its task defaults, logging to tensorboard (the
-    GPU machine reaches no W&B)."""
+    GPU machine reaches no W&B). ``save_interval``: iterations between checkpoints, each of which
+    mjlab's tracking runner also exports as ``RUN.onnx`` (its default: 500)."""
+    save = [] if save_interval is None else [f"--agent.save-interval={save_interval}"]
     return [
         sys.executable,
         "-m",
@@ -286,6 +291,7 @@ def train_command(site: Path, motion: Path, envs: int, iterations: int, seed: in
         f"--agent.seed={seed}",
         "--agent.logger=tensorboard",
         f"--log-root={log_root}",
+        *save,
     ]
 
 
@@ -317,6 +323,8 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", type=Path, required=True, help="its console log, parsed by `parse`")
     p.add_argument("--log-root", type=Path, default=Path("/tmp/mjlab_logs"))
+    p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints and ONNX exports")
+    p.add_argument("--mjlab-arg", action="append", default=[], help="one more option for mjlab's train script")
     p = sub.add_parser("parse")
     p.add_argument("log", type=Path)
     p.add_argument("--json", type=Path, default=None)
@@ -342,7 +350,9 @@ def main() -> int:
             if args.warp_from is not None and not (args.site / "warp").exists():
                 (args.site / "warp").symlink_to((args.warp_from / "warp").resolve())
             env = dict(os.environ, PYTHONPATH=str(args.site), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-            cmd = train_command(args.site, args.motion, args.envs, args.iterations, args.seed, args.log_root)
+            cmd = train_command(
+                args.site, args.motion, args.envs, args.iterations, args.seed, args.log_root, args.save_interval
+            ) + list(args.mjlab_arg)
             with open(args.log, "w") as log:
                 return subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
         elif args.what == "evaluate":
