@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import multiprocessing
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -94,8 +95,8 @@ def _mjlab_points(job: Path, mjlab_src: Path, trials: int, seed: int, task: Path
         if not path.is_file():
             raise JobError(f"{path}: listed in {index} but missing (unpack every snapshots-K.tar)")
     jobs = [(path, motion, mjlab_src, trials, seed, task) for path in onnx]
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+    if workers > 1:  # spawned, not forked: a fork of a process whose JAX or XLA threads run can hang
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             results = list(pool.map(_evaluate_one, jobs))
     else:
         results = [_evaluate_one(j) for j in jobs]
