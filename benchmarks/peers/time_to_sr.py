@@ -62,8 +62,13 @@ def peak_memory_mib(job: Path) -> float | None:
 
 
 def first_reaching(points: list[dict], threshold: float = THRESHOLD) -> dict | None:
-    """The first point (in launch order) whose SR is at least ``threshold``."""
-    return next((p for p in sorted(points, key=lambda p: p["elapsed_s"]) if p["success_rate"] >= threshold), None)
+    """The first point (in launch order) whose SR is at least ``threshold``: the runner's own
+    ``first_reaching`` over a window of one evaluation."""
+    from egohtr_rl.runner.curves import first_reaching as first_index
+
+    ordered = sorted(points, key=lambda p: p["elapsed_s"])
+    i = first_index([p["success_rate"] for p in ordered], threshold, window=1)
+    return None if i is None else ordered[i]
 
 
 def _second_half_median(rates: list[float]) -> float:
@@ -78,11 +83,12 @@ def _evaluate_one(job: tuple) -> dict:
     return mjlab_eval.evaluate(*job)
 
 
-def _mjlab_points(job: Path, mjlab_src: Path, trials: int, seed: int, task: Path, workers: int) -> list[dict]:
+def _mjlab_points(
+    job: Path, rows: list[dict], mjlab_src: Path, trials: int, seed: int, task: Path, workers: int
+) -> list[dict]:
     sys.path.insert(0, str(HERE))
     import mjlab as peer  # benchmarks/peers/mjlab.py
 
-    rows = _read_json(job / "rows.json")
     index = job / "snapshots" / "index.csv"
     if not index.is_file():
         raise JobError(f"{index}: missing (unpack the call's snapshots-K.tar into {job / 'snapshots'})")
@@ -117,29 +123,34 @@ def _mjlab_points(job: Path, mjlab_src: Path, trials: int, seed: int, task: Path
     return points
 
 
-def mjlab_job(job: Path, mjlab_src: Path, trials: int, seed: int, task: Path, workers: int) -> dict:
-    rows = _read_json(job / "rows.json")
-    launch = _read_json(job / "launch.json")
-    points = _mjlab_points(job, mjlab_src, trials, seed, task, workers)
-    last = rows[-1]
+def _summary(system: str, job: Path, launch: dict, points: list[dict], env_steps: float, rates: list[float]) -> dict:
+    """A training's figures (the module's docstring says which) from its points and its own speed log."""
     reached = first_reaching(points)
     final = max(points, key=lambda p: p["elapsed_s"]) if points else None
-    wall = max([p["elapsed_s"] for p in points] or [0.0])
+    wall = final["elapsed_s"] if final else 0.0
     return {
-        "system": "mjlab",
+        "system": system,
         "envs": launch.get("envs"),
         "steps_budget": launch.get("steps_budget"),
         "gpu": launch.get("gpu", "?"),
         "command": launch.get("command", ""),
-        "env_steps": last.get("env_steps", 0.0),
-        "env_steps_per_s_median_2nd_half": _second_half_median([r["steps_per_s"] for r in rows if "steps_per_s" in r]),
-        "env_steps_per_s_from_launch": last.get("env_steps", 0.0) / wall if wall else 0.0,
+        "env_steps": env_steps,
+        "env_steps_per_s_median_2nd_half": _second_half_median(rates),
+        "env_steps_per_s_from_launch": env_steps / wall if wall else 0.0,
         "peak_gpu_memory_mib": peak_memory_mib(job),
         "wall_s_to_sr80": reached["elapsed_s"] if reached else None,
         "env_steps_to_sr80": reached["env_steps"] if reached else None,
         "final": final,
         "points": points,
     }
+
+
+def mjlab_job(job: Path, mjlab_src: Path, trials: int, seed: int, task: Path, workers: int) -> dict:
+    rows = _read_json(job / "rows.json")
+    launch = _read_json(job / "launch.json")
+    points = _mjlab_points(job, rows, mjlab_src, trials, seed, task, workers)
+    rates = [r["steps_per_s"] for r in rows if "steps_per_s" in r]
+    return _summary("mjlab", job, launch, points, rows[-1].get("env_steps", 0.0) if rows else 0.0, rates)
 
 
 def ours_job(job: Path) -> dict:
@@ -168,27 +179,12 @@ def ours_job(job: Path) -> dict:
         }
         for r in rows
     ]
-    reached = first_reaching(points)
     rates = [float(r["interval_steps_per_s"]) for r in rows if float(r.get("interval_steps_per_s") or 0) > 0]
-    return {
-        "system": "egohtr-rl",
-        "envs": launch.get("envs"),
-        "steps_budget": launch.get("steps_budget"),
-        "gpu": launch.get("gpu", "?"),
-        "command": launch.get("command", ""),
-        "env_steps": points[-1]["env_steps"],
-        "env_steps_per_s_median_2nd_half": _second_half_median(rates),
-        "env_steps_per_s_from_launch": points[-1]["env_steps"] / points[-1]["elapsed_s"],
-        "peak_gpu_memory_mib": peak_memory_mib(job),
-        "wall_s_to_sr80": reached["elapsed_s"] if reached else None,
-        "env_steps_to_sr80": reached["env_steps"] if reached else None,
-        "final": points[-1],
-        "points": points,
-    }
+    return _summary("egohtr-rl", job, launch, points, points[-1]["env_steps"], rates)
 
 
-def _m(x: float | None, unit: str = "") -> str:
-    return "not reached" if x is None else f"{x / 1e6:.1f} M{unit}"
+def _m(x: float | None) -> str:
+    return "not reached" if x is None else f"{x / 1e6:.1f} M"
 
 
 def table(results: list[dict]) -> str:
