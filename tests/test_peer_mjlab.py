@@ -122,22 +122,13 @@ def test_mjlabs_log_is_read_per_iteration():
 
 
 def _mjlab_sources() -> dict[str, str]:
-    """mjlab's own source files that declare what train_command sets, read from its wheel (``pip
-    download`` once into the project's cache; without the package index the test is skipped)."""
+    """mjlab's own source files that declare what train_command sets, read from its wheel."""
     import zipfile
 
-    from egohtr_rl.cache import cache_base
+    from tests.test_peer_mjlab_eval import mjlab_wheel
 
-    wheels = cache_base() / "peers" / "wheels"
-    found = list(wheels.glob(f"mjlab-{mjlab.MJLAB_VERSION}-*.whl"))
-    if not found:
-        cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels)]
-        done = subprocess.run([*cmd, f"mjlab=={mjlab.MJLAB_VERSION}"], capture_output=True, text=True)
-        if done.returncode != 0:
-            pytest.skip(f"mjlab {mjlab.MJLAB_VERSION}'s wheel could not be downloaded: {done.stderr.strip()[-200:]}")
-        found = list(wheels.glob(f"mjlab-{mjlab.MJLAB_VERSION}-*.whl"))
     names = ("rl/config.py", "scene/scene.py", "tasks/tracking/mdp/commands.py", "scripts/train.py")
-    with zipfile.ZipFile(found[0]) as zf:
+    with zipfile.ZipFile(mjlab_wheel()) as zf:
         return {n: zf.read(f"mjlab/{n}").decode() for n in names}
 
 

@@ -77,19 +77,26 @@ def csv(values) -> str:
     return ",".join(one(x) for x in values)
 
 
-@pytest.fixture(scope="module")
-def mjlab_src() -> Path:
-    """mjlab's package files (only its G1 XML is used), from its wheel: ``pip download`` once into the
-    project's cache; a machine that cannot reach the package index skips these tests, saying why."""
-    src = cache_base() / "peers" / f"mjlab-{peer.MJLAB_VERSION}"
-    member = f"mjlab/{ev.G1_XML.as_posix()}"
-    if not (src / member).is_file():
-        wheels = src.parent / "wheels"
+def mjlab_wheel() -> Path:
+    """mjlab's wheel, ``pip download``ed once into the project's cache; a machine that cannot reach the
+    package index skips the test that needs it, saying why."""
+    wheels = cache_base() / "peers" / "wheels"
+    pattern = f"mjlab-{peer.MJLAB_VERSION}-*.whl"
+    if not any(wheels.glob(pattern)):
         cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheels)]
         done = subprocess.run([*cmd, f"mjlab=={peer.MJLAB_VERSION}"], capture_output=True, text=True)
         if done.returncode != 0:
             pytest.skip(f"mjlab {peer.MJLAB_VERSION}'s wheel could not be downloaded: {done.stderr.strip()[-200:]}")
-        with zipfile.ZipFile(next(wheels.glob(f"mjlab-{peer.MJLAB_VERSION}-*.whl"))) as zf:
+    return next(wheels.glob(pattern))
+
+
+@pytest.fixture(scope="module")
+def mjlab_src() -> Path:
+    """mjlab's package files (only its G1 XML is used), from its wheel (:func:`mjlab_wheel`)."""
+    src = cache_base() / "peers" / f"mjlab-{peer.MJLAB_VERSION}"
+    member = f"mjlab/{ev.G1_XML.as_posix()}"
+    if not (src / member).is_file():
+        with zipfile.ZipFile(mjlab_wheel()) as zf:
             zf.extract(member, src)
     return src
 
