@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -151,3 +152,28 @@ def test_the_train_command_sets_fields_that_mjlab_declares(tmp_path):
         section, _, field = key.rpartition(".")
         text = sources[where[section]]
         assert f"  {field.replace('-', '_')}:" in text, f"{option}: no field {field} in mjlab/{where[section]}"
+
+
+def test_mjlabs_process_finds_an_ffmpeg_where_pack_stripped_the_bundled_one(tmp_path):
+    """imageio-ffmpeg copied into a site without its binaries, as `pack` leaves it (STRIP), with no
+    ffmpeg on the PATH: asking it for its exe (what `import mjlab` does) fails in the plain environment
+    and succeeds in the one `train` gives mjlab."""
+    import shutil
+
+    import imageio_ffmpeg
+
+    site = tmp_path / "site"
+    shutil.copytree(Path(imageio_ffmpeg.__file__).parent, site / "imageio_ffmpeg")
+    for binary in (site / "imageio_ffmpeg" / "binaries").glob("ffmpeg-*"):
+        binary.unlink()
+    probe = [sys.executable, "-c", "import imageio_ffmpeg; print(imageio_ffmpeg.get_ffmpeg_exe())"]
+    bare = {"PATH": str(tmp_path), "PYTHONPATH": str(site), "HOME": str(tmp_path)}
+    plain = subprocess.run(probe, env=bare, capture_output=True, text=True)
+    assert plain.returncode != 0 and "No ffmpeg exe could be found" in plain.stderr
+    env = mjlab.train_environment(site, bare)
+    assert env["PYTHONPATH"] == str(site) and env["MUJOCO_GL"] == "egl"
+    given = subprocess.run(probe, env=env, capture_output=True, text=True)
+    assert given.returncode == 0, given.stderr
+    assert given.stdout.strip() == "/bin/false"
+    named = mjlab.train_environment(site, dict(bare, IMAGEIO_FFMPEG_EXE="/opt/ffmpeg"))
+    assert named["IMAGEIO_FFMPEG_EXE"] == "/opt/ffmpeg"

@@ -273,6 +273,17 @@ def pack(out_dir: Path) -> Path:
     return archive
 
 
+def train_environment(site: Path, environ: dict[str, str]) -> dict[str, str]:
+    """The environment of mjlab's training process: its own site alone on the path, EGL rendering, and
+    an ffmpeg for imageio-ffmpeg to name. `import mjlab` asks for one (mjlab/__init__.py,
+    _configure_mediapy) and `pack` strips the bundled binary (STRIP); a named exe is returned untested
+    (imageio_ffmpeg/_utils.py), and a tracking run never writes a video. The first H100 run, on
+    2026-12-24, stopped at that import."""
+    env = dict(environ, PYTHONPATH=str(site), MUJOCO_GL=environ.get("MUJOCO_GL", "egl"))
+    env.setdefault("IMAGEIO_FFMPEG_EXE", shutil.which("ffmpeg", path=environ.get("PATH")) or "/bin/false")
+    return env
+
+
 def train_command(
     site: Path, motion: Path, envs: int, iterations: int, seed: int, log_root: Path, save_interval: int | None = None
 ) -> list[str]:
@@ -349,7 +360,7 @@ def main() -> int:
         elif args.what == "train":
             if args.warp_from is not None and not (args.site / "warp").exists():
                 (args.site / "warp").symlink_to((args.warp_from / "warp").resolve())
-            env = dict(os.environ, PYTHONPATH=str(args.site), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+            env = train_environment(args.site, os.environ)
             cmd = train_command(
                 args.site, args.motion, args.envs, args.iterations, args.seed, args.log_root, args.save_interval
             ) + list(args.mjlab_arg)
