@@ -59,6 +59,15 @@ def test_ours_points_are_its_evaluations_at_their_wall_clock_since_launch(tmp_pa
     assert row.startswith(
         "| egohtr-rl | 4,096 | NVIDIA H100 | 330 k | 211 k | 8500 | 102 | 20.0 M | 30.0 M | 0.900 | 40 |"
     )
+    (tmp_path / "ours.json").write_text(json.dumps(out))
+    png = tmp_path / "figure" / "sr.png"
+    png.parent.mkdir()
+    assert tts.main(["plot", str(tmp_path / "ours.json"), "--out", str(png)]) == 0
+    import imageio.v3 as iio
+
+    image = iio.imread(png)
+    assert image.shape[:2] == (440, 1210)  # 11 x 4 in at 110 dpi
+    assert [p.name for p in png.parent.iterdir()] == ["sr.png"]  # written whole, no temporary left
 
 
 def test_mjlab_points_replay_each_snapshot_at_its_checkpoints_env_steps(model, mjlab_src, tmp_path):

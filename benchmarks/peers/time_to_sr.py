@@ -5,6 +5,8 @@ wall-clock from launch to SR >= 0.8 over noisy episodes from the clip's first fr
     python benchmarks/peers/time_to_sr.py mjlab JOB --mjlab-src SITE [--trials 128] [--json OUT]
     python benchmarks/peers/time_to_sr.py ours JOB [--json OUT]
     python benchmarks/peers/time_to_sr.py table A.json B.json ...   # the rows of docs/results/peers/mjlab.md
+    python benchmarks/peers/time_to_sr.py plot A.json B.json ... --out sr_vs_wall.png   # SR against
+        # the wall-clock since launch and against env steps, the 0.8 line and each first point above it
 
 JOB is a job folder as peer.tar holds it (``mjlab_4096/``, ``ours_4096/``), with mjlab's
 ``snapshots-K.tar`` unpacked into ``JOB/snapshots``. For mjlab, each ONNX snapshot (the export its
@@ -207,6 +209,36 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def plot(results: list[dict], out: Path) -> Path:
+    """SR against the wall-clock since launch (left) and against env steps (right), one line per
+    training, the SR 0.8 threshold and each training's first point at or above it marked."""
+    from egohtr_rl.plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, (by_time, by_steps) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for r in results:
+        points = sorted(r["points"], key=lambda p: p["elapsed_s"])
+        label = f"{r['system']}, {r['envs']:,} envs" if isinstance(r.get("envs"), int) else r["system"]
+        sr = [p["success_rate"] for p in points]
+        (line,) = by_time.plot([p["elapsed_s"] for p in points], sr, marker="o", ms=3, label=label)
+        by_steps.plot([p["env_steps"] / 1e6 for p in points], sr, marker="o", ms=3, color=line.get_color())
+        if r.get("wall_s_to_sr80") is not None:
+            by_time.axvline(r["wall_s_to_sr80"], color=line.get_color(), ls=":", lw=1)
+            by_steps.axvline(r["env_steps_to_sr80"] / 1e6, color=line.get_color(), ls=":", lw=1)
+    for ax in (by_time, by_steps):
+        ax.axhline(THRESHOLD, color="grey", ls="--", lw=1)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    by_time.set_xlabel("wall-clock since launch (s)")
+    by_steps.set_xlabel("env steps (M)")
+    by_time.set_ylabel("SR, noisy episodes from the first frame")
+    gpus = sorted({r.get("gpu", "?").split(",")[0] for r in results})
+    by_time.set_title(f"time to SR >= {THRESHOLD} ({', '.join(gpus)})", fontsize=10)
+    by_steps.set_title("the same points against env steps", fontsize=10)
+    by_time.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, out)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -223,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=None)
     p = sub.add_parser("table")
     p.add_argument("results", type=Path, nargs="+")
+    p = sub.add_parser("plot")
+    p.add_argument("results", type=Path, nargs="+")
+    p.add_argument("--out", type=Path, required=True, help="the figure (.png)")
     args = parser.parse_args(argv)
     from egohtr_rl.atomic import write_json
     from egohtr_rl.errors import InputError
@@ -230,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.what == "table":
             print(table([_read_json(path) for path in args.results]))
+            return 0
+        if args.what == "plot":
+            print(plot([_read_json(path) for path in args.results], args.out))
             return 0
         if args.what == "mjlab":
             out = mjlab_job(args.job, args.mjlab_src, args.trials, args.seed, args.task, args.workers)
