@@ -8,16 +8,17 @@ wall-clock from launch to SR >= 0.8 over noisy episodes from the clip's first fr
     python benchmarks/peers/time_to_sr.py plot A.json B.json ... --out sr_vs_wall.png   # SR against
         # the wall-clock since launch and against env steps, the 0.8 line and each first point above it
 
-JOB is a job folder as peer.tar holds it (``mjlab_4096/``, ``ours_4096/``), with mjlab's
-``snapshots-K.tar`` unpacked into ``JOB/snapshots``. For mjlab, each ONNX snapshot (the export its
-runner writes with every checkpoint, copied aside with the seconds since launch) is replayed here in
-plain MuJoCo by ``mjlab_eval.evaluate``: ``--trials`` noisy episodes with this project's reset noise and
-failure conditions; its env steps are those mjlab's log gives at the checkpoint's iteration. For ours,
-the points are the run's own evaluations (the same reset noise and failure conditions, MJX-Warp), at
-(run start - launch) + their training wall-clock. Speed: env steps over each one's own log (mjlab's
-"Steps per second" per iteration, our ``interval_steps_per_s`` per evaluation interval), the median
-over the second half of training, and all env steps over the wall-clock from launch to the last point.
-Peak memory: the highest ``memory.used`` sample less the one taken before launch.
+JOB is a job folder as ``peer-JOB.tar`` holds it (``mjlab_4096/``, ``ours_4096/``; ``peer.tar`` before
+MODE=both came), with mjlab's ``snapshots-K.tar`` unpacked into ``JOB/snapshots``. For mjlab, each ONNX
+snapshot (the export its runner writes with every checkpoint, copied aside with the seconds since
+launch) is replayed here in plain MuJoCo by ``mjlab_eval.evaluate``: ``--trials`` noisy episodes with
+this project's reset noise and failure conditions; its env steps are those mjlab's log gives at the
+checkpoint's iteration. For ours, the points are the run's own evaluations (the same reset noise and
+failure conditions, MJX-Warp), at (run start - launch) + their training wall-clock. Speed: env steps
+over each one's own log (mjlab's "Steps per second" per iteration, our ``interval_steps_per_s`` per
+evaluation interval), the median over the second half of training, and all env steps over the wall-clock
+from launch to the last point. Peak memory: the highest ``memory.used`` sample less the one taken before
+launch.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def _read_json(path: Path):
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
-        raise JobError(f"{path}: missing (unpack peer.tar of the call that sent the job)") from None
+        raise JobError(f"{path}: missing (unpack peer-JOB.tar of the call that sent the job)") from None
     except ValueError as err:
         raise JobError(f"{path}: not JSON ({err})") from None
 
