@@ -25,10 +25,12 @@
 # mjlab's snapshots (snapshots-K.tar, at most 6 ONNX files each) and our run's newest checkpoint
 # (run-0.tar). Both policies are scored here afterwards on the CPU, in plain MuJoCo, with the same
 # start noise and failure conditions (docs/peers.md). A CPU smoke of MODE=both (docs/peers.md) needs
-# a stand-in nvidia-smi on the PATH and SITE pointing at an empty folder holding `.installed`.
+# a stand-in nvidia-smi on the PATH and SITE pointing at an empty folder holding `.installed`;
+# tests/test_peer_mjlab_gpu.py also sets PEER_ROOT (default /tmp/peer) and OURS_CLI.
 set -uo pipefail
 source benchmarks/device_env.sh
-root=/tmp/peer
+root=${PEER_ROOT:-/tmp/peer}  # the jobs' folders, kept between calls
+motion=$root.motion.npz  # the clip in mjlab's format, beside them (a new chain clears $root)
 CALL_LIMIT_S=${CALL_LIMIT_S:-600}
 MJLAB_SITE=${MJLAB_SITE:-/tmp/mjlab_site}
 TASK=tasks/flat_cmu_01_01.toml
@@ -147,13 +149,13 @@ mjlab_job() {
     [[ -f .warp-stage/extra/mjlab_site.tar.xz ]] || { echo "no mjlab site among the staged extra files (see this script's header)"; exit 2; }
     mkdir -p "$MJLAB_SITE" && tar -xJf .warp-stage/extra/mjlab_site.tar.xz -C "$MJLAB_SITE" && touch "$MJLAB_SITE/.installed"
   fi
-  python benchmarks/peers/mjlab.py motion "$TASK" /tmp/peer_motion.npz >&2 || exit 2
+  python benchmarks/peers/mjlab.py motion "$TASK" "$motion" >&2 || exit 2
   local iters save job=$root/mjlab_$envs
   iters=$(( (steps + envs * 24 - 1) / (envs * 24) ))  # rsl_rl: num_steps_per_env = 24 in mjlab's G1 tracking
   save=$(( (iters + ${SNAPSHOTS:-12} - 1) / ${SNAPSHOTS:-12} ))
   echo "mjlab: $iters iterations of $envs envs x 24 steps, a checkpoint every $save" >&2
   printf '%q ' run_job mjlab "$envs" "$steps" "$job" python benchmarks/peers/mjlab.py train --site "$MJLAB_SITE" \
-    --warp-from "${SITE:-/tmp/site}" --motion /tmp/peer_motion.npz --envs "$envs" --iterations "$iters" \
+    --warp-from "${SITE:-/tmp/site}" --motion "$motion" --envs "$envs" --iterations "$iters" \
     --save-interval "$save" --log "$job/mjlab.log" --log-root "$job/logs" "${extra[@]}"
   echo
 }
@@ -161,7 +163,9 @@ mjlab_job() {
 ours_job() {
   local job=$root/ours_$envs
   # XLA_PYTHON_CLIENT_PREALLOCATE=false: memory.used then follows what JAX holds
-  printf '%q ' run_job ours "$envs" "$steps" "$job" env XLA_PYTHON_CLIENT_PREALLOCATE=false python -m egohtr_rl.cli \
+  local cli
+  read -ra cli <<<"${OURS_CLI:-python -m egohtr_rl.cli}"  # the project's CLI (a test's stand-in replaces it)
+  printf '%q ' run_job ours "$envs" "$steps" "$job" env XLA_PYTHON_CLIENT_PREALLOCATE=false "${cli[@]}" \
     train "$TASK" --steps "$steps" --num-envs "$envs" --set ppo.num_evals="${NUM_EVALS:-20}" \
     --set ppo.eval_envs="${EVAL_ENVS:-1024}" "${extra[@]}" --out "$job/run"
   echo
