@@ -14,6 +14,8 @@ import tarfile
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import REPO
 
 # prints its clock (seconds since the epoch) as memory.used, so that each row says when it was written
@@ -36,7 +38,7 @@ envs = int(opts["env.scene.num-envs"])
 run = Path(opts["log-root"]) / "g1_tracking" / "RUN"
 run.mkdir(parents=True)
 for it in range(n):
-    time.sleep(1.2)
+    time.sleep(0.5)
     print("#" * 80)
     print(f"                        Learning iteration {it}/{n}                        ")
     print(f"                       Total steps: {(it + 1) * envs * 24}")
@@ -122,6 +124,7 @@ def _memory_rows(job: Path) -> list[float]:
     return [float(line) for line in (job / "gpu_mem.csv").read_text().split()]
 
 
+@pytest.mark.slow(suite_s=30)
 def test_both_run_back_to_back_in_one_session_and_each_job_comes_back(tmp_path):
     work, env = _workspace(tmp_path)
     done = _run(work, env, MODE="both", ENVS=4, STEPS=384, SNAPSHOTS=2, WAIT_S=200, CALL_LIMIT_S=300)
