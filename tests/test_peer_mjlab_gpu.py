@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 import tarfile
@@ -109,6 +110,19 @@ def _workspace(tmp_path: Path) -> tuple[Path, dict]:
     return work, env
 
 
+@pytest.fixture
+def workspace(tmp_path):
+    """``_workspace``; afterwards the chain's process group is killed if a failing run left it going."""
+    work, env = _workspace(tmp_path)
+    yield work, env
+    pid_file = Path(env["PEER_ROOT"]) / "pid"
+    if pid_file.is_file():
+        try:
+            os.killpg(int(pid_file.read_text()), signal.SIGKILL)  # setsid: the chain leads its own group
+        except ProcessLookupError:
+            pass
+
+
 def _run(work: Path, env: dict, **options) -> subprocess.CompletedProcess:
     return subprocess.run(
         ["bash", "benchmarks/peers/mjlab_gpu.sh"],
@@ -125,8 +139,8 @@ def _memory_rows(job: Path) -> list[float]:
 
 
 @pytest.mark.slow(suite_s=30)
-def test_both_run_back_to_back_in_one_session_and_each_job_comes_back(tmp_path):
-    work, env = _workspace(tmp_path)
+def test_both_run_back_to_back_in_one_session_and_each_job_comes_back(workspace, tmp_path):
+    work, env = workspace
     done = _run(work, env, MODE="both", ENVS=4, STEPS=384, SNAPSHOTS=2, WAIT_S=200, CALL_LIMIT_S=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "the training ended" in done.stdout
@@ -174,8 +188,8 @@ def test_both_run_back_to_back_in_one_session_and_each_job_comes_back(tmp_path):
     assert {"peer-mjlab_4.tar", "peer-ours_4.tar"} <= {p.name for p in out.iterdir()}
 
 
-def test_a_mode_it_does_not_know_and_a_machine_without_a_chain(tmp_path):
-    work, env = _workspace(tmp_path)
+def test_a_mode_it_does_not_know_and_a_machine_without_a_chain(workspace):
+    work, env = workspace
     bogus = _run(work, env, MODE="mjlabs")
     assert bogus.returncode == 2 and "MODE must be mjlab, ours, both or wait, not mjlabs" in bogus.stdout
     fresh = _run(work, env, MODE="wait", WAIT_S=1)
