@@ -114,7 +114,7 @@ watch_snapshots() {
 run_job() {  # SYSTEM ENVS STEPS JOB COMMAND...
   local system=$1 envs=$2 steps=$3 job=$4 helpers=()
   shift 4
-  rm -rf "$job" && mkdir -p "$job"
+  mkdir -p "$job"  # under $root, which launch has just cleared
   echo "$job" >"$root/job"
   nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits >"$job/gpu_mem.csv"
   printf '%q ' "$@" >"$job/command.txt"
@@ -161,9 +161,8 @@ mjlab_job() {
 }
 
 ours_job() {
-  local job=$root/ours_$envs
+  local job=$root/ours_$envs cli
   # XLA_PYTHON_CLIENT_PREALLOCATE=false: memory.used then follows what JAX holds
-  local cli
   read -ra cli <<<"${OURS_CLI:-python -m egohtr_rl.cli}"  # the project's CLI (a test's stand-in replaces it)
   printf '%q ' run_job ours "$envs" "$steps" "$job" env XLA_PYTHON_CLIENT_PREALLOCATE=false "${cli[@]}" \
     train "$TASK" --steps "$steps" --num-envs "$envs" --set ppo.num_evals="${NUM_EVALS:-20}" \
