@@ -45,10 +45,9 @@ evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-
 # SR 0.8 with 256 envs on the CPU, 94-110 M with 8,192 on one GPU)
 ENVS=${ENVS:-4096}
 [[ $ENVS != task ]] && evals+=(--set ppo.num_envs="$ENVS")
-# A call lasts at most CALL_LIMIT_S (the device's 600 s): following a sweep stops early enough that
-# the store, the log and each unfinished run's checkpoint (~6 s each to pack while runs train) go back
-# before then, whatever WAIT_S asks for
-CALL_LIMIT_S=${CALL_LIMIT_S:-600}
+# A call lasts at most CALL_LIMIT_S (benchmarks/device_env.sh): following a sweep stops early enough
+# that the store, the log and each unfinished run's checkpoint (~6 s each to pack while runs train) go
+# back before then, whatever WAIT_S asks for; the reserve grows with the runs still training
 unfinished_runs() {  # run folders under the sweeps that have begun and not ended
   local n=0 run sweep
   for sweep in "$@"; do

@@ -25,6 +25,15 @@ for d in .warp-stage/extra/scenes*; do [[ -d $d && ! -d /tmp/ecache/scenes ]] &&
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python -c "import jax, mujoco, warp; print(\"jax\", jax.__version__, jax.devices(), \"mujoco\", mujoco.__version__, \"warp\", warp.__version__)" 2>&1 | grep -v "^Warp\|^   " || true
 
+# A device call lasts at most CALL_LIMIT_S (the device's 600 s). follow_pid PID MAX_S RESERVE_S returns
+# once PID has ended, MAX_S seconds have passed, or only RESERVE_S seconds of the call are left, so that
+# what the script sends back after it still fits the call (SECONDS counts from the script's start).
+CALL_LIMIT_S=${CALL_LIMIT_S:-600}
+follow_pid() {
+  local t0=$SECONDS
+  while kill -0 "$1" 2>/dev/null && ((SECONDS - t0 < $2 && SECONDS + $3 < CALL_LIMIT_S)); do sleep 2; done
+}
+
 # Runs that outlive their machine (one device call lasts 10 min; a machine can be taken back between
 # calls). pack_run RUN TAR: RUN's records (no checkpoints/, no TensorBoard events) and its newest
 # checkpoint, xz'd beside config.json (~9 MB; a file that comes back holds at most 16 MiB), as one tar.

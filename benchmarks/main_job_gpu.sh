@@ -22,7 +22,7 @@
 #       FS_ENVS: ppo.num_envs; FS_SET: more --set KEY=VALUE for the first-step run, space-separated
 set -uo pipefail
 source benchmarks/device_env.sh
-root=/tmp/main_job
+root=${MAIN_JOB_ROOT:-/tmp/main_job}  # kept between calls (tests/test_device_follow.py sets its own)
 run=$root/run
 mode=${MODE:-wait}
 
@@ -30,8 +30,8 @@ follow() {  # until the training process ends or $1 seconds pass; then what it w
   local pid t0=$SECONDS
   [[ -f $root/pid ]] || { echo "no train.py started on this machine (a fresh one?): MODE=start again, or MODE=resume from the last main_job.tar"; exit 1; }
   pid=$(cat "$root/pid")
-  while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1)); do sleep 5; done
-  if kill -0 "$pid" 2>/dev/null; then echo "train.py still running after ${1}s (pid $pid)"; else
+  follow_pid "$pid" "$1" 45  # benchmarks/device_env.sh: the run's tar and logs go back before the call's end
+  if kill -0 "$pid" 2>/dev/null; then echo "train.py still running after $((SECONDS - t0)) s (pid $pid)"; else
     echo "train.py ended"; fi
   # the run as it stands, its newest checkpoint included, also while train.py runs: a machine taken
   # back before the next call loses only what came after that checkpoint (MODE=resume goes on from it)

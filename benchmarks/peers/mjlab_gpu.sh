@@ -31,7 +31,6 @@ set -uo pipefail
 source benchmarks/device_env.sh
 root=${PEER_ROOT:-/tmp/peer}  # the jobs' folders, kept between calls
 motion=$root.motion.npz  # the clip in mjlab's format, beside them (a new chain clears $root)
-CALL_LIMIT_S=${CALL_LIMIT_S:-600}
 MJLAB_SITE=${MJLAB_SITE:-/tmp/mjlab_site}
 TASK=tasks/flat_cmu_01_01.toml
 
@@ -41,7 +40,7 @@ follow() {  # until the chain ends, $1 seconds pass or the call's end comes near
   local pid t0=$SECONDS
   [[ -f $root/jobs ]] || { echo "no training started on this machine (a fresh one?): MODE=mjlab, ours or both again"; exit 1; }
   pid=$(cat "$root/pid")
-  while kill -0 "$pid" 2>/dev/null && ((SECONDS - t0 < $1 && SECONDS + 45 < CALL_LIMIT_S)); do sleep 2; done
+  follow_pid "$pid" "$1" 45  # benchmarks/device_env.sh
   if kill -0 "$pid" 2>/dev/null; then
     echo "still training after $((SECONDS - t0)) s (pid $pid): $(basename "$(cat "$root/job" 2>/dev/null)")"
   else
