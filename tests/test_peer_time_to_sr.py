@@ -70,6 +70,12 @@ def test_ours_points_are_its_evaluations_at_their_wall_clock_since_launch(tmp_pa
     assert [p.name for p in png.parent.iterdir()] == ["sr.png"]  # written whole, no temporary left
 
 
+def test_plot_styles_give_each_system_a_colour_and_each_env_count_a_line_style():
+    runs = [dict(system=s, envs=e) for s, e in [("mjlab", 4096), ("ours", 4096), ("mjlab", 8192), ("ours", 8192)]]
+    styles = tts.line_styles(runs)
+    assert [(st["color"], st["ls"]) for st in styles] == [("C0", "-"), ("C1", "-"), ("C0", "--"), ("C1", "--")]
+
+
 def test_mjlab_points_replay_each_snapshot_at_its_checkpoints_env_steps(model, mjlab_src, tmp_path):
     """Two snapshots: one whose policy outputs 0 (held at mjlab's default pose) and one that pushes
     every joint hard; each point's SR is what mjlab_eval gives that file, its env steps what mjlab's

@@ -210,22 +210,39 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def line_styles(results: list[dict]) -> list[dict]:
+    """Matplotlib line options per training: a colour per system (in order of appearance), a line
+    style per env count (smallest first)."""
+    systems = list(dict.fromkeys(r["system"] for r in results))
+    env_counts = sorted({r.get("envs") or 0 for r in results})
+    return [
+        dict(
+            color=f"C{systems.index(r['system'])}",
+            ls=("-", "--", "-.")[env_counts.index(r.get("envs") or 0) % 3],
+            marker="o",
+            ms=3,
+        )
+        for r in results
+    ]
+
+
 def plot(results: list[dict], out: Path) -> Path:
     """SR against the wall-clock since launch (left) and against env steps (right), one line per
-    training, the SR 0.8 threshold and each training's first point at or above it marked."""
+    training (a colour per system, a line style per env count), the SR 0.8 threshold and each
+    training's first point at or above it marked."""
     from egohtr_rl.plots import pyplot, save_figure
 
     plt = pyplot()
     fig, (by_time, by_steps) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for r in results:
+    for r, style in zip(results, line_styles(results)):
         points = sorted(r["points"], key=lambda p: p["elapsed_s"])
         label = f"{r['system']}, {r['envs']:,} envs" if isinstance(r.get("envs"), int) else r["system"]
         sr = [p["success_rate"] for p in points]
-        (line,) = by_time.plot([p["elapsed_s"] for p in points], sr, marker="o", ms=3, label=label)
-        by_steps.plot([p["env_steps"] / 1e6 for p in points], sr, marker="o", ms=3, color=line.get_color())
+        by_time.plot([p["elapsed_s"] for p in points], sr, label=label, **style)
+        by_steps.plot([p["env_steps"] / 1e6 for p in points], sr, **style)
         if r.get("wall_s_to_sr80") is not None:
-            by_time.axvline(r["wall_s_to_sr80"], color=line.get_color(), ls=":", lw=1)
-            by_steps.axvline(r["env_steps_to_sr80"] / 1e6, color=line.get_color(), ls=":", lw=1)
+            by_time.axvline(r["wall_s_to_sr80"], color=style["color"], ls=":", lw=1)
+            by_steps.axvline(r["env_steps_to_sr80"] / 1e6, color=style["color"], ls=":", lw=1)
     for ax in (by_time, by_steps):
         ax.axhline(THRESHOLD, color="grey", ls="--", lw=1)
         ax.set_ylim(-0.02, 1.02)
