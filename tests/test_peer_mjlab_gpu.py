@@ -151,6 +151,7 @@ def test_both_run_back_to_back_in_one_session_and_each_job_comes_back(workspace,
         "run-0.tar",
         "snapshots-0.tar",
     ]
+    assert done.stdout.count("peak GPU memory.used above idle: ") == 2  # a job each, as they come back
     peer = Path(env["PEER_ROOT"])
     mjlab_job, ours_job = peer / "mjlab_4", peer / "ours_4"
     # 4 iterations of 4 envs x 24 steps; a checkpoint every 2: the exports at iterations 0 and 2

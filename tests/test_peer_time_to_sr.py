@@ -37,7 +37,7 @@ def _launch(job: Path, system: str, launch_s: float = 1_800_000_000.0) -> None:
     (job / "gpu_mem.csv").write_text("500\n1500\n9000\n[N/A]\n8000\n")
 
 
-def test_ours_points_are_its_evaluations_at_their_wall_clock_since_launch(tmp_path):
+def test_ours_points_are_its_evaluations_at_their_wall_clock_since_launch(tmp_path, capsys):
     job = tmp_path / "ours_4096"
     _launch(job, "ours")  # 2027-01-15T08:00:00 UTC
     run = job / "run"
@@ -53,6 +53,8 @@ def test_ours_points_are_its_evaluations_at_their_wall_clock_since_launch(tmp_pa
     assert [p["elapsed_s"] for p in out["points"]] == [17.0, 62.0, 102.0, 142.0]  # 12 s from launch to start
     assert (out["wall_s_to_sr80"], out["env_steps_to_sr80"]) == (102.0, 20e6)
     assert out["peak_gpu_memory_mib"] == 8500.0  # 9000 less the 500 before launch; "[N/A]" skipped
+    assert tts.main(["peak", str(job)]) == 0  # what a device call prints for the job
+    assert capsys.readouterr().out == "peak GPU memory.used above idle: 8500 MiB\n"
     assert out["env_steps_per_s_median_2nd_half"] == 3.3e5  # the median of 3.2e5 and 3.4e5
     assert out["env_steps_per_s_from_launch"] == pytest.approx(30e6 / 142.0)
     row = tts.table([out]).splitlines()[2]

@@ -62,7 +62,7 @@ send() {  # one job's records as $OUT/peer-JOB.tar, mjlab's snapshots as snapsho
     grep -i "error\|Traceback" "$job/mjlab.log" | tail -n 5
   fi
   [[ -f $job/run/metrics.csv ]] && cut -d, -f1-5 "$job/run/metrics.csv" | tail -n 4
-  [[ -f $job/gpu_mem.csv ]] && awk -F, 'NR > 1 && $1 + 0 > peak { peak = $1 + 0 } END { print "peak GPU memory.used:", peak, "MiB" }' "$job/gpu_mem.csv"
+  [[ -f $job/gpu_mem.csv ]] && python benchmarks/peers/time_to_sr.py peak "$job"
   tar -cf "$OUT/peer-$name.tar" -C "$(dirname "$job")" --exclude snapshots --exclude checkpoints --exclude '*.pt' \
     --exclude '*.onnx' --exclude 'events.*' "$name"
   if [[ -d $job/snapshots ]]; then  # a file that comes back holds at most 16 MiB: ~2 MB an ONNX file

@@ -271,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("ours")
     p.add_argument("job", type=Path)
     p.add_argument("--json", type=Path, default=None)
+    p = sub.add_parser("peak", help="a job's peak GPU memory.used above the card's idle figure (the call prints it)")
+    p.add_argument("job", type=Path)
     p = sub.add_parser("table")
     p.add_argument("results", type=Path, nargs="+")
     p = sub.add_parser("plot")
@@ -281,6 +283,10 @@ def main(argv: list[str] | None = None) -> int:
     from egohtr_rl.errors import InputError
 
     try:
+        if args.what == "peak":
+            peak = peak_memory_mib(args.job)
+            print("peak GPU memory.used above idle:", "no samples" if peak is None else f"{peak:.0f} MiB")
+            return 0
         if args.what == "table":
             print(table([_read_json(path) for path in args.results]))
             return 0
