@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import REPO
+from tests.device_stand_ins import device_stand_ins
 
 
 @pytest.fixture
@@ -23,13 +24,7 @@ def job(tmp_path):
     work = tmp_path / "work"
     work.mkdir()
     (work / "benchmarks").symlink_to(REPO / "benchmarks")
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "nvidia-smi").write_text('#!/bin/bash\necho "CPU stand-in, 0 MiB, 0"\n')
-    (bin_dir / "nvidia-smi").chmod(0o755)
-    site = tmp_path / "site"  # the staged site, already installed (empty here)
-    site.mkdir()
-    (site / ".installed").touch()
+    bin_dir, site = device_stand_ins(tmp_path, '#!/bin/bash\necho "CPU stand-in, 0 MiB, 0"\n')
     root = tmp_path / "main_job"
     (root / "run" / "checkpoints").mkdir(parents=True)
     (root / "run" / "config.json").write_text("{}")

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import REPO
+from tests.device_stand_ins import device_stand_ins
 
 # prints its clock (seconds since the epoch) as memory.used, so that each row says when it was written
 NVIDIA_SMI = """#!/bin/bash
@@ -81,13 +82,7 @@ def _workspace(tmp_path: Path) -> tuple[Path, dict]:
     work.mkdir()
     for name in ("benchmarks", "tasks", "assets"):
         (work / name).symlink_to(REPO / name)
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "nvidia-smi").write_text(NVIDIA_SMI)
-    (bin_dir / "nvidia-smi").chmod(0o755)
-    site = tmp_path / "site"  # the staged site, already installed (empty here)
-    site.mkdir()
-    (site / ".installed").touch()
+    bin_dir, site = device_stand_ins(tmp_path, NVIDIA_SMI)
     mjlab_site = tmp_path / "mjlab_site"
     (mjlab_site / "mjlab" / "scripts").mkdir(parents=True)
     for init in ("mjlab/__init__.py", "mjlab/scripts/__init__.py"):
