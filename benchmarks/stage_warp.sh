@@ -85,14 +85,18 @@ case ${1:-} in
       [[ -f $part ]] && cp "$part" "$stage/"
     done
     [[ -f $parts/SHA256SUMS ]] && cp "$parts"/SHA256SUMS "$stage/"
-    echo "staged: $(ls "$stage" | grep -c '^part-') part(s) of $(wc -l < "$stage/SHA256SUMS" 2>/dev/null || echo '?')"
+    # counted against this pack's list: a part an earlier pack left in the stage is not one of them
+    listed=$(awk '{print $2}' "$stage/SHA256SUMS" 2>/dev/null || true)
+    n=0
+    for part in $listed; do [[ -f $stage/$part ]] && n=$((n + 1)); done
+    echo "staged: $n part(s) of $(wc -w <<< "$listed")"
     ;;
   install)
     site=${2:-/tmp/site}
     (cd "$stage" && sha256sum -c --quiet SHA256SUMS) || { echo "missing or damaged parts in $stage"; exit 1; }
     mkdir -p "$site" "$stage/bundle"
     start=$(date +%s)
-    cat "$stage"/part-* | tar -C "$stage/bundle" -xf -
+    (cd "$stage" && cat $(awk '{print $2}' SHA256SUMS)) | tar -C "$stage/bundle" -xf -  # the listed parts, in order
     tar -xJf "$stage/bundle/site.tar.xz" -C "$site"
     xz -dc "$stage/bundle/warp.tar.xz" | tar -C "$site" -xf -
     rm -rf "$stage/extra" && mv "$stage/bundle/extra" "$stage/extra"
