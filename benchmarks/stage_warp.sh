@@ -35,6 +35,8 @@ VERSION=${WARP_VERSION:-1.18.0}  # as pyproject.toml's `gpu` extra
 MARGIN_MB=${MARGIN_MB:-2}
 parts=.warp-parts
 stage=.warp-stage
+# the parts this pack is made of, in order (its SHA256SUMS): a part-* an earlier pack left is not one
+listed_parts() { awk '{print $2}' "$stage/SHA256SUMS" 2>/dev/null; }
 # what a device call carries beside a part: the tracked files and the untracked ones git does not ignore
 tree_bytes() { (git ls-files -z; git ls-files -z --others --exclude-standard) | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1; }
 case ${1:-} in
@@ -85,8 +87,7 @@ case ${1:-} in
       [[ -f $part ]] && cp "$part" "$stage/"
     done
     [[ -f $parts/SHA256SUMS ]] && cp "$parts"/SHA256SUMS "$stage/"
-    # counted against this pack's list: a part an earlier pack left in the stage is not one of them
-    listed=$(awk '{print $2}' "$stage/SHA256SUMS" 2>/dev/null || true)
+    listed=$(listed_parts || true)
     n=0
     for part in $listed; do [[ -f $stage/$part ]] && n=$((n + 1)); done
     echo "staged: $n part(s) of $(wc -w <<< "$listed")"
@@ -96,7 +97,7 @@ case ${1:-} in
     (cd "$stage" && sha256sum -c --quiet SHA256SUMS) || { echo "missing or damaged parts in $stage"; exit 1; }
     mkdir -p "$site" "$stage/bundle"
     start=$(date +%s)
-    (cd "$stage" && cat $(awk '{print $2}' SHA256SUMS)) | tar -C "$stage/bundle" -xf -  # the listed parts, in order
+    for part in $(listed_parts); do cat "$stage/$part"; done | tar -C "$stage/bundle" -xf -
     tar -xJf "$stage/bundle/site.tar.xz" -C "$site"
     xz -dc "$stage/bundle/warp.tar.xz" | tar -C "$site" -xf -
     rm -rf "$stage/extra" && mv "$stage/bundle/extra" "$stage/extra"
