@@ -14,7 +14,10 @@
 #       `egohtr-rl ablate` into a store under /tmp/store (docs/results/ablations/contact/TASK/ or
 #       root_noise/TASK/ here, TASK the task file's name); cells already in the store that came with this
 #       checkout are skipped. TASK="T1 T2" STEPS="S1 S2": one sweep after the other, each task its budget;
-#       ABLATE_ARGS: more options for each `egohtr-rl ablate` (--set KEY=VALUE ...)
+#       SEEDS and NUM_EVALS are one value for every task or one per task too (SEEDS="3 1": the second
+#       task's seed 0 of each arm first; a later SEEDS=3 skips it in the store and adds seeds 1 and 2);
+#       ABLATE_ARGS: more options for each `egohtr-rl ablate` (--set KEY=VALUE ...); DRY_RUN=1 prints
+#       the sweeps' commands and stops
 #       BACKGROUND=1 [WAIT_S=540]: the sweeps run in a process session of their own (setsid), which a warm
 #       machine keeps between calls, and this call follows them for WAIT_S seconds; then
 #   MODE=wait WAIT_S=560 bash benchmarks/ablate_gpu.sh   # the next call, back to back: follows them again
@@ -31,14 +34,30 @@
 #       benchmarks/packing.py: the combined PPO env steps/s of K runs at once on the GPU, each K in turn
 # What came back: $OUT/ablate.tar (run records without checkpoints, or the store), the queue's log, run-K.tar.
 set -uo pipefail
-source benchmarks/device_env.sh
-[[ ${MODE:-} == wait ]] ||  # the running sweep reads the tasks built by the call that started it
+# per_task NAME VALUES N: VALUES (one word, or one per task) as N words, one per task; else an error
+per_task() {
+  local -a words
+  local k
+  read -ra words <<< "$2"
+  if ((${#words[@]} == 1)); then for ((k = 0; k < $3; k++)); do echo "${words[0]}"; done
+  elif ((${#words[@]} == $3)); then printf '%s\n' "${words[@]}"
+  else echo "$1=\"$2\" names ${#words[@]} value(s) for the ${3} task(s) of TASK: give one, or one per task" >&2; return 2; fi
+}
+if [[ ${MODE:-} == contact-reward || ${MODE:-} == root-noise ]]; then  # the lists, before any work
+  read -ra tasks <<< "${TASK:?}"
+  list=$(per_task STEPS "${STEPS:?}" "${#tasks[@]}") && mapfile -t budgets <<< "$list" || exit 2
+  list=$(per_task SEEDS "${SEEDS:-3}" "${#tasks[@]}") && mapfile -t seeds <<< "$list" || exit 2
+  # 20 evaluations of 1,024 episodes (SR over the 512 noisy whole-clip ones from the first frame, the
+  # rest over the start bins): at the calibrated budgets (80-100 M env steps) they are ~5 M apart, which
+  # is Conv's resolution (the calibration runs' spacing; one takes ~2 s of a 4.6 s clip)
+  list=$(per_task NUM_EVALS "${NUM_EVALS:-20}" "${#tasks[@]}") && mapfile -t num_evals <<< "$list" || exit 2
+fi
+dry=${DRY_RUN:-0}
+[[ $dry == 1 ]] || source benchmarks/device_env.sh
+[[ ${MODE:-} == wait || $dry == 1 ]] ||  # the running sweep reads the tasks built by the call that started it
   python -m egohtr_rl.cli suite build --only atomic_flat_jumps atomic_beam_jumps atomic_stones_jumps | tail -n 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-# 20 evaluations of 1,024 episodes (SR over the 512 noisy whole-clip ones from the first frame, the rest
-# over the start bins): at the calibrated budgets (80-100 M env steps) they
-# are ~5 M apart, which is Conv's resolution (the calibration runs' spacing; one takes ~2 s of a 4.6 s clip)
-evals=(--set ppo.num_evals="${NUM_EVALS:-20}" --set ppo.eval_envs="${EVAL_ENVS:-1024}")
+evals=(--set ppo.eval_envs="${EVAL_ENVS:-1024}")
 # ENVS=N trains each run with N envs (default 4,096, as the calibration runs that fixed each task's
 # budget, docs/results/ablations/calibrate/; ENVS=task: the task's own 8,192): smaller runs packed
 # RUNS_PER_DEVICE to a GPU take more PPO updates per env step (the first-step task: 35.6 M env steps to
@@ -79,7 +98,7 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     out=/tmp/calibrate
     [[ -n ${FROM:-} && ! -d $out ]] && { seed_runs "$FROM" "$out" || exit 2; }  # benchmarks/device_env.sh
     python -m egohtr_rl.cli train "${tasks[@]}" --runs-per-device "${#tasks[@]}" --steps "${STEPS:-300000000}" \
-      --time-budget-min "${BUDGET_MIN:?}" "${evals[@]}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
+      --time-budget-min "${BUDGET_MIN:?}" --set ppo.num_evals="${NUM_EVALS:-20}" "${evals[@]}" --out "$out" 2>&1 | tee "$OUT/queue.log" | tail -n 12
     python benchmarks/run_summary.py "$out"
     tar -cf "$OUT/ablate.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
     send_runs "$out"
@@ -88,41 +107,43 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     # TASK may name several tasks, STEPS one budget each: one sweep after another in the same call (or
     # background session), each into its own store, so that the GPU does not wait between them
     name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
-    read -ra tasks <<< "${TASK:?}"
-    read -ra budgets <<< "${STEPS:?}"
-    ((${#tasks[@]} == ${#budgets[@]})) || { echo "TASK names ${#tasks[@]} task(s), STEPS ${#budgets[@]} budget(s): give one budget per task"; exit 2; }
-    mkdir -p "/tmp/store/$name"
     extra=()
     # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there): the
     # same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
     [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
     read -ra ablate_args <<< "${ABLATE_ARGS:-}"  # more `ablate` options (a CPU smoke: ABLATE_ARGS=--smoke)
-    # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
-    [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
-    if [[ ${BACKGROUND:-0} == 1 ]]; then
+    if [[ ${BACKGROUND:-0} == 1 && $dry != 1 ]]; then  # before the chain file: a running sweep reads it
       [[ -f /tmp/sweep/pid ]] && kill -0 "$(cat /tmp/sweep/pid)" 2>/dev/null && { echo "a sweep is running"; exit 1; }
       rm -rf /tmp/sweep && mkdir -p /tmp/sweep
     fi
-    chain=/tmp/sweep_chain.sh sweeps=""
+    chain=$([[ $dry == 1 ]] && mktemp || echo /tmp/sweep_chain.sh) sweeps=""
     echo 'status=0' >"$chain"
     for i in "${!tasks[@]}"; do
       task_name=$(basename "${tasks[$i]}" .toml)
-      store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
+      # one task per store: run names are arms and seeds, not tasks
+      cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "${tasks[$i]}" --seeds "${seeds[$i]}" --steps "${budgets[$i]}"
+        --runs-per-device "${RUNS_PER_DEVICE:-4}" --set ppo.num_evals="${num_evals[$i]}" "${evals[@]}" "${extra[@]}"
+        "${ablate_args[@]}" --store "/tmp/store/$name/$task_name" --out "/tmp/sweeps/$MODE/$task_name")
+      printf '%q ' "${cmd[@]}" >>"$chain"
+      echo '|| status=1' >>"$chain"
+      sweeps+="/tmp/sweeps/$MODE/$task_name "
+    done
+    echo 'exit $status' >>"$chain"
+    [[ $dry == 1 ]] && { grep "^python" "$chain" | sed "s/ || status=1$//"; rm -f "$chain"; exit 0; }
+    mkdir -p "/tmp/store/$name"
+    # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
+    [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
+    for task in "${tasks[@]}"; do
+      task_name=$(basename "$task" .toml)
+      store=/tmp/store/$name/$task_name sweep=/tmp/sweeps/$MODE/$task_name
       [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
-      sweep=/tmp/sweeps/$MODE/$task_name
-      sweeps+="$sweep "
       for run in /tmp/from/*/; do
         [[ -f ${run}spec.json ]] || continue
         from_task=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "${run}spec.json")
         [[ $(basename "$from_task" .toml) == "$task_name" && ! -d $sweep/$(basename "$run") ]] || continue
         mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
       done
-      cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "${tasks[$i]}" --seeds "${SEEDS:-3}" --steps "${budgets[$i]}"
-        --runs-per-device "${RUNS_PER_DEVICE:-4}" "${evals[@]}" "${extra[@]}" "${ablate_args[@]}" --store "$store" --out "$sweep")
-      printf '%q ' "${cmd[@]}" >>"$chain"
-      echo '|| status=1' >>"$chain"
     done
-    echo 'exit $status' >>"$chain"
     if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
       printf 'name=%q\nsweeps=%q\nstarted=%q\n' "$name" "$sweeps" "$(date -u +%Y-%m-%dT%H:%M:%S+00:00)" >/tmp/sweep/vars
       setsid bash "$chain" >/tmp/sweep/queue.log 2>&1 < /dev/null &
