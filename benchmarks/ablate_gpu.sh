@@ -104,8 +104,9 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     send_runs "$out"
     ;;
   contact-reward | root-noise)
-    # TASK may name several tasks, STEPS one budget each: one sweep after another in the same call (or
-    # background session), each into its own store, so that the GPU does not wait between them
+    # TASK may name several tasks (STEPS, SEEDS, NUM_EVALS: one each, or one for all): one sweep after
+    # another in the same call (or background session), each into its own store, so that the GPU does
+    # not wait between them
     name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
     extra=()
     # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there): the
