@@ -117,34 +117,35 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
       [[ -f /tmp/sweep/pid ]] && kill -0 "$(cat /tmp/sweep/pid)" 2>/dev/null && { echo "a sweep is running"; exit 1; }
       rm -rf /tmp/sweep && mkdir -p /tmp/sweep
     fi
+    if [[ $dry != 1 ]]; then
+      mkdir -p "/tmp/store/$name"
+      # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
+      [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
+    fi
     chain=$([[ $dry == 1 ]] && mktemp || echo /tmp/sweep_chain.sh) sweeps=""
     echo 'status=0' >"$chain"
     for i in "${!tasks[@]}"; do
       task_name=$(basename "${tasks[$i]}" .toml)
-      # one task per store: run names are arms and seeds, not tasks
+      store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
+      sweep=/tmp/sweeps/$MODE/$task_name
+      sweeps+="$sweep "
+      if [[ $dry != 1 ]]; then
+        [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
+        for run in /tmp/from/*/; do
+          [[ -f ${run}spec.json ]] || continue
+          from_task=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "${run}spec.json")
+          [[ $(basename "$from_task" .toml) == "$task_name" && ! -d $sweep/$(basename "$run") ]] || continue
+          mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
+        done
+      fi
       cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "${tasks[$i]}" --seeds "${seeds[$i]}" --steps "${budgets[$i]}"
         --runs-per-device "${RUNS_PER_DEVICE:-4}" --set ppo.num_evals="${num_evals[$i]}" "${evals[@]}" "${extra[@]}"
-        "${ablate_args[@]}" --store "/tmp/store/$name/$task_name" --out "/tmp/sweeps/$MODE/$task_name")
+        "${ablate_args[@]}" --store "$store" --out "$sweep")
       printf '%q ' "${cmd[@]}" >>"$chain"
       echo '|| status=1' >>"$chain"
-      sweeps+="/tmp/sweeps/$MODE/$task_name "
     done
     echo 'exit $status' >>"$chain"
     [[ $dry == 1 ]] && { grep "^python" "$chain" | sed "s/ || status=1$//"; rm -f "$chain"; exit 0; }
-    mkdir -p "/tmp/store/$name"
-    # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
-    [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
-    for task in "${tasks[@]}"; do
-      task_name=$(basename "$task" .toml)
-      store=/tmp/store/$name/$task_name sweep=/tmp/sweeps/$MODE/$task_name
-      [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
-      for run in /tmp/from/*/; do
-        [[ -f ${run}spec.json ]] || continue
-        from_task=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "${run}spec.json")
-        [[ $(basename "$from_task" .toml) == "$task_name" && ! -d $sweep/$(basename "$run") ]] || continue
-        mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
-      done
-    done
     if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
       printf 'name=%q\nsweeps=%q\nstarted=%q\n' "$name" "$sweeps" "$(date -u +%Y-%m-%dT%H:%M:%S+00:00)" >/tmp/sweep/vars
       setsid bash "$chain" >/tmp/sweep/queue.log 2>&1 < /dev/null &
