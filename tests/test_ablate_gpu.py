@@ -83,13 +83,19 @@ def test_a_list_of_the_wrong_length_is_refused(name, values, count):
 
 
 @pytest.mark.parametrize(
-    ("task", "steps"),
-    [("tasks/climb_box_up_first_step.toml", "80000000"), ("tasks/suite/atomic_flat_jumps.toml", "100000000")],
+    ("task", "steps", "arms_done"),
+    [
+        ("tasks/climb_box_up_first_step.toml", "80000000", 2),
+        ("tasks/suite/atomic_flat_jumps.toml", "100000000", 2),
+        ("tasks/suite/atomic_beam_jumps.toml", "90000000", 1),  # pi0's three seeds; pi1 still training
+    ],
 )
-def test_the_commands_match_the_committed_cells(task, steps):
+def test_the_commands_match_the_committed_cells(task, steps, arms_done):
     (argv,) = _commands(_dry_run(MODE="contact-reward", TASK=task, STEPS=steps))
     args = build_parser().parse_args(argv)
     specs = contact_reward_runs(Path(task), args.seeds, task_overrides(args), args.steps, None)
     stored = {p.stem: json.loads(p.read_text()) for p in (STORE / Path(task).stem / "runs").glob("*.json")}
-    assert sorted(stored) == sorted(spec.name for spec in specs)
-    assert {spec.name: run_key(spec) for spec in specs} == {name: row["key"] for name, row in stored.items()}
+    assert sorted(stored) == sorted(spec.name for spec in specs[: arms_done * args.seeds])
+    assert {spec.name: run_key(spec) for spec in specs if spec.name in stored} == {
+        name: row["key"] for name, row in stored.items()
+    }
