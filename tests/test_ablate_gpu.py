@@ -87,7 +87,7 @@ def test_a_list_of_the_wrong_length_is_refused(name, values, count):
     [
         ("tasks/climb_box_up_first_step.toml", "80000000", 2),
         ("tasks/suite/atomic_flat_jumps.toml", "100000000", 2),
-        ("tasks/suite/atomic_beam_jumps.toml", "90000000", 1),  # pi0's three seeds; pi1 still training
+        ("tasks/suite/atomic_beam_jumps.toml", "90000000", 1),  # pi0's three seeds; pi1's were still training
     ],
 )
 def test_the_commands_match_the_committed_cells(task, steps, arms_done):
@@ -95,7 +95,9 @@ def test_the_commands_match_the_committed_cells(task, steps, arms_done):
     args = build_parser().parse_args(argv)
     specs = contact_reward_runs(Path(task), args.seeds, task_overrides(args), args.steps, None)
     stored = {p.stem: json.loads(p.read_text()) for p in (STORE / Path(task).stem / "runs").glob("*.json")}
-    assert sorted(stored) == sorted(spec.name for spec in specs[: arms_done * args.seeds])
+    # at least the cells done when this was written (more come back as the sweeps go on), none unknown
+    assert set(stored) >= {spec.name for spec in specs[: arms_done * args.seeds]}
+    assert set(stored) <= {spec.name for spec in specs}
     assert {spec.name: run_key(spec) for spec in specs if spec.name in stored} == {
         name: row["key"] for name, row in stored.items()
     }
