@@ -159,15 +159,18 @@ def write_contact_comparison(root: Path) -> list[Path]:
     return _write(root, "contact_vs_paper.png", contact_markdown(rows), CONTACT_FIELDS, rows, plot_contact)
 
 
-def noise_comparison(by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]]) -> list[dict]:
+def noise_comparison(
+    by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]], contact_root: Path | None = None
+) -> list[dict]:
     """Per task and sigma: Max SR (on the noisy clip it trained on) and the final SR on the clean clip,
-    mean ± std over seeds. A task without its own sigma = 0 runs takes the contact table's pi1 runs."""
-    pi1 = next(name for name, policy in ARM_POLICIES.items() if policy == "pi1")
+    mean ± std over seeds. A task without its own sigma = 0 runs takes the contact table's pi1 runs,
+    which must have trained as many env steps as its noisy runs (the same budget and batch: the same
+    cells); other pi1 runs are an ``InputError`` naming ``contact_root``."""
     rows = []
     for task in sorted(by_task):
         runs = list(by_task[task])
         if not any(sigma_of(r.reference_origin) == 0.0 for r in runs):
-            runs += [r for r in pi1_by_task.get(task, []) if r.arm == pi1]
+            runs += sigma_zero_runs(task, runs, pi1_by_task.get(task, []), contact_root)
         for sigma in sorted({sigma_of(r.reference_origin) for r in runs}):
             at = [r for r in runs if sigma_of(r.reference_origin) == sigma]
             sr, sr_std, _ = _stat([r.best_success_rate for r in at], 100.0)
@@ -184,6 +187,31 @@ def noise_comparison(by_task: dict[str, list[RunResult]], pi1_by_task: dict[str,
                 }
             )
     return rows
+
+
+def sigma_zero_runs(
+    task: str, noisy: list[RunResult], contact: list[RunResult], contact_root: Path | None
+) -> list[RunResult]:
+    """The contact table's pi1 runs of ``task`` as its sigma = 0 cells: those that trained as many env
+    steps as a noisy run of it. pi1 runs of other lengths only are an error: a figure that put a 90 M
+    run beside 20 M ones would show the budget, not the noise."""
+    pi1 = next(name for name, policy in ARM_POLICIES.items() if policy == "pi1")
+    candidates = [r for r in contact if r.arm == pi1]
+    lengths = {r.env_steps for r in noisy}
+    same = [r for r in candidates if r.env_steps in lengths]
+    if candidates and not same:
+        raise InputError(
+            contact_root,
+            "--contact",
+            f"the contact table's pi1 runs of {task} trained {_steps(candidates)} env steps and its root-noise "
+            f"runs {_steps(noisy)}: the sigma = 0 cells must be the same runs, so give the root-noise sweep the "
+            "contact table's --steps and settings (or train sigma = 0 in it: --sigmas 0,...)",
+        )
+    return same
+
+
+def _steps(runs: list[RunResult]) -> str:
+    return " or ".join(f"{n:,}" for n in sorted({r.env_steps for r in runs if r.env_steps is not None})) or "unknown"
 
 
 def noise_markdown(rows: list[dict]) -> str:
@@ -225,5 +253,5 @@ def plot_noise(rows: list[dict], path: Path) -> Path:
 
 def write_noise_comparison(root: Path, contact_root: Path | None) -> list[Path]:
     pi1 = task_rows(contact_root, "--contact") if contact_root is not None else {}
-    rows = noise_comparison(task_rows(root), pi1)
+    rows = noise_comparison(task_rows(root), pi1, contact_root)
     return _write(root, "sr_vs_sigma_paper.png", noise_markdown(rows), NOISE_FIELDS, rows, plot_noise)

@@ -101,6 +101,28 @@ def test_the_precision_figure_takes_sigma_0_from_the_contact_tables_pi1(tmp_path
     assert (noise / "sr_vs_sigma_paper.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_pi1_runs_of_another_budget_are_not_the_sigma_0_cells(tmp_path, capsys):
+    """A 100 M pi1 beside 50 M noisy runs would plot the budget, not the noise: one line naming both."""
+    from dataclasses import replace
+
+    from egohtr_rl.cli import main
+
+    noise, contact = tmp_path / "root_noise", tmp_path / "contact"
+    short = [replace(_row("atomic_beam_jumps", "sigma=0.05", k, 0.8, 5e7, 0.05), env_steps=50_000_000) for k in (0, 1)]
+    _store(noise, "atomic_beam_jumps", short)
+    _store(contact, "atomic_beam_jumps", [_row("atomic_beam_jumps", PI1, 0, 0.95, 4e7)])
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise), "--contact", str(contact)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{contact}: field '--contact'" in err[0], err
+    assert "trained 100,000,000 env steps and its root-noise runs 50,000,000" in err[0]
+    assert not (noise / "paper_table.md").exists()
+    # with the contact table's budget they are the same cells again
+    _store(noise, "atomic_beam_jumps", [_row("atomic_beam_jumps", "sigma=0.1", 0, 0.6, 5e7, 0.1)])
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise), "--contact", str(contact)]) == 0
+    with open(noise / "paper_table.csv") as f:
+        assert [(r["sigma_m"], r["seeds"]) for r in csv.DictReader(f)] == [("0.0", "1"), ("0.05", "2"), ("0.1", "1")]
+
+
 def test_a_folder_without_stores_is_one_line_naming_the_option(tmp_path, capsys):
     from egohtr_rl.cli import main
 
