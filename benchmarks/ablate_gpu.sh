@@ -15,7 +15,9 @@
 #       root_noise/TASK/ here, TASK the task file's name); cells already in the store that came with this
 #       checkout are skipped. TASK="T1 T2" STEPS="S1 S2": one sweep after the other, each task its budget;
 #       SEEDS and NUM_EVALS are one value for every task or one per task too (SEEDS="3 1": the second
-#       task's seed 0 of each arm first; a later SEEDS=3 skips it in the store and adds seeds 1 and 2);
+#       task's seed 0 of each arm first; a later SEEDS=3 skips it in the store and adds seeds 1 and 2),
+#       and so is MODE (MODE="contact-reward root-noise" TASK="T T": the task's contact table, then its
+#       root-noise cells, each into its own store; a carried run resumes in the sweep of its arm's ablation);
 #       ABLATE_ARGS: more options for each `egohtr-rl ablate` (--set KEY=VALUE ...); DRY_RUN=1 prints
 #       the sweeps' commands and stops
 #       BACKGROUND=1 [WAIT_S=540]: the sweeps run in a process session of their own (setsid), which a warm
@@ -43,8 +45,13 @@ per_task() {
   elif ((${#words[@]} == $3)); then printf '%s\n' "${words[@]}"
   else echo "$1=\"$2\" names ${#words[@]} value(s) for the ${3} task(s) of TASK: give one, or one per task" >&2; return 2; fi
 }
-if [[ ${MODE:-} == contact-reward || ${MODE:-} == root-noise ]]; then  # the lists, before any work
+# MODE="contact-reward root-noise": one ablation per task of TASK, as the lists below
+sweep_modes() { local m; for m in $1; do [[ $m == contact-reward || $m == root-noise ]] || return 1; done; [[ -n $1 ]]; }
+kind=${MODE:-}
+if sweep_modes "${MODE:-}"; then  # the lists, before any work
+  kind=sweeps
   read -ra tasks <<< "${TASK:?}"
+  list=$(per_task MODE "$MODE" "${#tasks[@]}") && mapfile -t modes <<< "$list" || exit 2
   list=$(per_task STEPS "${STEPS:?}" "${#tasks[@]}") && mapfile -t budgets <<< "$list" || exit 2
   list=$(per_task SEEDS "${SEEDS:-3}" "${#tasks[@]}") && mapfile -t seeds <<< "$list" || exit 2
   # 20 evaluations of 1,024 episodes (SR over the 512 noisy whole-clip ones from the first frame, the
@@ -75,7 +82,7 @@ unfinished_runs() {  # run folders under the sweeps that have begun and not ende
   echo "$n"
 }
 follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then the store as it is
-  local pid t0=$SECONDS name sweeps started sweep reserve
+  local pid t0=$SECONDS names sweeps started sweep reserve
   [[ -f /tmp/sweep/vars ]] || { echo "no background sweep on this machine (a fresh one?): start it again with BACKGROUND=1"; exit 1; }
   source /tmp/sweep/vars
   pid=$(cat /tmp/sweep/pid)
@@ -88,11 +95,18 @@ follow_sweep() {  # the background sweep until it ends or $1 seconds pass; then 
   cp /tmp/sweep/queue.log "$OUT/queue.log"
   grep -v "^Module \|cpu_aot_loader\|it/s\]$" /tmp/sweep/queue.log | tail -n 12
   for sweep in $sweeps; do [[ -d $sweep ]] && python benchmarks/sweep_throughput.py "$sweep" --since-utc "$started"; done
-  [[ -d /tmp/store/$name ]] && tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+  send_stores $names
   for sweep in $sweeps; do [[ -d $sweep ]] && send_runs "$sweep" unfinished; done  # benchmarks/device_env.sh
 }
 
-case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
+send_stores() {  # the stores of these ablations (contact, root_noise) as they stand, as $OUT/ablate.tar
+  local n have=()
+  for n in "$@"; do [[ -d /tmp/store/$n ]] && have+=("$n"); done
+  ((${#have[@]})) && tar -cf "$OUT/ablate.tar" -C /tmp/store "${have[@]}"
+}
+
+: "${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing}"
+case $kind in
   calibrate)
     read -ra tasks <<< "${TASKS:-tasks/climb_box_up_first_step.toml tasks/suite/atomic_flat_jumps.toml tasks/suite/atomic_beam_jumps.toml tasks/suite/atomic_stones_jumps.toml}"
     out=/tmp/calibrate
@@ -103,42 +117,52 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     tar -cf "$OUT/ablate.tar" -C "$out" --exclude checkpoints --exclude 'events.*' .
     send_runs "$out"
     ;;
-  contact-reward | root-noise)
-    # TASK may name several tasks (STEPS, SEEDS, NUM_EVALS: one each, or one for all): one sweep after
-    # another in the same call (or background session), each into its own store, so that the GPU does
-    # not wait between them
-    name=$([[ $MODE == contact-reward ]] && echo contact || echo root_noise)  # docs/results/ablations/<name>
-    extra=()
-    # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there): the
-    # same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
-    [[ $MODE == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
+  sweeps)
+    # TASK may name several tasks (MODE, STEPS, SEEDS, NUM_EVALS: one each, or one for all): one sweep
+    # after another in the same call (or background session), each into its own store, so that the GPU
+    # does not wait between them
+    store_name() { [[ $1 == contact-reward ]] && echo contact || echo root_noise; }  # docs/results/ablations/<name>
+    names=$(for m in "${modes[@]}"; do store_name "$m"; done | sort -u | tr '\n' ' ')
     read -ra ablate_args <<< "${ABLATE_ARGS:-}"  # more `ablate` options (a CPU smoke: ABLATE_ARGS=--smoke)
     if [[ ${BACKGROUND:-0} == 1 && $dry != 1 ]]; then  # before the chain file: a running sweep reads it
       [[ -f /tmp/sweep/pid ]] && kill -0 "$(cat /tmp/sweep/pid)" 2>/dev/null && { echo "a sweep is running"; exit 1; }
       rm -rf /tmp/sweep && mkdir -p /tmp/sweep
     fi
     if [[ $dry != 1 ]]; then
-      mkdir -p "/tmp/store/$name"
-      # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's task
+      for name in $names; do mkdir -p "/tmp/store/$name"; done
+      # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's
+      # ablation (egohtr_rl.ablate.sweeps.ablation_of its arm) and task
       [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
     fi
     chain=$([[ $dry == 1 ]] && mktemp || echo /tmp/sweep_chain.sh) sweeps=""
     echo 'status=0' >"$chain"
     for i in "${!tasks[@]}"; do
-      task_name=$(basename "${tasks[$i]}" .toml)
+      mode=${modes[$i]} name=$(store_name "${modes[$i]}") task_name=$(basename "${tasks[$i]}" .toml) extra=()
+      # sigma = 0 is the contact table's pi1 (`egohtr-rl ablate compare root-noise` takes it from there):
+      # the same task, STEPS, ENVS and evaluations make it the same run, so the default leaves it out
+      [[ $mode == root-noise ]] && extra=(--sigmas "${SIGMAS:-0.025,0.05,0.1,0.2}")
       store=/tmp/store/$name/$task_name  # one task per store: run names are arms and seeds, not tasks
-      sweep=/tmp/sweeps/$MODE/$task_name
+      sweep=/tmp/sweeps/$mode/$task_name
       sweeps+="$sweep "
       if [[ $dry != 1 ]]; then
         [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
         for run in /tmp/from/*/; do
           [[ -f ${run}spec.json ]] || continue
-          from_task=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "${run}spec.json")
-          [[ $(basename "$from_task" .toml) == "$task_name" && ! -d $sweep/$(basename "$run") ]] || continue
+          from_run=$(python - "${run}spec.json" <<'PY'
+import json, pathlib, sys
+from egohtr_rl.ablate.sweeps import ablation_of
+spec = json.load(open(sys.argv[1]))
+try:
+    print(ablation_of(spec["arm"]), pathlib.Path(spec["task"]).stem)
+except ValueError as err:  # a run of no ablation (a calibration run, say): left where it is
+    print(f"{sys.argv[1]}: {err}: not resumed", file=sys.stderr)
+PY
+)
+          [[ $from_run == "$mode $task_name" && ! -d $sweep/$(basename "$run") ]] || continue
           mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
         done
       fi
-      cmd=(python -m egohtr_rl.cli ablate "$MODE" --task "${tasks[$i]}" --seeds "${seeds[$i]}" --steps "${budgets[$i]}"
+      cmd=(python -m egohtr_rl.cli ablate "$mode" --task "${tasks[$i]}" --seeds "${seeds[$i]}" --steps "${budgets[$i]}"
         --runs-per-device "${RUNS_PER_DEVICE:-4}" --set ppo.num_evals="${num_evals[$i]}" "${evals[@]}" "${extra[@]}"
         "${ablate_args[@]}" --store "$store" --out "$sweep")
       printf '%q ' "${cmd[@]}" >>"$chain"
@@ -147,7 +171,7 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     echo 'exit $status' >>"$chain"
     [[ $dry == 1 ]] && { grep "^python" "$chain" | sed "s/ || status=1$//"; rm -f "$chain"; exit 0; }
     if [[ ${BACKGROUND:-0} == 1 ]]; then  # a sweep longer than one call: it goes on between calls
-      printf 'name=%q\nsweeps=%q\nstarted=%q\n' "$name" "$sweeps" "$(date -u +%Y-%m-%dT%H:%M:%S+00:00)" >/tmp/sweep/vars
+      printf 'names=%q\nsweeps=%q\nstarted=%q\n' "$names" "$sweeps" "$(date -u +%Y-%m-%dT%H:%M:%S+00:00)" >/tmp/sweep/vars
       setsid bash "$chain" >/tmp/sweep/queue.log 2>&1 < /dev/null &
       echo $! >/tmp/sweep/pid
       follow_sweep "${WAIT_S:-540}"
@@ -155,7 +179,7 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
       started=$(date -u +%Y-%m-%dT%H:%M:%S+00:00)
       bash "$chain" 2>&1 | tee "$OUT/queue.log" | tail -n 20
       for sweep in $sweeps; do [[ -d $sweep ]] && python benchmarks/sweep_throughput.py "$sweep" --since-utc "$started"; done
-      tar -cf "$OUT/ablate.tar" -C /tmp/store "$name"
+      send_stores $names
     fi
     ;;
   wait) follow_sweep "${WAIT_S:-560}" ;;
@@ -165,6 +189,6 @@ case ${MODE:?MODE=calibrate|contact-reward|root-noise|wait|packing} in
     python benchmarks/packing.py --task "${TASK:-tasks/suite/atomic_flat_jumps.toml}" --packs "${packs[@]}" \
       --envs "${pack_envs[@]}" --seconds "${PACK_SECONDS:-45}" 2>&1 | grep -v "pjrt_executable" | tee "$OUT/packing.log" | tail -n 8
     ;;
-  *) echo "MODE must be calibrate, contact-reward, root-noise, wait or packing, not $MODE"; exit 2 ;;
+  *) echo "MODE must be calibrate, contact-reward, root-noise, wait or packing (or one of the two ablations per task of TASK), not $MODE"; exit 2 ;;
 esac
 nvidia-smi --query-gpu=memory.used --format=csv

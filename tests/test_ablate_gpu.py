@@ -70,8 +70,22 @@ def test_seeds_and_evaluations_per_task_or_one_for_all():
     assert all("ppo.num_evals=20" in a and "--sigmas" in a for a in one_for_all)
 
 
+def test_one_ablation_per_task_chains_both_into_their_own_stores():
+    env = {"MODE": "contact-reward root-noise", "TASK": "tasks/a.toml tasks/a.toml", "SIGMAS": "0.05,0.2"}
+    both = _commands(_dry_run(STEPS="90000000", **env))
+    assert [a[1] for a in both] == ["contact-reward", "root-noise"]
+    assert [_option(a, "--sigmas") for a in both] == [[], ["0.05,0.2"]]
+    assert [_option(a, "--store") + _option(a, "--out") for a in both] == [
+        ["/tmp/store/contact/a", "/tmp/sweeps/contact-reward/a"],
+        ["/tmp/store/root_noise/a", "/tmp/sweeps/root-noise/a"],
+    ]
+    proc = _dry_run(MODE="contact-reward calibrate", TASK="tasks/a.toml tasks/b.toml", STEPS="5")
+    assert proc.returncode == 2 and "not contact-reward calibrate" in proc.stdout
+
+
 @pytest.mark.parametrize(
-    ("name", "values", "count"), [("SEEDS", "3 1 2", 3), ("NUM_EVALS", "20 30 40", 3), ("STEPS", "1 2 3", 3)]
+    ("name", "values", "count"),
+    [("SEEDS", "3 1 2", 3), ("NUM_EVALS", "20 30 40", 3), ("STEPS", "1 2 3", 3), ("MODE", "root-noise " * 3, 3)],
 )
 def test_a_list_of_the_wrong_length_is_refused(name, values, count):
     env = {"MODE": "contact-reward", "TASK": "tasks/a.toml tasks/b.toml", "STEPS": "5"} | {name: values}

@@ -40,6 +40,24 @@ def noise_seed(run_seed: int) -> int:
     return 1000 + run_seed
 
 
+SIGMA_ARM = "sigma="  # a root-noise arm: SIGMA_ARM + the noise level in metres
+
+
+def sigma_arm(sigma_m: float) -> str:
+    """The root-noise sweep's arm of one noise level."""
+    return f"{SIGMA_ARM}{sigma_m:g}"
+
+
+def ablation_of(arm: str) -> str:
+    """The ablation (``root-noise``, ``contact-reward``) whose sweeps have an arm named ``arm``: where a
+    run carried to a fresh machine resumes (benchmarks/ablate_gpu.sh)."""
+    if arm.startswith(SIGMA_ARM):
+        return "root-noise"
+    if arm in dict(CONTACT_ARMS):
+        return "contact-reward"
+    raise ValueError(f"no ablation has an arm named {arm!r}")
+
+
 def sigma_of(origin: dict | None) -> float:
     """The noise level of a row's ``reference_origin`` (0: the clean clip)."""
     return float((origin or {}).get("sigma_m", 0.0))
@@ -61,9 +79,7 @@ def root_noise_runs(
     for sigma_m in sigmas:
         model = RootNoise(sigma_m, noise.kind, noise.corr_time_s)
         for seed in range(seeds):
-            spec = RunSpec(
-                f"sigma={sigma_m:g}", seed, str(task), overrides, num_timesteps=steps, time_budget_s=budget_s
-            )
+            spec = RunSpec(sigma_arm(sigma_m), seed, str(task), overrides, num_timesteps=steps, time_budget_s=budget_s)
             if sigma_m > 0:
                 spec = RunSpec(
                     spec.arm,

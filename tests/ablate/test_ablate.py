@@ -11,6 +11,7 @@ import pytest
 
 from egohtr_rl.ablate.sweeps import (
     RootNoise,
+    ablation_of,
     contact_reward_runs,
     noise_seed,
     root_noise_runs,
@@ -143,6 +144,16 @@ def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
     assert arms[0].overrides == {"env": {"rewards": {"body_pos": 2.0, "contact": 0.0}}} and arms[1].overrides == {
         "env": {"rewards": {"body_pos": 2.0}}
     }
+
+
+def test_each_arm_names_its_ablation():
+    """What benchmarks/ablate_gpu.sh reads from a carried run's spec.json to resume it in its own sweep."""
+    noisy = root_noise_runs(Path("t.toml"), Path("out"), [0.0, 0.05], 1, RootNoise(0.0), {}, 10, None)
+    contact = contact_reward_runs(Path("t.toml"), 1, {}, 10, None)
+    assert {ablation_of(r.arm) for r in noisy} == {"root-noise"}
+    assert {ablation_of(r.arm) for r in contact} == {"contact-reward"}
+    with pytest.raises(ValueError, match="no ablation has an arm named 'atomic_flat_jumps'"):
+        ablation_of("atomic_flat_jumps")  # a `train TASK...` queue's run
 
 
 def test_assignment_one_run_per_device_with_eight_fake_devices():
