@@ -131,8 +131,21 @@ case $kind in
     if [[ $dry != 1 ]]; then
       for name in $names; do mkdir -p "/tmp/store/$name"; done
       # runs a lost machine had begun (FROM's run-K.tar files): each goes to the sweep of its spec's
-      # ablation (egohtr_rl.ablate.sweeps.ablation_of its arm) and task
+      # ablation (egohtr_rl.ablate.sweeps.ablation_of its arm) and task, read once per run here
       [[ -n ${FROM:-} ]] && { rm -rf /tmp/from && seed_runs "$FROM" /tmp/from || exit 2; }
+      declare -A carried=()  # run folder -> "ABLATION TASK_NAME"
+      specs=(/tmp/from/*/spec.json)
+      [[ -f ${specs[0]} ]] && while IFS=$'\t' read -r run what; do carried[$run]=$what; done < <(python - "${specs[@]}" <<'PY'
+import json, pathlib, sys
+from egohtr_rl.ablate.sweeps import ablation_of
+for path in map(pathlib.Path, sys.argv[1:]):
+    spec = json.loads(path.read_text())
+    try:
+        print(f"{path.parent}\t{ablation_of(spec['arm'])} {pathlib.Path(spec['task']).stem}")
+    except ValueError as err:  # a run of no ablation (a calibration run, say): left where it is
+        print(f"{path}: {err}: not resumed", file=sys.stderr)
+PY
+      )
     fi
     chain=$([[ $dry == 1 ]] && mktemp || echo /tmp/sweep_chain.sh) sweeps=""
     echo 'status=0' >"$chain"
@@ -146,20 +159,9 @@ case $kind in
       sweeps+="$sweep "
       if [[ $dry != 1 ]]; then
         [[ -d docs/results/ablations/$name/$task_name && ! -d $store ]] && cp -r "docs/results/ablations/$name/$task_name" "$store"
-        for run in /tmp/from/*/; do
-          [[ -f ${run}spec.json ]] || continue
-          from_run=$(python - "${run}spec.json" <<'PY'
-import json, pathlib, sys
-from egohtr_rl.ablate.sweeps import ablation_of
-spec = json.load(open(sys.argv[1]))
-try:
-    print(ablation_of(spec["arm"]), pathlib.Path(spec["task"]).stem)
-except ValueError as err:  # a run of no ablation (a calibration run, say): left where it is
-    print(f"{sys.argv[1]}: {err}: not resumed", file=sys.stderr)
-PY
-)
-          [[ $from_run == "$mode $task_name" && ! -d $sweep/$(basename "$run") ]] || continue
-          mkdir -p "$sweep" && mv "${run%/}" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
+        for run in "${!carried[@]}"; do
+          [[ ${carried[$run]} == "$mode $task_name" && ! -d $sweep/$(basename "$run") ]] || continue
+          mkdir -p "$sweep" && mv "$run" "$sweep/" && echo "resumes $(basename "$run") in $sweep"
         done
       fi
       cmd=(python -m egohtr_rl.cli ablate "$mode" --task "${tasks[$i]}" --seeds "${seeds[$i]}" --steps "${budgets[$i]}"
