@@ -20,7 +20,7 @@ from egohtr_rl.atomic import atomic_paths, write_csv
 from egohtr_rl.errors import InputError
 from egohtr_rl.plots import pyplot, save_figure
 from egohtr_rl.runner.curves import summarize
-from egohtr_rl.runner.results import RunResult
+from egohtr_rl.runner.results import RunResult, read_at
 from egohtr_rl.runner.store import ResultStore
 
 COMPARISON_FILES = ("paper_table.md", "paper_table.csv")
@@ -39,7 +39,17 @@ CONTACT_FIELDS = (
     "paper_conv_1e8",
     "paper_conv_std_1e8",
 )
-NOISE_FIELDS = ("task", "sigma_m", "seeds", "max_sr_pct", "max_sr_std_pct", "clean_sr_pct", "clean_sr_std_pct")
+NOISE_FIELDS = (
+    "task",
+    "sigma_m",
+    "seeds",
+    "env_steps",
+    "max_sr_pct",
+    "max_sr_std_pct",
+    "clean_sr_pct",
+    "clean_sr_std_pct",
+    "source",
+)
 
 
 def task_rows(root: Path, option: str = "--root") -> dict[str, list[RunResult]]:
@@ -163,14 +173,14 @@ def noise_comparison(
     by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]], contact_root: Path | None = None
 ) -> list[dict]:
     """Per task and sigma: Max SR (on the noisy clip it trained on) and the final SR on the clean clip,
-    mean ± std over seeds. A task without its own sigma = 0 runs takes the contact table's pi1 runs,
-    which must have trained as many env steps as its noisy runs (the same budget and batch: the same
-    cells); other pi1 runs are an ``InputError`` naming ``contact_root``."""
+    mean ± std over seeds, with the env steps they trained and where the rows came from. A task without
+    its own sigma = 0 runs takes the contact table's pi1 runs (``sigma_zero_runs``)."""
     rows = []
     for task in sorted(by_task):
-        runs = list(by_task[task])
+        runs, source = list(by_task[task]), {}
         if not any(sigma_of(r.reference_origin) == 0.0 for r in runs):
-            runs += sigma_zero_runs(task, runs, pi1_by_task.get(task, []), contact_root)
+            zero, source[0.0] = sigma_zero_runs(task, runs, pi1_by_task.get(task, []), contact_root)
+            runs += zero
         for sigma in sorted({sigma_of(r.reference_origin) for r in runs}):
             at = [r for r in runs if sigma_of(r.reference_origin) == sigma]
             sr, sr_std, _ = _stat([r.best_success_rate for r in at], 100.0)
@@ -180,10 +190,12 @@ def noise_comparison(
                     "task": task,
                     "sigma_m": sigma,
                     "seeds": len(at),
+                    "env_steps": " or ".join(str(n) for n in sorted({r.env_steps for r in at if r.env_steps})),
                     "max_sr_pct": sr,
                     "max_sr_std_pct": sr_std,
                     "clean_sr_pct": clean,
                     "clean_sr_std_pct": clean_std,
+                    "source": source.get(sigma, "root-noise sweep"),
                 }
             )
     return rows
@@ -191,27 +203,38 @@ def noise_comparison(
 
 def sigma_zero_runs(
     task: str, noisy: list[RunResult], contact: list[RunResult], contact_root: Path | None
-) -> list[RunResult]:
-    """The contact table's pi1 runs of ``task`` as its sigma = 0 cells: those that trained as many env
-    steps as a noisy run of it. pi1 runs of other lengths only are an error: a figure that put a 90 M
-    run beside 20 M ones would show the budget, not the noise."""
+) -> tuple[list[RunResult], str]:
+    """The contact table's pi1 runs of ``task`` as its sigma = 0 cells, and a line saying so: those that
+    trained as many env steps as its noisy runs, else those that had an evaluation there, read at it
+    (``read_at``; a longer contact table budget, such as a cap set before the calibration run). Other
+    pi1 runs only are an error: a figure that put a 90 M run beside 20 M ones would show the budget,
+    not the noise."""
     pi1 = next(name for name, policy in ARM_POLICIES.items() if policy == "pi1")
     candidates = [r for r in contact if r.arm == pi1]
-    lengths = {r.env_steps for r in noisy}
+    lengths = sorted({r.env_steps for r in noisy if r.env_steps}, reverse=True)
     same = [r for r in candidates if r.env_steps in lengths]
-    if candidates and not same:
-        raise InputError(
-            contact_root,
-            "--contact",
-            f"the contact table's pi1 runs of {task} trained {_steps(candidates)} env steps and its root-noise "
-            f"runs {_steps(noisy)}: the sigma = 0 cells must be the same runs, so give the root-noise sweep the "
-            "contact table's --steps and settings (or train sigma = 0 in it: --sigmas 0,...)",
-        )
-    return same
+    if same or not candidates:
+        return same, "the contact table's pi1"
+    for n in lengths:
+        cut = [read_at(r, n) for r in candidates if n in r.curve_env_steps]
+        if cut:
+            return cut, f"the contact table's pi1, read at its evaluation at {n:,} of {_steps(candidates)} env steps"
+    raise InputError(
+        contact_root,
+        "--contact",
+        f"the contact table's pi1 runs of {task} trained {_steps(candidates)} env steps and its root-noise "
+        f"runs {_steps(noisy)}, which is none of the pi1 runs' evaluations: the sigma = 0 cells must be the "
+        "same runs, so give the root-noise sweep the contact table's --steps and settings, or a --steps and "
+        "ppo.num_evals whose last evaluation is one of theirs (or train sigma = 0 in it: --sigmas 0,...)",
+    )
 
 
 def _steps(runs: list[RunResult]) -> str:
     return " or ".join(f"{n:,}" for n in sorted({r.env_steps for r in runs if r.env_steps is not None})) or "unknown"
+
+
+def _steps_md(text: str) -> str:
+    return " or ".join(f"{int(n) / 1e6:.1f} M" for n in text.split(" or ")) if text else "–"
 
 
 def noise_markdown(rows: list[dict]) -> str:
@@ -219,13 +242,14 @@ def noise_markdown(rows: list[dict]) -> str:
         f"Paper: training tolerates σ up to about {PAPER_TOLERATED_SIGMA_M:g} m and collapses above "
         f"{PAPER_COLLAPSE_SIGMA_M:g} m, on the beam and the stepping stones alike.",
         "",
-        "| task | σ (m) | seeds | Max SR (%), noisy reference | final SR (%), clean reference |",
-        "|---|---|---|---|---|",
+        "| task | σ (m) | seeds | env steps | Max SR (%), noisy reference | final SR (%), clean reference | rows |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| `{r['task']}` | {r['sigma_m']:g} | {r['seeds']} | {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
-            f"| {_pm(r['clean_sr_pct'], r['clean_sr_std_pct'], 1)} |"
+            f"| `{r['task']}` | {r['sigma_m']:g} | {r['seeds']} | {_steps_md(r['env_steps'])} "
+            f"| {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} | {_pm(r['clean_sr_pct'], r['clean_sr_std_pct'], 1)} "
+            f"| {r['source']} |"
         )
     return "\n".join(lines) + "\n"
 

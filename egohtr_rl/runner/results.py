@@ -63,6 +63,40 @@ class RunResult:
         return {name: getattr(self, f"curve_{name}") for name in CURVE_COLUMNS}
 
 
+def read_at(row: RunResult, env_steps: int) -> RunResult:
+    """``row`` as it read at its evaluation at ``env_steps`` (a point of its curve): Max SR, Conv and the
+    final SR from the curve up to there. Nothing in this PPO is tied to the budget but the evaluation
+    spacing (the learning rate adapts to the KL; evaluations draw from their own key), so this is the
+    run that budget would have trained. What only a final evaluation gives (the per-bin table, body error, contact
+    agreement, the SR on the task's own clip where the run trained on a substitute) is None."""
+    at = [i for i, n in enumerate(row.curve_env_steps) if n == env_steps]
+    if not at:
+        raise ValueError(f"{row.run} has no evaluation at {env_steps:,} env steps")
+    end = at[0] + 1
+    steps, wall_s, sr = (
+        np.asarray(c[:end], float) for c in (row.curve_env_steps, row.curve_wall_s, row.curve_success_rate)
+    )
+    best, reach = int(np.argmax(sr)), first_reaching(sr)
+    return dataclasses.replace(
+        row,
+        success_rate=float(sr[-1]),
+        success_rate_task_reference=float(sr[-1]) if row.reference_origin is None else None,
+        bin_success_rate=[],
+        best_success_rate=float(sr[best]),
+        env_steps_to_best=float(steps[best]),
+        wall_s_to_best=float(wall_s[best]),
+        env_steps_to_sr50=None if reach is None else float(steps[reach]),
+        wall_s_to_sr50=None if reach is None else float(wall_s[reach]),
+        body_pos_error_mm=None,
+        contact_agreement_pct=None,
+        env_steps=int(env_steps),
+        wall_s=float(wall_s[-1]),
+        curve_env_steps=steps.tolist(),
+        curve_wall_s=wall_s.tolist(),
+        curve_success_rate=sr.tolist(),
+    )
+
+
 def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
     """The row of a finished run, or None while the run has no final ``eval.json``."""
     path = run_dir / "eval.json"

@@ -130,3 +130,73 @@ def test_a_folder_without_stores_is_one_line_naming_the_option(tmp_path, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{tmp_path}: field '--root': no result store below it" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_row_read_at_one_of_its_evaluations_is_the_curve_up_to_there():
+    """Max SR, Conv (mean of the last three evaluations >= 50 %) and the final SR of the prefix, by hand."""
+    from dataclasses import replace
+
+    import pytest
+
+    from egohtr_rl.runner.results import read_at
+
+    row = replace(
+        _row("atomic_stones_jumps", PI1, 0, 0.9, 3e7),
+        curve_env_steps=[0.0, 1e7, 2e7, 3e7, 4e7, 5e7],
+        curve_wall_s=[0.0, 10.0, 20.0, 30.0, 40.0, 50.0],
+        curve_success_rate=[0.0, 0.4, 0.6, 0.7, 0.5, 0.9],
+    )
+    early = read_at(row, 40_000_000)
+    # best 0.7 at 3e7; windows: (0, .4, .6) = .33, (.4, .6, .7) = .57 -> Conv at the 4th evaluation, 3e7
+    assert (early.best_success_rate, early.env_steps_to_best, early.wall_s_to_best) == (0.7, 3e7, 30.0)
+    assert (early.env_steps_to_sr50, early.wall_s_to_sr50) == (3e7, 30.0)
+    assert (early.success_rate, early.success_rate_task_reference, early.env_steps, early.wall_s) == (
+        0.5,
+        0.5,
+        40_000_000,
+        40.0,
+    )
+    assert early.curve_success_rate == [0.0, 0.4, 0.6, 0.7, 0.5] and early.bin_success_rate == []
+    assert read_at(row, 20_000_000).env_steps_to_sr50 is None  # (0, .4, .6) never reaches 50 %
+    noisy = replace(row, reference_origin={"sigma_m": 0.1, "kind": "iid", "corr_time_s": 1.0, "seed": 7})
+    assert read_at(noisy, 40_000_000).success_rate_task_reference is None  # only a final evaluation gives it
+    with pytest.raises(ValueError, match="no evaluation at 35,000,000 env steps"):
+        read_at(row, 35_000_000)
+
+
+def test_a_longer_pi1_is_read_at_the_noisy_runs_budget_as_the_sigma_0_cells(tmp_path):
+    """The stones' contact table ran at the 300 M cap before its calibration; noisy runs at 2x Conv
+    (200 M here) take pi1's evaluation at 200 M, not its later, higher Max SR."""
+    from dataclasses import replace
+
+    from egohtr_rl.cli import main
+
+    noise, contact = tmp_path / "root_noise", tmp_path / "contact"
+    task = "atomic_stones_jumps"
+    noisy = [replace(_row(task, "sigma=0.05", k, 0.5, 1e8, 0.05), env_steps=200_000_000) for k in (0, 1)]
+    _store(noise, task, noisy)
+    pi1 = [
+        replace(
+            _row(task, PI1, k, sr[-1], 1e8),
+            env_steps=300_000_000,
+            curve_env_steps=[0.0, 1e8, 2e8, 3e8],
+            curve_wall_s=[0.0, 100.0, 200.0, 300.0],
+            curve_success_rate=sr,
+        )
+        for k, sr in enumerate([[0.0, 0.55, 0.6, 0.8], [0.0, 0.5, 0.7, 0.9]])
+    ]
+    _store(contact, task, pi1)
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise), "--contact", str(contact)]) == 0
+    with open(noise / "paper_table.csv") as f:
+        rows = list(csv.DictReader(f))
+    zero = rows[0]
+    assert (zero["sigma_m"], zero["seeds"], zero["env_steps"]) == ("0.0", "2", "200000000")
+    assert np.isclose(float(zero["max_sr_pct"]), 65.0) and np.isclose(float(zero["max_sr_std_pct"]), 5.0)
+    assert np.isclose(float(zero["clean_sr_pct"]), 65.0)  # pi1's SR at 200 M, its clean reference
+    assert zero["source"] == "the contact table's pi1, read at its evaluation at 200,000,000 of 300,000,000 env steps"
+    assert (rows[1]["sigma_m"], rows[1]["env_steps"], rows[1]["source"]) == ("0.05", "200000000", "root-noise sweep")
+    table = (noise / "paper_table.md").read_text()
+    assert (
+        "| `atomic_stones_jumps` | 0 | 2 | 200.0 M | 65.0 ± 5.0 | 65.0 ± 5.0 | the contact table's pi1, read at"
+        in table
+    )
