@@ -224,9 +224,23 @@ def sigma_zero_runs(
         "--contact",
         f"the contact table's pi1 runs of {task} trained {_steps(candidates)} env steps and its root-noise "
         f"runs {_steps(noisy)}, which is none of the pi1 runs' evaluations: the sigma = 0 cells must be the "
-        "same runs, so give the root-noise sweep the contact table's --steps and settings, or a --steps and "
-        "ppo.num_evals whose last evaluation is one of theirs (or train sigma = 0 in it: --sigmas 0,...)",
+        "same runs, so give the root-noise sweep the contact table's --steps and settings, or a budget at "
+        f"one of their evaluations{_aligned(candidates, lengths[0] if lengths else 0)} "
+        "(or train sigma = 0 in it: --sigmas 0,...)",
     )
+
+
+def _aligned(runs: list[RunResult], near: int) -> str:
+    """The budgets nearest ``near`` that end at an evaluation every run in ``runs`` had, as the flags
+    that give them (``train.learner.evaluation_env_steps``: evaluation k of a run from scratch is
+    ``--steps`` at it with ``ppo.num_evals = k + 1``; the last, a partial interval, is left out)."""
+    shared = set.intersection(*(set(r.curve_env_steps[1:-1]) for r in runs)) if runs else set()
+    below = [n for n in shared if n <= near]
+    above = [n for n in shared if n > near]
+    picks = ([max(below)] if below else []) + ([min(above)] if above else [])
+    index = {n: i for i, n in enumerate(runs[0].curve_env_steps)} if runs else {}
+    flags = [f"--steps {int(n)} --set ppo.num_evals={index[n] + 1}" for n in picks]
+    return f", e.g. {' or '.join(flags)}" if flags else ""
 
 
 def _steps(runs: list[RunResult]) -> str:

@@ -243,3 +243,14 @@ def combine_iterations(outs: list[dict]) -> dict:
 def steps_per_epoch(ppo: PPOConfig) -> int:
     """PPO iterations between evaluations: ``num_evals - 1`` evaluations after the initial one."""
     return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * ppo.env_steps_per_iteration)))
+
+
+def evaluation_env_steps(ppo: PPOConfig) -> list[int]:
+    """Where a run from scratch without a time budget evaluates (``train.run``): at 0 (with more than
+    one evaluation), every ``steps_per_epoch`` iterations, and at its end, the first iteration at or
+    past ``num_timesteps``. A budget ``k * every`` with ``num_evals = k + 1`` evaluates where a longer
+    run of the same spacing did, up to there."""
+    it = ppo.env_steps_per_iteration
+    end = -(-ppo.num_timesteps // it) * it
+    every = steps_per_epoch(ppo) * it
+    return ([0] if ppo.num_evals > 1 else []) + list(range(every, end, every)) + [end]

@@ -200,3 +200,48 @@ def test_a_longer_pi1_is_read_at_the_noisy_runs_budget_as_the_sigma_0_cells(tmp_
         "| `atomic_stones_jumps` | 0 | 2 | 200.0 M | 65.0 ± 5.0 | 65.0 ± 5.0 | the contact table's pi1, read at"
         in table
     )
+
+
+def test_the_budget_error_names_the_flags_that_end_at_one_of_pi1s_evaluations(tmp_path, capsys):
+    """50 M noisy runs beside pi1 evaluated at 40, 80 and 100 M: the nearest budgets below and above that
+    keep the same runs, as flags (the last, partial interval is no such budget)."""
+    from dataclasses import replace
+
+    from egohtr_rl.cli import main
+
+    noise, contact = tmp_path / "root_noise", tmp_path / "contact"
+    _store(
+        noise,
+        "atomic_beam_jumps",
+        [replace(_row("atomic_beam_jumps", "sigma=0.05", 0, 0.8, 5e7, 0.05), env_steps=50_000_000)],
+    )
+    pi1 = replace(
+        _row("atomic_beam_jumps", PI1, 0, 0.95, 4e7),
+        curve_env_steps=[0.0, 4e7, 8e7, 1e8],
+        curve_wall_s=[0.0, 1.0, 2.0, 3.0],
+        curve_success_rate=[0.0, 0.5, 0.9, 0.95],
+    )
+    _store(contact, "atomic_beam_jumps", [pi1])
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise), "--contact", str(contact)]) == 2
+    err = capsys.readouterr().err
+    assert "e.g. --steps 40000000 --set ppo.num_evals=2 or --steps 80000000 --set ppo.num_evals=3 (" in err, err
+
+
+def test_a_budget_at_a_longer_runs_evaluation_evaluates_where_it_did():
+    """The schedule against a real run (the beam's pi1 seed 0, 90 M, 20 evaluations, 4,096 envs, one H100)
+    and the stones' root-noise budget of the calibrate README against their 300 M contact runs."""
+    import json
+    from dataclasses import replace
+    from pathlib import Path
+
+    from egohtr_rl.train.config import PPOConfig
+    from egohtr_rl.train.learner import evaluation_env_steps
+
+    stored = Path(__file__).parents[2] / "docs/results/ablations/contact/atomic_beam_jumps/runs"
+    beam = json.loads((stored / "pi1 + contact reward__seed0.json").read_text())["curve_env_steps"]
+    ppo = PPOConfig(num_timesteps=90_000_000, num_envs=4096, num_evals=20)
+    assert evaluation_env_steps(ppo) == beam and len(beam) == 20
+    cap = evaluation_env_steps(replace(ppo, num_timesteps=300_000_000, num_evals=30))
+    assert cap[1] == 10_420_224 and cap[-1] == 300_023_808  # 106 iterations of 98,304 env steps apart
+    calibrated = evaluation_env_steps(replace(ppo, num_timesteps=229_244_928, num_evals=23))
+    assert calibrated == cap[:23] and calibrated[-1] == 22 * 10_420_224
