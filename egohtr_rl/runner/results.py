@@ -67,8 +67,9 @@ def read_at(row: RunResult, env_steps: int) -> RunResult:
     """``row`` as it read at its evaluation at ``env_steps`` (a point of its curve): Max SR, Conv and the
     final SR from the curve up to there. Nothing in this PPO is tied to the budget but the evaluation
     spacing (the learning rate adapts to the KL; evaluations draw from their own key), so this is the
-    run that budget would have trained. What only a final evaluation gives (the per-bin table, body error, contact
-    agreement, the SR on the task's own clip where the run trained on a substitute) is None."""
+    run that budget would have trained. What only a final evaluation gives (the per-bin table, body
+    error, contact agreement, the SR on the task's own clip where the run trained on a substitute) is
+    None."""
     at = [i for i, n in enumerate(row.curve_env_steps) if n == env_steps]
     if not at:
         raise ValueError(f"{row.run} has no evaluation at {env_steps:,} env steps")
