@@ -231,14 +231,15 @@ def sigma_zero_runs(
 
 
 def _aligned(runs: list[RunResult], near: int) -> str:
-    """The budgets nearest ``near`` that end at an evaluation every run in ``runs`` had, as the flags
-    that give them (``train.learner.evaluation_env_steps``: evaluation k of a run from scratch is
-    ``--steps`` at it with ``ppo.num_evals = k + 1``; the last, a partial interval, is left out)."""
-    shared = set.intersection(*(set(r.curve_env_steps[1:-1]) for r in runs)) if runs else set()
+    """The budgets nearest ``near`` that end at an evaluation every run in ``runs`` (one or more) had,
+    as the flags that give them (``train.learner.evaluation_env_steps``: evaluation k of a run from
+    scratch is ``--steps`` at it with ``ppo.num_evals = k + 1``; the last, a partial interval, is left
+    out)."""
+    shared = set.intersection(*(set(r.curve_env_steps[1:-1]) for r in runs))
     below = [n for n in shared if n <= near]
     above = [n for n in shared if n > near]
     picks = ([max(below)] if below else []) + ([min(above)] if above else [])
-    index = {n: i for i, n in enumerate(runs[0].curve_env_steps)} if runs else {}
+    index = {n: i for i, n in enumerate(runs[0].curve_env_steps)}
     flags = [f"--steps {int(n)} --set ppo.num_evals={index[n] + 1}" for n in picks]
     return f", e.g. {' or '.join(flags)}" if flags else ""
 

@@ -77,25 +77,35 @@ def read_at(row: RunResult, env_steps: int) -> RunResult:
     steps, wall_s, sr = (
         np.asarray(c[:end], float) for c in (row.curve_env_steps, row.curve_wall_s, row.curve_success_rate)
     )
-    best, reach = int(np.argmax(sr)), first_reaching(sr)
     return dataclasses.replace(
         row,
         success_rate=float(sr[-1]),
         success_rate_task_reference=float(sr[-1]) if row.reference_origin is None else None,
         bin_success_rate=[],
-        best_success_rate=float(sr[best]),
-        env_steps_to_best=float(steps[best]),
-        wall_s_to_best=float(wall_s[best]),
-        env_steps_to_sr50=None if reach is None else float(steps[reach]),
-        wall_s_to_sr50=None if reach is None else float(wall_s[reach]),
         body_pos_error_mm=None,
         contact_agreement_pct=None,
         env_steps=int(env_steps),
         wall_s=float(wall_s[-1]),
-        curve_env_steps=steps.tolist(),
-        curve_wall_s=wall_s.tolist(),
-        curve_success_rate=sr.tolist(),
+        **curve_fields(steps, wall_s, sr),
     )
+
+
+def curve_fields(steps: np.ndarray, wall_s: np.ndarray, sr: np.ndarray) -> dict:
+    """A row's fields that come from its evaluation curve: Max SR and Conv (``runner.curves``), where
+    each came, and the curve itself."""
+    reach = first_reaching(sr)
+    best = int(np.argmax(sr)) if len(sr) else None
+    at = lambda a, i: None if i is None else float(a[i])  # noqa: E731
+    return {
+        "best_success_rate": at(sr, best),
+        "env_steps_to_best": at(steps, best),
+        "wall_s_to_best": at(wall_s, best),
+        "env_steps_to_sr50": at(steps, reach),
+        "wall_s_to_sr50": at(wall_s, reach),
+        "curve_env_steps": steps.tolist(),
+        "curve_wall_s": wall_s.tolist(),
+        "curve_success_rate": sr.tolist(),
+    }
 
 
 def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
@@ -106,9 +116,6 @@ def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
     final = json.loads(path.read_text())
     task = load_task(spec.task)
     steps, wall_s, sr = metric_columns(run_dir, *CURVE_COLUMNS)
-    reach = first_reaching(sr)
-    best = int(np.argmax(sr)) if len(sr) else None
-    at = lambda a, i: None if i is None else float(a[i])  # noqa: E731
     return RunResult(
         run=spec.name,
         arm=spec.arm,
@@ -119,19 +126,12 @@ def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
         success_rate=final.get("success_rate"),
         success_rate_task_reference=final.get("success_rate_task_reference", final.get("success_rate")),
         bin_success_rate=[b["success_rate"] for b in final.get("bins", [])],
-        best_success_rate=at(sr, best),
-        env_steps_to_best=at(steps, best),
-        wall_s_to_best=at(wall_s, best),
-        env_steps_to_sr50=at(steps, reach),
-        wall_s_to_sr50=at(wall_s, reach),
         body_pos_error_mm=final.get("body_pos_error_mm"),
         contact_agreement_pct=final.get("contact_agreement_pct"),
         env_steps=final.get("env_steps"),
         wall_s=final.get("wall_s"),
         device=final.get("device"),
         reference_origin=spec.reference_origin or None,
-        curve_env_steps=steps.tolist(),
-        curve_wall_s=wall_s.tolist(),
-        curve_success_rate=sr.tolist(),
         node=final.get("node"),
+        **curve_fields(steps, wall_s, sr),
     )
