@@ -190,7 +190,7 @@ def noise_comparison(
                     "task": task,
                     "sigma_m": sigma,
                     "seeds": len(at),
-                    "env_steps": " or ".join(str(n) for n in sorted({r.env_steps for r in at if r.env_steps})),
+                    "env_steps": " or ".join(map(str, _budgets(at))),
                     "max_sr_pct": sr,
                     "max_sr_std_pct": sr_std,
                     "clean_sr_pct": clean,
@@ -211,7 +211,7 @@ def sigma_zero_runs(
     not the noise."""
     pi1 = next(name for name, policy in ARM_POLICIES.items() if policy == "pi1")
     candidates = [r for r in contact if r.arm == pi1]
-    lengths = sorted({r.env_steps for r in noisy if r.env_steps}, reverse=True)
+    lengths = _budgets(noisy)[::-1]
     same = [r for r in candidates if r.env_steps in lengths]
     if same or not candidates:
         return same, "the contact table's pi1"
@@ -244,8 +244,13 @@ def _aligned(runs: list[RunResult], near: int) -> str:
     return f", e.g. {' or '.join(flags)}" if flags else ""
 
 
+def _budgets(runs: list[RunResult]) -> list[int]:
+    """The env steps the runs trained, each once, in order (a row without them is left out)."""
+    return sorted({r.env_steps for r in runs if r.env_steps})
+
+
 def _steps(runs: list[RunResult]) -> str:
-    return " or ".join(f"{n:,}" for n in sorted({r.env_steps for r in runs if r.env_steps is not None})) or "unknown"
+    return " or ".join(f"{n:,}" for n in _budgets(runs)) or "unknown"
 
 
 def _steps_md(text: str) -> str:
