@@ -97,15 +97,16 @@ def test_a_list_of_the_wrong_length_is_refused(name, values, count):
 
 
 @pytest.mark.parametrize(
-    ("task", "steps", "arms_done"),
+    ("task", "steps", "num_evals", "arms_done"),
     [
-        ("tasks/climb_box_up_first_step.toml", "80000000", 2),
-        ("tasks/suite/atomic_flat_jumps.toml", "100000000", 2),
-        ("tasks/suite/atomic_beam_jumps.toml", "90000000", 2),
+        ("tasks/climb_box_up_first_step.toml", "80000000", "20", 2),
+        ("tasks/suite/atomic_flat_jumps.toml", "100000000", "20", 2),
+        ("tasks/suite/atomic_beam_jumps.toml", "90000000", "20", 2),
+        ("tasks/suite/atomic_stones_jumps.toml", "300000000", "30", 1),
     ],
 )
-def test_the_commands_match_the_committed_cells(task, steps, arms_done):
-    (argv,) = _commands(_dry_run(MODE="contact-reward", TASK=task, STEPS=steps))
+def test_the_commands_match_the_committed_cells(task, steps, num_evals, arms_done):
+    (argv,) = _commands(_dry_run(MODE="contact-reward", TASK=task, STEPS=steps, NUM_EVALS=num_evals))
     args = build_parser().parse_args(argv)
     specs = contact_reward_runs(Path(task), args.seeds, task_overrides(args), args.steps, None)
     stored = {p.stem: json.loads(p.read_text()) for p in (STORE / Path(task).stem / "runs").glob("*.json")}
