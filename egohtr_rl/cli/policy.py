@@ -61,6 +61,7 @@ def default_eval_envs() -> int:
 
 def cmd_eval(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.train.eval_report import ends_line
     from egohtr_rl.train.evaluate_run import evaluate_run
     from egohtr_rl.train.presets import parse_set
 
@@ -94,6 +95,7 @@ def cmd_eval(args) -> int:
             f"  bin {row['bin']:3d} (from {row['start_s']:6.2f} s): success {100 * row['success_rate']:5.1f} %, mean "
             f"frame reached {row['mean_end_frame']:.0f}"
         )
+    print("  " + ends_line(result["first_frame_ends_by_phase"]))
     return 0
 
 

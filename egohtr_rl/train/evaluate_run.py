@@ -84,7 +84,15 @@ def evaluate_run(
     extra["physics"] = cfg.env.physics
     if env_overrides:
         extra["env_overrides"] = env_overrides["env"]
-    out = write_eval_outputs(run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)
+    out = write_eval_outputs(
+        run_dir,
+        result,
+        np.asarray(env.frame_bins),
+        1.0 / env.dt_s,
+        eval_layout(env),
+        np.asarray(env.ref.contact),
+        extra,
+    )
     if video is not None:
         render_rollout(env, noise_free_rollout(result), video)
         out["video"] = str(video)

@@ -207,7 +207,15 @@ def train(
     device = {"device": jax.devices()[0].device_kind, "clip_s": round((env.ref.num_frames - 1) * env.dt_s, 3)}
     if last_result is not None:
         extra = {k: final[k] for k in ("env_steps", "wall_s") if k in final} | device
-        write_eval_outputs(run_dir, last_result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), extra)
+        write_eval_outputs(
+            run_dir,
+            last_result,
+            np.asarray(env.frame_bins),
+            1.0 / env.dt_s,
+            eval_layout(env),
+            np.asarray(env.ref.contact),
+            extra,
+        )
     else:
         write_json(run_dir / "eval.json", final | device)
     write_curve(run_dir)

@@ -272,12 +272,20 @@ def test_a_foot_off_its_foothold_ends_the_episode_at_the_step_the_kinematics_say
     err_xy = np.linalg.norm(robot_feet_w(env, qpos)[..., :2] - ref_feet_w(shifted, frames)[..., :2], axis=-1)
     first = int(frames[np.argmax((err_xy > 0.2).any(axis=1))])
     assert first <= JUMP.start and result["noise_free_end_frame"] == first
-    out = write_eval_outputs(tmp_path, result, np.asarray(env.frame_bins), 50.0, eval_layout(env))
+    out = write_eval_outputs(
+        tmp_path, result, np.asarray(env.frame_bins), 50.0, eval_layout(env), np.asarray(env.ref.contact)
+    )
     noise_free = [e for e in out["episodes"] if e["group"] == "noise_free"]
     # the noise-free start moves as the reference's root does at frame 0
     speed = float(np.linalg.norm(shifted.body_lin_vel_w[0, g1.TRACKED_BODIES.index(g1.ROOT_BODY), :2]))
     assert noise_free[0].pop("start_speed_xy_m_s") == pytest.approx(speed, abs=1e-4) and speed > 0.01
     assert noise_free == [{"group": "noise_free", "start_frame": 0, "end_frame": first, "termination": "foot_pos_xy"}]
+    # the first-frame episodes' early ends, per support phase of the reference, add up to those ended early
+    first_ended = [e for e in out["episodes"] if e["group"] == "first_frame" and e["termination"] is not None]
+    by_phase = out["first_frame_ends_by_phase"]
+    assert sum(r["ended"] for r in by_phase) == len(first_ended) > 0
+    assert [r["start_frame"] for r in by_phase][0] == 0 and by_phase[-1]["stop_frame"] == len(shifted.contact)
+    assert (tmp_path / "eval_ends.png").stat().st_size > 0
     with open(tmp_path / "eval_steps.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == result["rollout_steps"]
