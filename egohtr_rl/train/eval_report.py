@@ -11,9 +11,10 @@ import numpy as np
 from matplotlib.ticker import MaxNLocator
 
 from egohtr_rl.atomic import atomic_paths, write_csv, write_json
+from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.motion.phases import SupportPhase, phase_at, support_phases
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.train.evaluate import EvalLayout, bin_table, episode_table, step_table, termination_counts
+from egohtr_rl.train.evaluate import EvalLayout, bin_table, episode_table, eval_layout, step_table, termination_counts
 
 BIN_FIELDS = ("bin", "start_s", "success_rate", "mean_end_frame")
 
@@ -33,7 +34,7 @@ def write_eval_outputs(
     extra: dict | None = None,
 ) -> dict:
     """eval.json (scalars, ``extra``, what ended the first-frame episodes and in which support phase of
-    the reference, its (T, 2) ``ref_contact`` labels, the per-bin rows and every episode's row),
+    the reference's (T, 2) ``ref_contact`` labels, the per-bin rows and every episode's row),
     eval_bins.csv, eval_bins.png, eval_ends.png and eval_steps.csv, written together."""
     rows = bin_table(result, frame_bins, fps)
     episodes = episode_table(result, layout.terminations)
@@ -51,6 +52,15 @@ def write_eval_outputs(
         plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin", num_bins)
         plot_ends(episodes, phases, fps, ends_tmp, f"{run_dir.name}: where the first-frame episodes ended")
     return out
+
+
+def write_env_eval_outputs(run_dir: Path, result: dict, env: TrackingEnv, extra: dict | None = None) -> dict:
+    """``write_eval_outputs`` for an evaluation of ``env``: its start bins, control rate, layout and
+    reference contact labels."""
+    contact = np.asarray(env.ref.contact)
+    return write_eval_outputs(
+        run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), contact, extra
+    )
 
 
 def ends_by_phase(episodes: list[dict], phases: tuple[SupportPhase, ...], group: str = "first_frame") -> list[dict]:
