@@ -169,6 +169,10 @@ def test_smoke_queue_two_devices_killed_and_resumed(tmp_path):
             row["bin_success_rate"] == [b["success_rate"] for b in final["bins"]]
             and row["device"] == final["device"] == "cpu"
         )
+        # where its first-frame episodes ended stays in the row, beyond the run directory's life
+        ended = [e for e in final["episodes"] if e["group"] == "first_frame" and e["termination"] is not None]
+        assert row["first_frame_ends_by_phase"] == final["first_frame_ends_by_phase"]
+        assert sum(r["ended"] for r in row["first_frame_ends_by_phase"]) == len(ended)
         steps = [int(r["env_steps"]) for r in csv.DictReader(open(out / row["task"] / "metrics.csv"))]
         assert steps == sorted(set(steps)) and steps[-1] == SMOKE_STEPS  # a resumed curve, no repeated rows
     for name in ("results.csv", "results.md", "sr_curves.png"):

@@ -50,6 +50,10 @@ class RunResult:
     curve_wall_s: list[float]
     curve_success_rate: list[float]
     node: str | None = None  # the machine that trained it (a Ray node: host/node id), None before it was recorded
+    # the final evaluation's first-frame episodes ended per support phase of the reference (eval.json's
+    # ``first_frame_ends_by_phase``): where a run fails, kept after its checkpoints are gone; None
+    # before it was recorded
+    first_frame_ends_by_phase: list[dict] | None = None
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -68,8 +72,8 @@ def read_at(row: RunResult, env_steps: int) -> RunResult:
     final SR from the curve up to there. Nothing in this PPO is tied to the budget but the evaluation
     spacing (the learning rate adapts to the KL; evaluations draw from their own key), so this is the
     run that budget would have trained. What only a final evaluation gives (the per-bin table, body
-    error, contact agreement, the SR on the task's own clip where the run trained on a substitute) is
-    None."""
+    error, contact agreement, where the first-frame episodes ended, the SR on the task's own clip where
+    the run trained on a substitute) is None (the per-bin table: empty)."""
     at = [i for i, n in enumerate(row.curve_env_steps) if n == env_steps]
     if not at:
         raise ValueError(f"{row.run} has no evaluation at {env_steps:,} env steps")
@@ -84,6 +88,7 @@ def read_at(row: RunResult, env_steps: int) -> RunResult:
         bin_success_rate=[],
         body_pos_error_mm=None,
         contact_agreement_pct=None,
+        first_frame_ends_by_phase=None,
         env_steps=int(env_steps),
         wall_s=float(wall_s[-1]),
         **curve_fields(steps, wall_s, sr),
@@ -133,5 +138,6 @@ def run_result(run_dir: Path, spec: RunSpec) -> RunResult | None:
         device=final.get("device"),
         reference_origin=spec.reference_origin or None,
         node=final.get("node"),
+        first_frame_ends_by_phase=final.get("first_frame_ends_by_phase"),
         **curve_fields(steps, wall_s, sr),
     )

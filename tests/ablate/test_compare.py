@@ -140,8 +140,10 @@ def test_a_row_read_at_one_of_its_evaluations_is_the_curve_up_to_there():
 
     from egohtr_rl.runner.results import read_at
 
+    ends = [{"phase": "flight 1", "support": "flight", "start_frame": 25, "stop_frame": 47, "ended": 3}]
     row = replace(
         _row("atomic_stones_jumps", PI1, 0, 0.9, 3e7),
+        first_frame_ends_by_phase=ends,
         curve_env_steps=[0.0, 1e7, 2e7, 3e7, 4e7, 5e7],
         curve_wall_s=[0.0, 10.0, 20.0, 30.0, 40.0, 50.0],
         curve_success_rate=[0.0, 0.4, 0.6, 0.7, 0.5, 0.9],
@@ -157,6 +159,7 @@ def test_a_row_read_at_one_of_its_evaluations_is_the_curve_up_to_there():
         40.0,
     )
     assert early.curve_success_rate == [0.0, 0.4, 0.6, 0.7, 0.5] and early.bin_success_rate == []
+    assert early.first_frame_ends_by_phase is None and read_at(row, 50_000_000).first_frame_ends_by_phase is None
     assert read_at(row, 20_000_000).env_steps_to_sr50 is None  # (0, .4, .6) never reaches 50 %
     noisy = replace(row, reference_origin={"sigma_m": 0.1, "kind": "iid", "corr_time_s": 1.0, "seed": 7})
     assert read_at(noisy, 40_000_000).success_rate_task_reference is None  # only a final evaluation gives it
