@@ -14,7 +14,7 @@ from egohtr_rl.atomic import atomic_paths, write_csv, write_json
 from egohtr_rl.envs.tracking import TrackingEnv
 from egohtr_rl.motion.phases import SupportPhase, phase_at, support_phases
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.train.evaluate import EvalLayout, bin_table, episode_table, eval_layout, step_table, termination_counts
+from egohtr_rl.train.evaluate import bin_table, episode_table, eval_layout, step_table, termination_counts
 
 BIN_FIELDS = ("bin", "start_s", "success_rate", "mean_end_frame")
 
@@ -24,21 +24,14 @@ def scalars(result: dict) -> dict:
     return {k: float(v) for k, v in result.items() if np.ndim(v) == 0}
 
 
-def write_eval_outputs(
-    run_dir: Path,
-    result: dict,
-    frame_bins: np.ndarray,
-    fps: float,
-    layout: EvalLayout,
-    ref_contact: np.ndarray,
-    extra: dict | None = None,
-) -> dict:
+def write_eval_outputs(run_dir: Path, result: dict, env: TrackingEnv, extra: dict | None = None) -> dict:
     """eval.json (scalars, ``extra``, what ended the first-frame episodes and in which support phase of
-    the reference's (T, 2) ``ref_contact`` labels, the per-bin rows and every episode's row),
-    eval_bins.csv, eval_bins.png, eval_ends.png and eval_steps.csv, written together."""
+    ``env``'s reference, the per-bin rows and every episode's row), eval_bins.csv, eval_bins.png,
+    eval_ends.png and eval_steps.csv, written together, for an evaluation ``result`` of ``env``."""
+    frame_bins, fps, layout = np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env)
     rows = bin_table(result, frame_bins, fps)
     episodes = episode_table(result, layout.terminations)
-    phases = support_phases(ref_contact)
+    phases = support_phases(np.asarray(env.ref.contact))
     by_phase = ends_by_phase(episodes, phases)
     out = {**scalars(result), **(extra or {}), "terminations_first_frame": termination_counts(episodes)}
     out |= {"first_frame_ends_by_phase": by_phase, "bins": rows, "episodes": episodes}
@@ -52,15 +45,6 @@ def write_eval_outputs(
         plot_bins(rows, png_tmp, f"{run_dir.name}: success per start bin", num_bins)
         plot_ends(episodes, phases, fps, ends_tmp, f"{run_dir.name}: where the first-frame episodes ended")
     return out
-
-
-def write_env_eval_outputs(run_dir: Path, result: dict, env: TrackingEnv, extra: dict | None = None) -> dict:
-    """``write_eval_outputs`` for an evaluation of ``env``: its start bins, control rate, layout and
-    reference contact labels."""
-    contact = np.asarray(env.ref.contact)
-    return write_eval_outputs(
-        run_dir, result, np.asarray(env.frame_bins), 1.0 / env.dt_s, eval_layout(env), contact, extra
-    )
 
 
 def ends_by_phase(episodes: list[dict], phases: tuple[SupportPhase, ...], group: str = "first_frame") -> list[dict]:

@@ -17,7 +17,7 @@ from egohtr_rl.errors import InputError
 from egohtr_rl.render import render_qpos
 from egohtr_rl.train.checkpoint import latest_checkpoint, load_checkpoint
 from egohtr_rl.train.config import read_run_config, with_env_overrides
-from egohtr_rl.train.eval_report import write_env_eval_outputs
+from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import make_networks
 
@@ -84,7 +84,7 @@ def evaluate_run(
     extra["physics"] = cfg.env.physics
     if env_overrides:
         extra["env_overrides"] = env_overrides["env"]
-    out = write_env_eval_outputs(run_dir, result, env, extra)
+    out = write_eval_outputs(run_dir, result, env, extra)
     if video is not None:
         render_rollout(env, noise_free_rollout(result), video)
         out["video"] = str(video)

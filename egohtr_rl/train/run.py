@@ -43,7 +43,7 @@ from egohtr_rl.train.config import (
     segment_record,
     to_dict,
 )
-from egohtr_rl.train.eval_report import write_env_eval_outputs
+from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import evaluation_key, make_eval_fn, noise_free_rollout
 from egohtr_rl.train.learner import Learner, combine_iterations, episode_means, steps_per_epoch, strip_weak_types
 from egohtr_rl.train.metrics_file import append_metrics, write_curve
@@ -207,7 +207,7 @@ def train(
     device = {"device": jax.devices()[0].device_kind, "clip_s": round((env.ref.num_frames - 1) * env.dt_s, 3)}
     if last_result is not None:
         extra = {k: final[k] for k in ("env_steps", "wall_s") if k in final} | device
-        write_env_eval_outputs(run_dir, last_result, env, extra)
+        write_eval_outputs(run_dir, last_result, env, extra)
     else:
         write_json(run_dir / "eval.json", final | device)
     write_curve(run_dir)

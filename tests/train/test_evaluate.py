@@ -21,7 +21,7 @@ from egohtr_rl.envs.tracking import SIDES, TrackingEnv
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 from egohtr_rl.tasks import load_task
-from egohtr_rl.train.eval_report import write_env_eval_outputs
+from egohtr_rl.train.eval_report import write_eval_outputs
 from egohtr_rl.train.evaluate import (
     bin_table,
     episode_table,
@@ -272,7 +272,7 @@ def test_a_foot_off_its_foothold_ends_the_episode_at_the_step_the_kinematics_say
     err_xy = np.linalg.norm(robot_feet_w(env, qpos)[..., :2] - ref_feet_w(shifted, frames)[..., :2], axis=-1)
     first = int(frames[np.argmax((err_xy > 0.2).any(axis=1))])
     assert first <= JUMP.start and result["noise_free_end_frame"] == first
-    out = write_env_eval_outputs(tmp_path, result, env)
+    out = write_eval_outputs(tmp_path, result, env)
     noise_free = [e for e in out["episodes"] if e["group"] == "noise_free"]
     # the noise-free start moves as the reference's root does at frame 0
     speed = float(np.linalg.norm(shifted.body_lin_vel_w[0, g1.TRACKED_BODIES.index(g1.ROOT_BODY), :2]))
