@@ -102,7 +102,7 @@ def test_a_list_of_the_wrong_length_is_refused(name, values, count):
         ("tasks/climb_box_up_first_step.toml", "80000000", "20", 2),
         ("tasks/suite/atomic_flat_jumps.toml", "100000000", "20", 2),
         ("tasks/suite/atomic_beam_jumps.toml", "90000000", "20", 2),
-        ("tasks/suite/atomic_stones_jumps.toml", "300000000", "30", 1),
+        ("tasks/suite/atomic_stones_jumps.toml", "300000000", "30", 2),
     ],
 )
 def test_the_commands_match_the_committed_cells(task, steps, num_evals, arms_done):
