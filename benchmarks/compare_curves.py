@@ -40,10 +40,12 @@ def main() -> None:
     plt = pyplot()
     fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 3.6))
     for spec in args.runs:
-        label, _, run = spec.partition("=")
-        if not run:
+        label, _, run = spec.rpartition("=")  # a label may hold "=" ("sigma=0.05")
+        if not label or not run:
             parser.error(f"expected LABEL=RUN_DIR, got {spec!r}")
         rows = read_metrics(Path(run))
+        if not rows:
+            parser.error(f"{run}: no metrics.csv rows (expected a run directory)")
         if args.max_steps is not None:
             rows = [r for r in rows if float(r["env_steps"]) <= args.max_steps]
         xs, x_label = x_values(rows, args.x)

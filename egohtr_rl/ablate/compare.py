@@ -15,7 +15,7 @@ from egohtr_rl.ablate.paper import (
     PAPER_TOLERATED_SIGMA_M,
     TASK_MOTIONS,
 )
-from egohtr_rl.ablate.sweeps import CONTACT_ARMS, sigma_of
+from egohtr_rl.ablate.sweeps import CONTACT_ARMS, noise_model, sigma_of
 from egohtr_rl.atomic import atomic_paths, write_csv
 from egohtr_rl.errors import InputError
 from egohtr_rl.plots import pyplot, save_figure
@@ -48,6 +48,7 @@ NOISE_FIELDS = (
     "max_sr_std_pct",
     "clean_sr_pct",
     "clean_sr_std_pct",
+    "noise",
     "source",
 )
 
@@ -170,7 +171,10 @@ def write_contact_comparison(root: Path) -> list[Path]:
 
 
 def noise_comparison(
-    by_task: dict[str, list[RunResult]], pi1_by_task: dict[str, list[RunResult]], contact_root: Path | None = None
+    by_task: dict[str, list[RunResult]],
+    pi1_by_task: dict[str, list[RunResult]],
+    contact_root: Path | None = None,
+    root: Path | None = None,
 ) -> list[dict]:
     """Per task and sigma: Max SR (on the noisy clip it trained on) and the final SR on the clean clip,
     mean ± std over seeds, with the env steps they trained and where the rows came from. A task without
@@ -178,6 +182,15 @@ def noise_comparison(
     rows = []
     for task in sorted(by_task):
         runs, source = list(by_task[task]), {}
+        models = {noise_model(r.reference_origin) for r in runs} - {""}
+        if len(models) > 1:
+            raise InputError(
+                root,
+                "--root",
+                f"the root-noise runs of {task} were made with {len(models)} noise models "
+                f"({'; '.join(sorted(models))}): one figure holds one model over its σ; train them again "
+                "with one (ablate root-noise --noise, --noise-velocities) into this store",
+            )
         if not any(sigma_of(r.reference_origin) == 0.0 for r in runs):
             zero, source[0.0] = sigma_zero_runs(task, runs, pi1_by_task.get(task, []), contact_root)
             runs += zero
@@ -195,6 +208,7 @@ def noise_comparison(
                     "max_sr_std_pct": sr_std,
                     "clean_sr_pct": clean,
                     "clean_sr_std_pct": clean_std,
+                    "noise": next(iter(models), "") if sigma else "",
                     "source": source.get(sigma, "root-noise sweep"),
                 }
             )
@@ -258,10 +272,14 @@ def _steps_md(text: str) -> str:
 
 
 def noise_markdown(rows: list[dict]) -> str:
+    pairs = dict.fromkeys((r["task"], r["noise"]) for r in rows if r["noise"])
+    models = [f"Noise on `{task}`: {model}." for task, model in pairs]
     lines = [
         f"Paper: training tolerates σ up to about {PAPER_TOLERATED_SIGMA_M:g} m and collapses above "
         f"{PAPER_COLLAPSE_SIGMA_M:g} m, on the beam and the stepping stones alike.",
         "",
+        *models,
+        *([""] if models else []),
         "| task | σ (m) | seeds | env steps | Max SR (%), noisy reference | final SR (%), clean reference | rows |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -297,5 +315,5 @@ def plot_noise(rows: list[dict], path: Path) -> Path:
 
 def write_noise_comparison(root: Path, contact_root: Path | None) -> list[Path]:
     pi1 = task_rows(contact_root, "--contact") if contact_root is not None else {}
-    rows = noise_comparison(task_rows(root), pi1, contact_root)
+    rows = noise_comparison(task_rows(root), pi1, contact_root, root)
     return _write(root, "sr_vs_sigma_paper.png", noise_markdown(rows), NOISE_FIELDS, rows, plot_noise)

@@ -29,10 +29,17 @@ class RootNoise:
     sigma_m: float
     kind: Literal["iid", "drift"] = "iid"
     corr_time_s: float = 1.0  # drift only
+    velocities: Literal["clean", "recompute"] = "clean"  # the body linear velocities: kept or recomputed
 
     def origin(self, seed: int) -> dict:
         """What ``RunSpec.reference_origin`` records for the clip made with ``seed``."""
-        return {"sigma_m": self.sigma_m, "kind": self.kind, "corr_time_s": self.corr_time_s, "seed": seed}
+        return {
+            "sigma_m": self.sigma_m,
+            "kind": self.kind,
+            "corr_time_s": self.corr_time_s,
+            "velocities": self.velocities,
+            "seed": seed,
+        }
 
 
 def noise_seed(run_seed: int) -> int:
@@ -63,6 +70,17 @@ def sigma_of(origin: dict | None) -> float:
     return float((origin or {}).get("sigma_m", 0.0))
 
 
+def noise_model(origin: dict | None) -> str:
+    """How a row's noisy clip was made, apart from σ and its seed ("" for the clean clip): what one
+    figure must hold the same over its σ. Rows from before the velocity model was an option recomputed
+    the velocities."""
+    if not origin or not sigma_of(origin):
+        return ""
+    kind = "i.i.d. per frame" if origin["kind"] == "iid" else f"drift, {origin['corr_time_s']:g} s correlation"
+    velocities = origin.get("velocities", "recompute")
+    return f"{kind}, velocities {'kept clean' if velocities == 'clean' else 'recomputed'}"
+
+
 def root_noise_runs(
     task: Path,
     out_dir: Path,
@@ -77,7 +95,7 @@ def root_noise_runs(
     ``write_noisy_references`` makes."""
     runs = []
     for sigma_m in sigmas:
-        model = RootNoise(sigma_m, noise.kind, noise.corr_time_s)
+        model = RootNoise(sigma_m, noise.kind, noise.corr_time_s, noise.velocities)
         for seed in range(seeds):
             spec = RunSpec(sigma_arm(sigma_m), seed, str(task), overrides, num_timesteps=steps, time_budget_s=budget_s)
             if sigma_m > 0:
@@ -108,7 +126,10 @@ def write_noisy_references(runs: list[RunSpec]) -> None:
         o = spec.reference_origin
         Path(spec.reference).parent.mkdir(parents=True, exist_ok=True)
         write_npz(
-            spec.reference, noisy_reference(clean[spec.task], o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"])
+            spec.reference,
+            noisy_reference(
+                clean[spec.task], o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"], velocities=o["velocities"]
+            ),
         )
 
 

@@ -308,6 +308,13 @@ def add_ablate(sub) -> None:
             q.add_argument(
                 "--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time"
             )
+            q.add_argument(
+                "--noise-velocities",
+                choices=["clean", "recompute"],
+                default="clean",
+                help="the reference's body linear velocities: kept (the noise is a position error) or "
+                "recomputed from the noisy positions by central differences",
+            )
         q.set_defaults(func=cmd_ablate)
     c = kinds.add_parser("compare", help="the committed results beside the paper's: its table, its figure")
     c.add_argument("result", choices=list(COMPARE_ROOTS), help="which of the paper's two results")
@@ -381,9 +388,9 @@ def cmd_ablate(args) -> int:
             )
     cluster = connect_cluster(args)
     if args.ablation == "root-noise":
-        noise = RootNoise(0.0, args.noise, args.corr_time)
+        noise = RootNoise(0.0, args.noise, args.corr_time, args.noise_velocities)
         runs = root_noise_runs(task, out, args.sigmas, args.seeds, noise, overrides, steps, budget_s)
-        title = f"root noise ({args.noise})"
+        title = f"root noise ({args.noise}, velocities {args.noise_velocities})"
     else:
         runs = contact_reward_runs(task, args.seeds, overrides, steps, budget_s)
         title = "contact reward"

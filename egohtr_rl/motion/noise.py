@@ -1,7 +1,11 @@
 """Reference root-position noise: i.i.d. per frame (the paper) or temporally correlated drift.
 
-The offset moves the whole reference body set, as an error in a reconstruction's global root would;
-body linear velocities are recomputed from the noisy positions.
+The offset moves the whole reference body set, as an error in a reconstruction's global root would.
+By default only the positions move (``velocities="clean"``), so that σ means a position error at any
+frame rate. ``velocities="recompute"`` takes the body linear velocities from the noisy positions by
+central differences instead, as a pipeline that differentiates a jittery reconstruction would: i.i.d.
+offsets of std σ then give velocity noise of std σ / (√2 dt) per axis, 0.88 m/s for σ = 2.5 cm at
+50 fps (docs/ablations.md#what-an-arm-trains).
 """
 
 from __future__ import annotations
@@ -12,6 +16,8 @@ from typing import Literal
 import numpy as np
 
 from egohtr_rl.motion.types import RobotMotion
+
+VELOCITY_MODELS = ("clean", "recompute")  # what ``noisy_reference`` does to the body linear velocities
 
 
 def iid_offsets(num_frames: int, sigma_m: float, rng: np.random.Generator) -> np.ndarray:
@@ -39,7 +45,12 @@ def noisy_reference(
     kind: Literal["iid", "drift"] = "iid",
     corr_time_s: float = 1.0,
     seed: int = 0,
+    velocities: Literal["clean", "recompute"] = "clean",
 ) -> RobotMotion:
+    """``motion`` with every body moved by the same per-frame offset (std ``sigma_m`` per axis, metres,
+    world frame); ``velocities``: keep the clean body linear velocities or recompute them (module doc)."""
+    if velocities not in VELOCITY_MODELS:
+        raise ValueError(f"unknown velocity model {velocities!r}: expected one of {', '.join(VELOCITY_MODELS)}")
     rng = np.random.default_rng(seed)
     if sigma_m == 0:
         return motion
@@ -50,4 +61,6 @@ def noisy_reference(
     else:
         raise ValueError(f"unknown noise kind {kind!r}")
     pos = motion.body_pos_w + off[:, None, :]
+    if velocities == "clean":
+        return replace(motion, body_pos_w=pos)
     return replace(motion, body_pos_w=pos, body_lin_vel_w=np.gradient(pos, 1.0 / motion.fps, axis=0))

@@ -57,7 +57,26 @@ def test_noisy_reference_moves_every_body_together():
     np.testing.assert_allclose(delta, np.broadcast_to(delta[:, :1], delta.shape), atol=1e-12)
     assert 0.03 < delta[:, 0].std() < 0.07
     np.testing.assert_array_equal(n.joint_pos, m.joint_pos)
+    np.testing.assert_array_equal(n.body_lin_vel_w, m.body_lin_vel_w)  # a position error only, by default
     assert noisy_reference(m, 0.0) is m
+
+
+def test_recomputed_velocities_carry_the_differenced_noise():
+    """Central differences of i.i.d. offsets of std sigma have std sigma / (sqrt(2) dt) per axis."""
+    from dataclasses import replace
+
+    from egohtr_rl.g1motion.robot_io import read_npz
+
+    m = read_npz(DEMO / "climb_box_up_g1.npz")
+    still = replace(
+        m, body_pos_w=np.zeros_like(m.body_pos_w), body_lin_vel_w=np.zeros_like(m.body_lin_vel_w)
+    )  # a motionless clip: what the velocities hold is the noise alone
+    n = noisy_reference(still, 0.025, "iid", seed=5, velocities="recompute")
+    inner = n.body_lin_vel_w[1:-1, 0]  # np.gradient's one-sided ends aside
+    np.testing.assert_allclose(inner.std(axis=0), 0.025 * m.fps / np.sqrt(2), rtol=0.15)
+    np.testing.assert_allclose(n.body_lin_vel_w[5], (n.body_pos_w[6] - n.body_pos_w[4]) * m.fps / 2, atol=1e-12)
+    with pytest.raises(ValueError, match="unknown velocity model 'smooth': expected one of clean, recompute"):
+        noisy_reference(m, 0.025, velocities="smooth")
 
 
 def test_noisy_reference_trains_in_the_clean_world(tmp_path):
@@ -124,18 +143,33 @@ def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):
 
     task = REPO / "tasks" / "flat_cmu_01_01.toml"
     runs = root_noise_runs(
-        task, tmp_path, [0.0, 0.05], 2, RootNoise(0.0, "drift", 0.5), {"ppo": {"num_envs": 8}}, 100, None
+        task, tmp_path, [0.0, 0.05], 2, RootNoise(0.0, "drift", 0.5, "recompute"), {"ppo": {"num_envs": 8}}, 100, None
     )
     assert [r.name for r in runs] == ["sigma_0__seed0", "sigma_0__seed1", "sigma_0.05__seed0", "sigma_0.05__seed1"]
     assert runs[0].reference is None and runs[0].reference_origin == {}
     assert runs[3].reference == str(tmp_path / "sigma_0.05__seed1" / "reference_noisy.npz")
-    assert runs[3].reference_origin == {"sigma_m": 0.05, "kind": "drift", "corr_time_s": 0.5, "seed": noise_seed(1)}
+    assert runs[3].reference_origin == {
+        "sigma_m": 0.05,
+        "kind": "drift",
+        "corr_time_s": 0.5,
+        "velocities": "recompute",
+        "seed": noise_seed(1),
+    }
     assert not any(tmp_path.iterdir())  # building the runs writes nothing
     write_noisy_references(runs[3:])  # only the runs about to train (the others are stored, say)
     assert not (tmp_path / "sigma_0.05__seed0").exists()
     clean = load_task(task)
-    want = noisy_reference(load_reference(clean.reference, clean.terrain_mesh), 0.05, "drift", 0.5, seed=noise_seed(1))
-    np.testing.assert_allclose(read_npz(runs[3].reference).body_pos_w, want.body_pos_w, atol=1e-6)
+    want = noisy_reference(
+        load_reference(clean.reference, clean.terrain_mesh),
+        0.05,
+        "drift",
+        0.5,
+        seed=noise_seed(1),
+        velocities="recompute",
+    )
+    written = read_npz(runs[3].reference)
+    np.testing.assert_allclose(written.body_pos_w, want.body_pos_w, atol=1e-6)
+    np.testing.assert_allclose(written.body_lin_vel_w, want.body_lin_vel_w, atol=1e-4)  # the run's velocity model
     before = Path(runs[3].reference).stat().st_mtime_ns
     write_noisy_references(runs)  # an existing clip is kept
     assert Path(runs[3].reference).stat().st_mtime_ns == before and Path(runs[2].reference).is_file()

@@ -33,7 +33,9 @@ def _row(task: str, arm: str, seed: int, best: float, conv: float | None, sigma:
         env_steps=100_000_000,
         wall_s=300.0,
         device="NVIDIA H200",
-        reference_origin=None if sigma is None else {"sigma_m": sigma, "kind": "iid", "corr_time_s": 1.0, "seed": 7},
+        reference_origin=None
+        if sigma is None
+        else {"sigma_m": sigma, "kind": "iid", "corr_time_s": 1.0, "velocities": "clean", "seed": 7},
         curve_env_steps=[0.0, 1e8],
         curve_wall_s=[0.0, 300.0],
         curve_success_rate=[0.0, best],
@@ -97,8 +99,32 @@ def test_the_precision_figure_takes_sigma_0_from_the_contact_tables_pi1(tmp_path
         rows = [(r["sigma_m"], r["seeds"], r["max_sr_pct"], r["clean_sr_pct"]) for r in csv.DictReader(f)]
     assert [(s, n) for s, n, _, _ in rows] == [("0.0", "1"), ("0.05", "2"), ("0.2", "2")]
     assert float(rows[0][2]) == 95.0 and np.isclose(float(rows[2][3]), 0.0)  # pi1's 95 %, not pi0's 50 %
-    assert "collapses above 0.1 m" in (noise / "paper_table.md").read_text()
+    table = (noise / "paper_table.md").read_text()
+    assert "collapses above 0.1 m" in table
+    assert "Noise on `atomic_beam_jumps`: i.i.d. per frame, velocities kept clean." in table
     assert (noise / "sr_vs_sigma_paper.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_one_figure_holds_one_noise_model(tmp_path, capsys):
+    """sigma = 0.05 with recomputed velocities beside sigma = 0.2 with clean ones would show the model, not
+    sigma; a row from before the velocity model was recorded recomputed them."""
+    from dataclasses import replace
+
+    from egohtr_rl.cli import main
+
+    noise = tmp_path / "root_noise"
+    clean = _row("atomic_beam_jumps", "sigma=0.2", 0, 0.1, None, 0.2)
+    old = _row("atomic_beam_jumps", "sigma=0.05", 0, 0.9, 5e7, 0.05)
+    old = replace(old, reference_origin={k: v for k, v in old.reference_origin.items() if k != "velocities"})
+    _store(noise, "atomic_beam_jumps", [clean, old, _row("atomic_beam_jumps", "sigma=0", 0, 0.95, 4e7, 0.0)])
+    assert main(["ablate", "compare", "root-noise", "--root", str(noise)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{noise}: field '--root'" in err[0], err
+    assert (
+        "the root-noise runs of atomic_beam_jumps were made with 2 noise models (i.i.d. per frame, velocities "
+        "kept clean; i.i.d. per frame, velocities recomputed)" in err[0]
+    )
+    assert not (noise / "paper_table.md").exists()
 
 
 def test_pi1_runs_of_another_budget_are_not_the_sigma_0_cells(tmp_path, capsys):
