@@ -81,3 +81,18 @@ def test_train_py_forwards_train_options(tmp_path):
         "egohtr-rl train --help)"
     )
     assert "Traceback" not in done.stderr and not (tmp_path / "run").exists()
+
+
+def test_help_shows_a_default_only_where_there_is_one_to_show():
+    from egohtr_rl.cli.args import Parser
+
+    p = Parser(prog="tool")
+    p.add_argument("--seeds", type=int, default=5, help="seeds per arm")
+    p.add_argument("--out", default=None, help="the folder")
+    p.add_argument("--smoke", action="store_true", help="tiny runs")
+    p.add_argument("--set", action="append", default=[], help="an override")
+    p.add_argument("--root", default=None, help="the stores (default: docs/results)")
+    text = " ".join(p.format_help().split())
+    assert "seeds per arm (default: 5)" in text
+    assert "(default: None)" not in text and "(default: False)" not in text and "(default: [])" not in text
+    assert "the stores (default: docs/results)" in text and text.count("default") == 2

@@ -28,3 +28,13 @@ def test_it_plots_committed_runs_on_the_wall_clock(tmp_path):
     proc = subprocess.run([*cmd, f"H200={RUN}", f"H100={RUN.parent / 'limit_covers_ref_h100'}"], capture_output=True)
     assert proc.returncode == 0, proc.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and b"wrote" in proc.stdout
+
+
+def test_a_label_may_hold_an_equals_sign_and_a_folder_without_metrics_is_refused(tmp_path):
+    out = tmp_path / "curves.png"
+    cmd = [sys.executable, str(REPO / "benchmarks" / "compare_curves.py"), "--out", str(out)]
+    ok = subprocess.run([*cmd, f"sigma=0.05={RUN}"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    proc = subprocess.run([*cmd, f"sigma=0.05={tmp_path / 'none'}"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert f"{tmp_path / 'none'}: no metrics.csv rows (expected a run directory)" in proc.stderr
