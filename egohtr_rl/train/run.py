@@ -86,7 +86,7 @@ def train(
     fine-tune: the same policy with another reward or termination, say); config.json's ``init_from``
     records it with its SHA-256.
     """
-    check_resume(run_dir, cfg)
+    check_resume(run_dir, cfg, reference_origin)
     terrain_key = None
     if env is None:
         parts = build_parts(cfg.task)
@@ -242,12 +242,25 @@ def _init_record(run_dir: Path, init_from: Path | None) -> dict | None:
     return {"path": recorded_path(init_from), "sha256": file_sha256(init_from), "step": checkpoint_step(init_from)}
 
 
-def check_resume(run_dir: Path, cfg: RunConfig) -> None:
+def check_resume(run_dir: Path, cfg: RunConfig, reference_origin: dict | None = None) -> None:
     """A run directory holding a checkpoint resumes only with the configuration it started with, up to
     ``config.RESUMABLE`` (step goal, evaluation count) and the budget; anything else is an ``InputError``
-    listing the keys that differ."""
+    listing the keys that differ. A caller that says how its substitute clip was made
+    (``reference_origin``) resumes only a run whose clip was made so: the clip's hash alone would let a
+    clip of another noise model train on under this one's name."""
     if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
         return
+    if reference_origin is not None:
+        raw = json.loads((run_dir / "config.json").read_text())
+        recorded_origin = raw.get("reference_origin", raw.get("reference_noise")) or {}
+        if recorded_origin != reference_origin:
+            raise InputError(
+                run_dir / "config.json",
+                "reference_origin",
+                f"this run's clip was made as {json.dumps(recorded_origin, sort_keys=True)}, not as "
+                f"{json.dumps(reference_origin, sort_keys=True)}; resume it with the options it trained "
+                "with or train into a new --out",
+            )
     stored = read_run_config(run_dir, check_inputs=False)
     recorded = recorded_input_hashes(run_dir)  # None before the hashes were recorded
     # where the files live is not configuration: with their hashes recorded, the inputs compare by

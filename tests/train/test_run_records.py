@@ -59,6 +59,20 @@ def test_a_changed_input_is_refused_unless_allowed(tmp_path):
         read_run_config(run, allow_changed_reference=True)
 
 
+def test_a_resume_under_another_noise_model_is_refused(tmp_path):
+    """The clip's hash matches (it is the same file), but it was made another way than the caller says:
+    training on would store it under the wrong model."""
+    run, cfg = noisy_run_dir(tmp_path)
+    (run / "checkpoints").mkdir()
+    (run / "checkpoints" / "step_000000000008.msgpack").write_bytes(b"x")
+    check_resume(run, cfg, {"sigma_m": 0.05, "seed": 3})  # as recorded
+    check_resume(run, cfg)  # a caller that names no model: the inputs' hashes decide, as before
+    with pytest.raises(InputError, match="field 'reference_origin'") as err:
+        check_resume(run, cfg, {"sigma_m": 0.05, "seed": 3, "velocities": "clean"})
+    message = str(err.value)
+    assert 'made as {"seed": 3, "sigma_m": 0.05}, not as {"seed": 3, "sigma_m": 0.05, "velocities": "clean"}' in message
+
+
 def test_a_resume_with_another_configuration_is_refused(tmp_path):
     run, cfg = noisy_run_dir(tmp_path)
     (run / "checkpoints").mkdir()
