@@ -250,6 +250,7 @@ def check_resume(run_dir: Path, cfg: RunConfig, reference_origin: dict | None = 
     clip of another noise model train on under this one's name."""
     if latest_checkpoint(run_dir) is None or not (run_dir / "config.json").is_file():
         return
+    stored = read_run_config(run_dir, check_inputs=False)
     if reference_origin is not None:
         raw = json.loads((run_dir / "config.json").read_text())
         recorded_origin = raw.get("reference_origin", raw.get("reference_noise")) or {}
@@ -261,7 +262,6 @@ def check_resume(run_dir: Path, cfg: RunConfig, reference_origin: dict | None = 
                 f"{json.dumps(reference_origin, sort_keys=True)}; resume it with the options it trained "
                 "with or train into a new --out",
             )
-    stored = read_run_config(run_dir, check_inputs=False)
     recorded = recorded_input_hashes(run_dir)  # None before the hashes were recorded
     # where the files live is not configuration: with their hashes recorded, the inputs compare by
     # content, so a checkout elsewhere (or a relative task path) resumes a committed run
