@@ -88,11 +88,12 @@ def test_help_shows_a_default_only_where_there_is_one_to_show():
 
     p = Parser(prog="tool")
     p.add_argument("--seeds", type=int, default=5, help="seeds per arm")
+    p.add_argument("--start", type=int, default=0, help="first frame")  # 0 == False, and still a default
     p.add_argument("--out", default=None, help="the folder")
     p.add_argument("--smoke", action="store_true", help="tiny runs")
     p.add_argument("--set", action="append", default=[], help="an override")
     p.add_argument("--root", default=None, help="the stores (default: docs/results)")
     text = " ".join(p.format_help().split())
-    assert "seeds per arm (default: 5)" in text
+    assert "seeds per arm (default: 5)" in text and "first frame (default: 0)" in text
     assert "(default: None)" not in text and "(default: False)" not in text and "(default: [])" not in text
-    assert "the stores (default: docs/results)" in text and text.count("default") == 2
+    assert "the stores (default: docs/results)" in text and text.count("default") == 3

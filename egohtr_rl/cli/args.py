@@ -16,7 +16,8 @@ class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
     a flag or an option that is off unless given) or the help already says it."""
 
     def _get_help_string(self, action):
-        if action.default in (None, False, []) or "default" in (action.help or ""):
+        shown = not (action.default is None or action.default is False or action.default == [])  # 0 is shown
+        if not shown or "default" in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
 

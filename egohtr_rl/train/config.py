@@ -207,6 +207,13 @@ def recorded_segments(run_dir: Path) -> list[dict]:
     return [s for s in found if isinstance(s, dict)] if isinstance(found, list) else []
 
 
+def recorded_reference_origin(run_dir: Path) -> dict:
+    """How a run's substitute clip was made, as its config.json records it ({} for the task's own clip;
+    "reference_noise" is its name in runs before the one results vocabulary)."""
+    raw = load_json_object(run_dir / "config.json", "run config").raw
+    return raw.get("reference_origin", raw.get("reference_noise")) or {}
+
+
 def config_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
     """Dotted keys whose values differ between two nested config dicts."""
     out = []

@@ -39,6 +39,7 @@ from egohtr_rl.train.config import (
     options_dict,
     read_run_config,
     recorded_input_hashes,
+    recorded_reference_origin,
     recorded_segments,
     segment_record,
     to_dict,
@@ -252,8 +253,7 @@ def check_resume(run_dir: Path, cfg: RunConfig, reference_origin: dict | None = 
         return
     stored = read_run_config(run_dir, check_inputs=False)
     if reference_origin is not None:
-        raw = json.loads((run_dir / "config.json").read_text())
-        recorded_origin = raw.get("reference_origin", raw.get("reference_noise")) or {}
+        recorded_origin = recorded_reference_origin(run_dir)
         if recorded_origin != reference_origin:
             raise InputError(
                 run_dir / "config.json",
