@@ -69,7 +69,7 @@ def _stat(values: list[float | None], scale: float) -> tuple[float | None, float
     s = summarize(values)
     if s["mean"] is None:
         return None, None, 0
-    return s["mean"] * scale, s["std"] * scale, s["n"]
+    return s["mean"] * scale, None if s["std"] is None else s["std"] * scale, s["n"]
 
 
 def contact_comparison(by_task: dict[str, list[RunResult]]) -> list[dict]:
@@ -104,7 +104,10 @@ def contact_comparison(by_task: dict[str, list[RunResult]]) -> list[dict]:
 
 
 def _pm(mean, std, digits: int) -> str:
-    return "–" if mean is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
+    """mean ± std; a mean alone where there is no std (one seed)."""
+    if mean is None:
+        return "–"
+    return f"{mean:.{digits}f}" if std is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
 def contact_markdown(rows: list[dict]) -> str:

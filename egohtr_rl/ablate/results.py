@@ -44,8 +44,9 @@ def aggregate(results: list[RunResult]) -> list[dict]:
 
 def _fmt(s: dict, scale: float = 1.0, unit: str = "") -> str:
     if s["mean"] is None:
-        return f"never ({s['of']} runs)"
-    text = f"{s['mean'] * scale:.2f} ± {s['std'] * scale:.2f}{unit}"
+        return f"never ({s['of']} run{'s' * (s['of'] != 1)})"
+    spread = "" if s["std"] is None else f" ± {s['std'] * scale:.2f}"
+    text = f"{s['mean'] * scale:.2f}{spread}{unit}"
     return text if s["n"] == s["of"] else f"{text} ({s['n']}/{s['of']} reached)"
 
 

@@ -19,11 +19,12 @@ def first_reaching(sr: np.ndarray, threshold: float = CONV_THRESHOLD, window: in
 
 
 def summarize(values: list[float | None]) -> dict:
-    """mean ± std over seeds of the runs that have a value, and how many do."""
+    """mean ± std over seeds of the runs that have a value, and how many do; the std of one value is
+    None (a single seed shows no spread, and 0 would claim one)."""
     got = np.array([v for v in values if v is not None and np.isfinite(v)], float)
     return {
         "mean": float(got.mean()) if got.size else None,
-        "std": float(got.std()) if got.size else None,
+        "std": float(got.std()) if got.size > 1 else None,
         "n": int(got.size),
         "of": len(values),
     }

@@ -134,6 +134,7 @@ def test_max_sr_and_conv_on_synthetic_curves(tmp_path):
     s = summarize([4e7, None, 6e7])
     assert s == {"mean": 5e7, "std": 1e7, "n": 2, "of": 3}
     assert summarize([None, None])["mean"] is None
+    assert summarize([0.9, None]) == {"mean": 0.9, "std": None, "n": 1, "of": 2}  # one value: no spread
 
 
 def test_sweeps_name_their_arms_and_make_each_noisy_clip_once(tmp_path):

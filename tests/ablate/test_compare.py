@@ -73,8 +73,7 @@ def test_the_contact_table_puts_our_mean_and_std_beside_table_3(tmp_path, capsys
     assert stones["seeds"] == "0" and stones["max_sr_pct"] == "" and stones["paper_conv_1e8"] == "5.72"
     table = (tmp_path / "paper_table.md").read_text()
     assert (
-        "| Flat (`atomic_flat_jumps`) | π1 | 2 | 97.0 ± 1.0 | 99.0 ± 0.1 | 0.40 ± 0.00 (1/2 reached) | 0.84 ± 0.01 |"
-        in table
+        "| Flat (`atomic_flat_jumps`) | π1 | 2 | 97.0 ± 1.0 | 99.0 ± 0.1 | 0.40 (1/2 reached) | 0.84 ± 0.01 |" in table
     )
     assert "| Box up (`climb_box_up_first_step`) | π0 | 0 | – | 89.0 ± 0.1 | – | 1.23 ± 0.07 |" in table
     assert (tmp_path / "contact_vs_paper.png").read_bytes()[:4] == b"\x89PNG"
@@ -102,6 +101,11 @@ def test_the_precision_figure_takes_sigma_0_from_the_contact_tables_pi1(tmp_path
     table = (noise / "paper_table.md").read_text()
     assert "collapses above 0.1 m" in table
     assert "Noise on `atomic_beam_jumps`: i.i.d. per frame, velocities kept clean." in table
+    # one seed has no spread: its mean alone, an empty std in the CSV; two seeds have theirs
+    (zero,) = [line for line in table.splitlines() if line.startswith("| `atomic_beam_jumps` | 0 |")]
+    assert "| 95.0 | " in zero and "±" not in zero
+    with open(noise / "paper_table.csv") as f:
+        assert [r["max_sr_std_pct"] for r in csv.DictReader(f)] == ["", "0.0", "0.0"]
     assert (noise / "sr_vs_sigma_paper.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -274,3 +278,18 @@ def test_a_budget_at_a_longer_runs_evaluation_evaluates_where_it_did():
     assert cap[1] == 10_420_224 and cap[-1] == 300_023_808  # 106 iterations of 98,304 env steps apart
     calibrated = evaluation_env_steps(replace(ppo, num_timesteps=229_244_928, num_evals=23))
     assert calibrated == cap[:23] and calibrated[-1] == 22 * 10_420_224
+
+
+def test_the_sweep_table_shows_no_spread_for_one_seed(tmp_path):
+    from egohtr_rl.ablate.results import write_results
+
+    rows = [_row("atomic_beam_jumps", "sigma=0.05", 0, 0.9, 5e7, 0.05)]
+    rows += [_row("atomic_beam_jumps", "sigma=0.2", k, 0.1, None, 0.2) for k in (0, 1)]
+    rows += [_row("atomic_beam_jumps", "sigma=0.1", k, b, 4e7, 0.1) for k, b in ((0, 0.6), (1, 0.8))]
+    write_results(tmp_path, rows, "root noise")
+    lines = (tmp_path / "results.md").read_text().splitlines()
+    assert lines[2] == "| sigma=0.05 | 1 | 90.00 | 50.00 M | 80.00 |"
+    assert lines[3] == "| sigma=0.2 | 2 | 10.00 ± 0.00 | never (2 runs) | 0.00 ± 0.00 |"
+    assert lines[4] == "| sigma=0.1 | 2 | 70.00 ± 10.00 | 40.00 ± 0.00 M | 60.00 ± 10.00 |"
+    write_results(tmp_path, rows[1:2], "root noise")
+    assert "| sigma=0.2 | 1 | 10.00 | never (1 run) | 0.00 |" in (tmp_path / "results.md").read_text()
