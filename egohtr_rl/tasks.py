@@ -83,7 +83,11 @@ def load_task(path: str | Path) -> TaskSpec:
 def task_motion(task: TaskSpec, path: Path | None = None) -> RobotMotion:
     """The clip ``path`` (default: the task's reference) as the task trains on it: loaded (converted
     and cached if it is a peer format) and cut to the task's ``window_s``."""
-    motion = load_reference(task.reference if path is None else path, task.terrain_mesh)
+    return task_window(task, load_reference(task.reference if path is None else path, task.terrain_mesh))
+
+
+def task_window(task: TaskSpec, motion: RobotMotion) -> RobotMotion:
+    """``motion`` (a whole clip) cut to the task's ``window_s``."""
     if task.window_s is None:
         return motion
     start, end = (int(round(t * motion.fps)) for t in task.window_s)

@@ -296,18 +296,7 @@ def add_ablate(sub) -> None:
             store_example="docs/results/ablations/NAME/TASK, one task per store",
         )
         if name == "root-noise":
-            q.add_argument(
-                "--sigmas",
-                type=number_list(0, unit="m"),
-                default="0,0.025,0.05,0.1,0.2",
-                help="comma-separated, metres",
-            )
-            q.add_argument(
-                "--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset"
-            )
-            q.add_argument(
-                "--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time"
-            )
+            add_noise_options(q)
             q.add_argument(
                 "--noise-velocities",
                 choices=["clean", "recompute"],
@@ -316,6 +305,17 @@ def add_ablate(sub) -> None:
                 "recomputed from the noisy positions by central differences",
             )
         q.set_defaults(func=cmd_ablate)
+    b = kinds.add_parser(
+        "bound",
+        help="root noise: how far the terminations let a robot that tracks the clean clip exactly get on "
+        "each noisy clip the sweep trains on (no training)",
+    )
+    b.add_argument("--task", type=Path, required=True, help="task file (tasks/*.toml)")
+    b.add_argument("--seeds", type=number(1, integer=True), default=5, help="run seeds per sigma (their noise seeds)")
+    b.add_argument("--out", type=Path, default=None, help="where the table goes (default runs/<task>_bound)")
+    b.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a task option")
+    add_noise_options(b)
+    b.set_defaults(func=cmd_ablate_bound)
     c = kinds.add_parser("compare", help="the committed results beside the paper's: its table, its figure")
     c.add_argument("result", choices=list(COMPARE_ROOTS), help="which of the paper's two results")
     c.add_argument(
@@ -335,6 +335,40 @@ def add_ablate(sub) -> None:
     )
     c.set_defaults(func=cmd_ablate_compare)
     p.set_defaults(func=cmd_ablate)
+
+
+def add_noise_options(q) -> None:
+    """The noise model of a root-noise sweep (and of ``ablate bound``, which scores its clips)."""
+    q.add_argument(
+        "--sigmas",
+        type=number_list(0, unit="m"),
+        default="0,0.025,0.05,0.1,0.2",
+        help="comma-separated, metres",
+    )
+    q.add_argument("--noise", choices=["iid", "drift"], default="iid", help="i.i.d. per frame or a drifting offset")
+    q.add_argument("--corr-time", type=number(0, lo_open=True, unit="s"), default=1.0, help="drift correlation time")
+
+
+def cmd_ablate_bound(args) -> int:
+    # lazy: the subcommand's own stack, imported once its arguments have been checked
+    from egohtr_rl.ablate.bound import bound_markdown, noise_bounds, write_bounds
+    from egohtr_rl.ablate.sweeps import RootNoise
+    from egohtr_rl.train.config import load_run_config
+    from egohtr_rl.train.presets import parse_set
+
+    try:
+        overrides = parse_set(args.set)
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None
+    cfg = load_run_config(args.task, overrides, "--set")
+    out = args.out or Path("runs") / f"{cfg.task.name}_bound"
+    check_output_dir(out, "--out")
+    model = RootNoise(0.0, args.noise, args.corr_time)
+    rows = noise_bounds(cfg.task, cfg.env.terminations, model, args.sigmas, args.seeds)
+    for path in write_bounds(out, rows, model):
+        print(f"wrote {path}")
+    print(bound_markdown(rows, model))
+    return 0
 
 
 COMPARE_ROOTS = {"contact-reward": "contact", "root-noise": "root_noise"}  # under docs/results/ablations/
