@@ -1,6 +1,6 @@
 """benchmarks/ablate_gpu.sh's sweep commands (DRY_RUN=1 prints them and touches nothing): per-task
 lists, the error for a list of the wrong length, and that the commands it writes match the committed
-contact cells, so that a device call skips them."""
+contact and root-noise cells, so that a device call skips them."""
 
 import json
 import os
@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from egohtr_rl.ablate.sweeps import contact_reward_runs
+from egohtr_rl.ablate.sweeps import RootNoise, contact_reward_runs, root_noise_runs
 from egohtr_rl.cli import build_parser
 from egohtr_rl.cli.training import task_overrides
 from egohtr_rl.runner.store import run_key
 
 ROOT = Path(__file__).resolve().parents[1]
 STORE = ROOT / "docs/results/ablations/contact"
+NOISE_STORE = ROOT / "docs/results/ablations/root_noise"
 
 
 def _dry_run(**env: str) -> subprocess.CompletedProcess:
@@ -112,6 +113,27 @@ def test_the_commands_match_the_committed_cells(task, steps, num_evals, arms_don
     stored = {p.stem: json.loads(p.read_text()) for p in (STORE / Path(task).stem / "runs").glob("*.json")}
     # at least the cells done when this was written (more come back as the sweeps go on), none unknown
     assert set(stored) >= {spec.name for spec in specs[: arms_done * args.seeds]}
+    assert set(stored) <= {spec.name for spec in specs}
+    assert {spec.name: run_key(spec) for spec in specs if spec.name in stored} == {
+        name: row["key"] for name, row in stored.items()
+    }
+
+
+@pytest.mark.parametrize(
+    ("task", "steps", "num_evals", "seeds_done"),
+    [("tasks/suite/atomic_beam_jumps.toml", "90000000", "20", 1)],
+)
+def test_the_root_noise_commands_match_the_committed_cells(task, steps, num_evals, seeds_done):
+    (argv,) = _commands(_dry_run(MODE="root-noise", TASK=task, STEPS=steps, NUM_EVALS=num_evals, SEEDS="3"))
+    args = build_parser().parse_args(argv)
+    noise = RootNoise(0.0, args.noise, args.corr_time, args.noise_velocities)
+    specs = root_noise_runs(
+        Path(task), args.out, args.sigmas, args.seeds, noise, task_overrides(args), args.steps, None
+    )
+    stored = {p.stem: json.loads(p.read_text()) for p in (NOISE_STORE / Path(task).stem / "runs").glob("*.json")}
+    assert args.sigmas == [0.025, 0.05, 0.1, 0.2]  # the sigma = 0 cells are the contact table's
+    # at least seed 0 of each sigma, done when this was written (more come back as the sweeps go on)
+    assert set(stored) >= {spec.name for spec in specs if spec.seed < seeds_done}
     assert set(stored) <= {spec.name for spec in specs}
     assert {spec.name: run_key(spec) for spec in specs if spec.name in stored} == {
         name: row["key"] for name, row in stored.items()
