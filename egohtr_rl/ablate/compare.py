@@ -296,21 +296,28 @@ def noise_markdown(rows: list[dict]) -> str:
 
 
 def plot_noise(rows: list[dict], path: Path) -> Path:
-    """Max SR against sigma per task, over the paper's regimes (tolerated, collapsed)."""
+    """Max SR (noisy reference, the paper's metric; solid) and the final SR on the clean reference
+    (dashed) against sigma per task, over the paper's regimes (tolerated, collapsed)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     top = max([r["sigma_m"] for r in rows] + [2 * PAPER_COLLAPSE_SIGMA_M])
     ax.axvspan(0, PAPER_TOLERATED_SIGMA_M, color="#c7e9c0", alpha=0.6, label="paper: tolerated")
     ax.axvspan(PAPER_COLLAPSE_SIGMA_M, top * 1.05, color="#fcbba1", alpha=0.6, label="paper: collapses")
-    for task in dict.fromkeys(r["task"] for r in rows):
+    for k, task in enumerate(dict.fromkeys(r["task"] for r in rows)):
         at = [r for r in rows if r["task"] == task]
-        sr = [np.nan if r["max_sr_pct"] is None else r["max_sr_pct"] for r in at]
-        std = [0.0 if r["max_sr_std_pct"] is None else r["max_sr_std_pct"] for r in at]
-        ax.errorbar([r["sigma_m"] for r in at], sr, yerr=std, marker="o", capsize=3, label=TASK_MOTIONS.get(task, task))
+        sigma = [r["sigma_m"] for r in at]
+        motion = TASK_MOTIONS.get(task, task)
+        for key, style, label in (
+            ("max_sr", "-", "Max SR, noisy reference"),
+            ("clean_sr", "--", "final SR, clean reference"),
+        ):
+            sr = [np.nan if r[f"{key}_pct"] is None else r[f"{key}_pct"] for r in at]
+            std = [0.0 if r[f"{key}_std_pct"] is None else r[f"{key}_std_pct"] for r in at]
+            ax.errorbar(sigma, sr, yerr=std, marker="o", ls=style, capsize=3, color=f"C{k}", label=f"{motion}: {label}")
     ax.set_xlim(0, top * 1.05)
     ax.set_ylim(-2, 102)
     ax.set_xlabel("root-position noise σ (m)")
-    ax.set_ylabel("Max SR (%), noisy reference")
+    ax.set_ylabel("success rate (%)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
