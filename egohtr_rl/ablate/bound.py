@@ -118,8 +118,9 @@ def noise_bounds(task: TaskSpec, terminations, model: RootNoise, sigmas: list[fl
 
 
 def bound_markdown(rows: list[NoiseBound], model: RootNoise) -> str:
+    kind = model.kind if model.kind == "iid" else f"{model.kind}, correlation time {model.corr_time_s:g} s"
     lines = [
-        f"A robot that tracks the clean clip exactly, against each run's noisy clip ({model.kind}, "
+        f"A robot that tracks the clean clip exactly, against each run's noisy clip ({kind}, "
         "the sweep's noise seeds), scored by the task's terminations.",
         "",
         "| task | σ (m) | run seed | an episode from frame 0 | failing frames | start frames whose episode "
