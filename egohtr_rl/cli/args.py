@@ -6,6 +6,8 @@ import argparse
 import math
 import sys
 
+from egohtr_rl.errors import InputError
+
 MAX_FPS = 1000.0  # Hz, any frame rate option
 HUMAN_HEIGHT_M = (0.5, 3.0)  # --human-height bounds
 MIN_PIXELS, MAX_PIXELS = 16, 4096  # video width and height (MuJoCo's offscreen buffer)
@@ -133,3 +135,15 @@ def retarget_options(args):
         terrain_scale=args.terrain_scale,
         heading_deg=args.heading_deg,
     )
+
+
+def set_overrides(values: list[str]) -> dict:
+    """``--set SECTION.KEY=VALUE`` options as the nested overrides dict; a malformed one is an
+    ``InputError`` naming ``--set``."""
+    # lazy: the parser's imports stay light
+    from egohtr_rl.train.presets import parse_set
+
+    try:
+        return parse_set(values)
+    except ValueError as err:
+        raise InputError(None, "--set", str(err)) from None

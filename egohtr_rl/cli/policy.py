@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from egohtr_rl.cli.args import number
+from egohtr_rl.cli.args import number, set_overrides
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_file
 
@@ -63,12 +63,8 @@ def cmd_eval(args) -> int:
     # lazy: the subcommand's own stack, imported once its arguments have been checked
     from egohtr_rl.train.eval_report import ends_line
     from egohtr_rl.train.evaluate_run import evaluate_run
-    from egohtr_rl.train.presets import parse_set
 
-    try:
-        overrides = parse_set(args.set)
-    except ValueError as err:
-        raise InputError(None, "--set", str(err)) from None
+    overrides = set_overrides(args.set)
     if args.video is not None and args.video.suffix.lower() != ".mp4":
         raise InputError(args.video, "--video", "expected a .mp4 path")
     check_output_file(args.video, "--video")

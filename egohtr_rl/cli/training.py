@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from egohtr_rl.cli.args import number, number_list
+from egohtr_rl.cli.args import number, number_list, set_overrides
 from egohtr_rl.errors import InputError
 from egohtr_rl.outputs import check_output_dir
 
@@ -58,15 +58,12 @@ def add_cpu_option(p) -> None:
 def task_overrides(args) -> dict:
     """Task-option overrides of a train/ablate command: the CPU preset, the smoke preset, then each ``--set``."""
     # lazy: the subcommand's own stack, imported once its arguments have been checked
-    from egohtr_rl.train.presets import CPU, SMOKE, merge, parse_set
+    from egohtr_rl.train.presets import CPU, SMOKE, merge
 
     threads = run_threads(args)
     presets = merge(CPU if args.cpu else {}, SMOKE if args.smoke else {})
     presets = merge(presets, {} if threads is None else {"env": {"native_threads": threads}})
-    try:
-        return merge(presets, parse_set(args.set))
-    except ValueError as err:
-        raise InputError(None, "--set", str(err)) from None
+    return merge(presets, set_overrides(args.set))
 
 
 def cmd_train(args) -> int:
@@ -354,13 +351,8 @@ def cmd_ablate_bound(args) -> int:
     from egohtr_rl.ablate.bound import bound_markdown, noise_bounds, write_bounds
     from egohtr_rl.ablate.sweeps import RootNoise
     from egohtr_rl.train.config import load_run_config
-    from egohtr_rl.train.presets import parse_set
 
-    try:
-        overrides = parse_set(args.set)
-    except ValueError as err:
-        raise InputError(None, "--set", str(err)) from None
-    cfg = load_run_config(args.task, overrides, "--set")
+    cfg = load_run_config(args.task, set_overrides(args.set), "--set")
     out = args.out or Path("runs") / f"{cfg.task.name}_bound"
     check_output_dir(out, "--out")
     model = RootNoise(0.0, args.noise, args.corr_time)
