@@ -30,8 +30,8 @@ What is this project's, so that both policies are scored alike (``egohtr_rl/trai
 - the start: the reference's first frame plus the project's reset noise (``EnvConfig.reset_noise``,
   drawn as ``TrackingEnv.reset_at`` draws it, joints clipped to its soft limits), one noise-free
   episode beside the noisy ones;
-- failure: the env's own ``egohtr_rl.envs.tracking.failure_conditions`` (anchor height, gravity,
-  end-effector height and, if on, foot xy, with the thresholds of ``EnvConfig.terminations``) plus a
+- failure: the env's own ``egohtr_rl.envs.tracking.failure_conditions``, through ``replay_failures`` (anchor
+  height, gravity, end-effector height and, if on, foot xy, with the thresholds of ``EnvConfig.terminations``) plus a
   non-finite state, judged on the kinematics ``mj_step`` leaves (the last substep's, as the project's env and mjlab's
   termination manager both read them);
 - success: the episode reaches the clip's last frame; the body error: the tracked bodies' mean
@@ -436,7 +436,7 @@ class Replay:
         from egohtr_rl.envs import jmath
         from egohtr_rl.envs import terms as T
         from egohtr_rl.envs.config import EnvConfig
-        from egohtr_rl.envs.tracking import enabled_terminations, failure_conditions
+        from egohtr_rl.envs.tracking import ANCHOR_INDEX, enabled_terminations, replay_failures
         from egohtr_rl.robot import g1
 
         self.model, self.policy, self.motion = model, policy, motion
@@ -495,9 +495,7 @@ class Replay:
         motion_index = [self.bodies.index(b) for b in g1.TRACKED_BODIES]
         self.ref_pos = motion["body_pos_w"][:, motion_index]
         self.ref_quat = motion["body_quat_w"][:, motion_index]
-        self.anchor = g1.TRACKED_BODIES.index(g1.ANCHOR_BODY)
-        self.feet = tuple(g1.TRACKED_BODIES.index(b) for b in g1.FOOT_BODIES)
-        self.ee = jnp.array([g1.TRACKED_BODIES.index(b) for b in g1.END_EFFECTOR_BODIES])
+        self.anchor = ANCHOR_INDEX
         self.terminations = enabled_terminations(self.cfg.terminations)
         soft = g1.soft_joint_limits(model, self.joints)
         self.soft_lower, self.soft_upper = soft
@@ -505,15 +503,7 @@ class Replay:
         def score(pos, quat, ref_pos, ref_quat):
             # the quantities as the env's _reward_inputs makes them, scored by the env's own conditions
             t_pos, _ = T.relative_targets(pos, quat, ref_pos, ref_quat, self.anchor)
-            feet = jnp.array(self.feet)
-            q = {
-                "pos": pos,
-                "quat": quat,
-                "ref_pos": ref_pos,
-                "ref_quat": ref_quat,
-                "foot_xy_err_m": jnp.linalg.norm(pos[feet, :2] - ref_pos[feet, :2], axis=-1),
-            }
-            causes = failure_conditions(q, self.cfg.terminations, self.anchor, self.ee, self.terminations)
+            causes = replay_failures(pos, quat, ref_pos, ref_quat, self.cfg.terminations, self.terminations)
             return jnp.mean(jnp.linalg.norm(pos - t_pos, axis=-1)), causes
 
         self._score = jax.jit(score)

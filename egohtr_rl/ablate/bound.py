@@ -1,6 +1,6 @@
 """What the terminations leave of a root-noise cell before any learning: a robot that tracks the clean
 clip exactly, scored against each noisy clip by the env's own failure conditions
-(``envs.tracking.failure_conditions``, the task's thresholds). With root noise only the reference's
+(``envs.tracking.replay_failures``, the task's thresholds). With root noise only the reference's
 positions move, so a frame whose height offset passes the 0.25 m height terminations ends every
 episode that reaches it, however well the policy tracks the motion.
 """
@@ -16,7 +16,7 @@ import numpy as np
 
 from egohtr_rl.ablate.sweeps import RootNoise, noise_seed
 from egohtr_rl.atomic import atomic_paths, write_csv
-from egohtr_rl.envs.tracking import enabled_terminations, failure_conditions
+from egohtr_rl.envs.tracking import enabled_terminations, replay_failures
 from egohtr_rl.g1motion.reference import load_reference
 from egohtr_rl.motion.noise import noisy_reference
 from egohtr_rl.motion.types import RobotMotion
@@ -59,17 +59,12 @@ def failing_frames(clean: RobotMotion, noisy: RobotMotion, terminations) -> np.n
     """(T,) bool: frame t fails when the robot stands in the clean clip's pose there and the reference is
     the noisy clip's frame t (the conditions ``terminations``, a TerminationConfig, turns on)."""
     idx = [clean.body_index(b) for b in g1.TRACKED_BODIES]
-    anchor = g1.TRACKED_BODIES.index(g1.ANCHOR_BODY)
-    ee = jnp.array([g1.TRACKED_BODIES.index(b) for b in g1.END_EFFECTOR_BODIES])
-    feet = jnp.array([g1.TRACKED_BODIES.index(b) for b in g1.FOOT_BODIES])
     enabled = tuple(k for k in enabled_terminations(terminations) if k != "nonfinite")
     if not enabled:
         return np.zeros(clean.num_frames, bool)
 
     def one(pos, quat, ref_pos, ref_quat):
-        q = {"pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat}
-        q["foot_xy_err_m"] = jnp.linalg.norm(pos[feet, :2] - ref_pos[feet, :2], axis=-1)
-        causes = failure_conditions(q, terminations, anchor, ee, enabled)
+        causes = replay_failures(pos, quat, ref_pos, ref_quat, terminations, enabled)
         return jnp.any(jnp.stack([causes[k] for k in enabled]))
 
     arrays = (clean.body_pos_w, clean.body_quat_w, noisy.body_pos_w, noisy.body_quat_w)

@@ -101,6 +101,21 @@ def failure_conditions(q: dict, t, anchor: int, ee, enabled: tuple[str, ...]) ->
     return {k: conditions[k]() for k in enabled if k != "nonfinite"}
 
 
+# where failure_conditions' bodies sit among g1.TRACKED_BODIES (every tracked-body array's order)
+ANCHOR_INDEX = g1.TRACKED_BODIES.index(g1.ANCHOR_BODY)
+FEET_INDICES = tuple(g1.TRACKED_BODIES.index(b) for b in g1.FOOT_BODIES)
+END_EFFECTOR_INDICES = tuple(g1.TRACKED_BODIES.index(b) for b in g1.END_EFFECTOR_BODIES)
+
+
+def replay_failures(pos, quat, ref_pos, ref_quat, t, enabled: tuple[str, ...]) -> dict:
+    """``failure_conditions`` of one frame of a G1 replay: the tracked bodies' world positions (B, 3)
+    and wxyz quaternions (B, 4), the robot's and the reference's, in ``g1.TRACKED_BODIES`` order."""
+    feet = jnp.array(FEET_INDICES)
+    q = {"pos": pos, "quat": quat, "ref_pos": ref_pos, "ref_quat": ref_quat}
+    q["foot_xy_err_m"] = jnp.linalg.norm(pos[feet, :2] - ref_pos[feet, :2], axis=-1)
+    return failure_conditions(q, t, ANCHOR_INDEX, jnp.array(END_EFFECTOR_INDICES), enabled)
+
+
 class TrackingEnv(Env):
     """One expert's environment: a G1 model with terrain geoms, a reference clip, a heightmap."""
 
@@ -140,10 +155,10 @@ class TrackingEnv(Env):
             raise ValueError(f"actuators must drive the joints in MuJoCo order; got {targets}")
         self.ref = reference_from_motion(motion, self.joint_names)
         self.body_ids = jnp.array([mj_model.body(b).id for b in g1.TRACKED_BODIES])
-        self.anchor = g1.TRACKED_BODIES.index(g1.ANCHOR_BODY)
-        self.feet = tuple(g1.TRACKED_BODIES.index(b) for b in g1.FOOT_BODIES)
+        self.anchor = ANCHOR_INDEX
+        self.feet = FEET_INDICES
         self.hands = tuple(g1.TRACKED_BODIES.index(b) for b in g1.HAND_BODIES)
-        self.ee = jnp.array([g1.TRACKED_BODIES.index(b) for b in g1.END_EFFECTOR_BODIES])
+        self.ee = jnp.array(END_EFFECTOR_INDICES)
         self.root_body = mj_model.body(g1.ROOT_BODY).id
         self.qadr = jnp.array(g1.joint_qpos_indices(mj_model, self.joint_names))
         self.vadr = jnp.array(g1.joint_dof_indices(mj_model, self.joint_names))
