@@ -14,11 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from egohtr_rl.ablate.sweeps import RootNoise, noise_seed
+from egohtr_rl.ablate.sweeps import RootNoise, noise_kind, noise_seed, noisy_clip
 from egohtr_rl.atomic import atomic_paths, write_csv
 from egohtr_rl.envs.tracking import enabled_terminations, replay_failures
 from egohtr_rl.g1motion.reference import load_reference
-from egohtr_rl.motion.noise import noisy_reference
 from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.robot import g1
 from egohtr_rl.tasks import TaskSpec, task_window
@@ -86,11 +85,9 @@ def noise_bounds(task: TaskSpec, terminations, model: RootNoise, sigmas: list[fl
     rows = []
     for sigma in sigmas:
         for seed in range(seeds):
-            # as the sweep does: noise over the whole clip (write_noisy_references), then the task's window
-            noisy = noisy_reference(
-                whole, sigma, model.kind, model.corr_time_s, seed=noise_seed(seed), velocities=model.velocities
-            )
-            noisy = task_window(task, noisy)
+            # as the sweep does: the run's recorded origin, noise over the whole clip, then the task's window
+            origin = RootNoise(sigma, model.kind, model.corr_time_s, model.velocities).origin(noise_seed(seed))
+            noisy = task_window(task, noisy_clip(whole, origin))
             fails = failing_frames(clean, noisy, terminations)
             later = np.flatnonzero(fails[1:]) + 1
             first = int(later[0]) if later.size else None
@@ -113,9 +110,9 @@ def noise_bounds(task: TaskSpec, terminations, model: RootNoise, sigmas: list[fl
 
 
 def bound_markdown(rows: list[NoiseBound], model: RootNoise) -> str:
-    kind = model.kind if model.kind == "iid" else f"{model.kind}, correlation time {model.corr_time_s:g} s"
     lines = [
-        f"A robot that tracks the clean clip exactly, against each run's noisy clip ({kind}, "
+        f"A robot that tracks the clean clip exactly, against each run's noisy clip "
+        f"({noise_kind(model.kind, model.corr_time_s)}, "
         "the sweep's noise seeds), scored by the task's terminations.",
         "",
         "| task | σ (m) | run seed | an episode from frame 0 | failing frames | start frames whose episode "

@@ -15,6 +15,7 @@ from typing import Literal
 from egohtr_rl.g1motion.reference import load_reference
 from egohtr_rl.g1motion.robot_io import write_npz
 from egohtr_rl.motion.noise import noisy_reference
+from egohtr_rl.motion.types import RobotMotion
 from egohtr_rl.runner.spec import RunSpec
 from egohtr_rl.tasks import load_task
 from egohtr_rl.train.presets import merge
@@ -70,13 +71,24 @@ def sigma_of(origin: dict | None) -> float:
     return float((origin or {}).get("sigma_m", 0.0))
 
 
+def noisy_clip(clean: RobotMotion, origin: dict) -> RobotMotion:
+    """The noisy clip a ``reference_origin`` records, made from the whole ``clean`` clip."""
+    o = origin
+    return noisy_reference(clean, o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"], velocities=o["velocities"])
+
+
+def noise_kind(kind: str, corr_time_s: float) -> str:
+    """The noise process in words, as the tables name it."""
+    return "i.i.d. per frame" if kind == "iid" else f"drift, {corr_time_s:g} s correlation"
+
+
 def noise_model(origin: dict | None) -> str:
     """How a row's noisy clip was made, apart from σ and its seed ("" for the clean clip): what one
     figure must hold the same over its σ. Rows from before the velocity model was an option recomputed
     the velocities."""
     if not origin or not sigma_of(origin):
         return ""
-    kind = "i.i.d. per frame" if origin["kind"] == "iid" else f"drift, {origin['corr_time_s']:g} s correlation"
+    kind = noise_kind(origin["kind"], origin["corr_time_s"])
     velocities = origin.get("velocities", "recompute")
     return f"{kind}, velocities {'kept clean' if velocities == 'clean' else 'recomputed'}"
 
@@ -123,14 +135,8 @@ def write_noisy_references(runs: list[RunSpec]) -> None:
         if spec.task not in clean:
             task = load_task(spec.task)
             clean[spec.task] = load_reference(task.reference, task.terrain_mesh)
-        o = spec.reference_origin
         Path(spec.reference).parent.mkdir(parents=True, exist_ok=True)
-        write_npz(
-            spec.reference,
-            noisy_reference(
-                clean[spec.task], o["sigma_m"], o["kind"], o["corr_time_s"], seed=o["seed"], velocities=o["velocities"]
-            ),
-        )
+        write_npz(spec.reference, noisy_clip(clean[spec.task], spec.reference_origin))
 
 
 # pi_0 tracks only; pi_1 adds the temporal foot-contact reward (the paper's contact ablation)

@@ -79,8 +79,8 @@ def test_the_cli_scores_the_clips_the_sweep_trains_on(tmp_path, capsys):
     table = (out / "termination_bound.md").read_text()
     assert "| `flat_cmu_01_01` | 0 | 0 | reaches the end (frame 200) | 0 | 100.0 % |" in table
     assert all(int(r["frames"]) == frames for r in rows)
-    assert "noisy clip (iid, the sweep's noise seeds)" in table
+    assert "noisy clip (i.i.d. per frame, the sweep's noise seeds)" in table
     assert capsys.readouterr().out.count("wrote ") == 2
     drift = ["ablate", "bound", "--task", str(FLAT), "--sigmas", "0.1", "--seeds", "1", "--noise", "drift"]
     assert main([*drift, "--corr-time", "0.5", "--out", str(tmp_path / "drift")]) == 0
-    assert "(drift, correlation time 0.5 s, the sweep's" in (tmp_path / "drift" / "termination_bound.md").read_text()
+    assert "(drift, 0.5 s correlation, the sweep's" in (tmp_path / "drift" / "termination_bound.md").read_text()
