@@ -19,7 +19,7 @@ from egohtr_rl.ablate.sweeps import CONTACT_ARMS, noise_model, sigma_of
 from egohtr_rl.atomic import atomic_paths, write_csv
 from egohtr_rl.errors import InputError
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.runner.curves import summarize
+from egohtr_rl.runner.curves import mean_std_text, summarize
 from egohtr_rl.runner.results import RunResult, read_at
 from egohtr_rl.runner.store import ResultStore
 
@@ -103,13 +103,6 @@ def contact_comparison(by_task: dict[str, list[RunResult]]) -> list[dict]:
     return rows
 
 
-def _pm(mean, std, digits: int) -> str:
-    """mean ± std; a mean alone where there is no std (one seed)."""
-    if mean is None:
-        return "–"
-    return f"{mean:.{digits}f}" if std is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
-
-
 def contact_markdown(rows: list[dict]) -> str:
     lines = [
         "| motion (our task) | policy | seeds | Max SR (%), ours | Max SR (%), paper | Conv (1e8 env steps), ours "
@@ -117,14 +110,14 @@ def contact_markdown(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        conv = _pm(r["conv_1e8"], r["conv_std_1e8"], 2)
+        conv = mean_std_text(r["conv_1e8"], r["conv_std_1e8"], 2)
         if r["seeds"] and r["conv_reached"] < r["seeds"]:
             conv += f" ({r['conv_reached']}/{r['seeds']} reached)"
         lines.append(
             f"| {r['motion']} (`{r['task']}`) | π{r['policy'][-1]} | {r['seeds']} "
-            f"| {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
-            f"| {_pm(r['paper_max_sr_pct'], r['paper_max_sr_std_pct'], 1)} "
-            f"| {conv} | {_pm(r['paper_conv_1e8'], r['paper_conv_std_1e8'], 2)} |"
+            f"| {mean_std_text(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
+            f"| {mean_std_text(r['paper_max_sr_pct'], r['paper_max_sr_std_pct'], 1)} "
+            f"| {conv} | {mean_std_text(r['paper_conv_1e8'], r['paper_conv_std_1e8'], 2)} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -289,7 +282,8 @@ def noise_markdown(rows: list[dict]) -> str:
     for r in rows:
         lines.append(
             f"| `{r['task']}` | {r['sigma_m']:g} | {r['seeds']} | {_steps_md(r['env_steps'])} "
-            f"| {_pm(r['max_sr_pct'], r['max_sr_std_pct'], 1)} | {_pm(r['clean_sr_pct'], r['clean_sr_std_pct'], 1)} "
+            f"| {mean_std_text(r['max_sr_pct'], r['max_sr_std_pct'], 1)} "
+            f"| {mean_std_text(r['clean_sr_pct'], r['clean_sr_std_pct'], 1)} "
             f"| {r['source']} |"
         )
     return "\n".join(lines) + "\n"

@@ -10,7 +10,7 @@ import numpy as np
 from egohtr_rl.ablate.sweeps import sigma_of
 from egohtr_rl.atomic import atomic_open, write_csv, write_json
 from egohtr_rl.plots import pyplot, save_figure
-from egohtr_rl.runner.curves import summarize
+from egohtr_rl.runner.curves import mean_std_text, summarize
 from egohtr_rl.runner.results import RunResult
 
 CSV_FIELDS = (
@@ -45,8 +45,7 @@ def aggregate(results: list[RunResult]) -> list[dict]:
 def _fmt(s: dict, scale: float = 1.0, unit: str = "") -> str:
     if s["mean"] is None:
         return f"never ({s['of']} run{'s' * (s['of'] != 1)})"
-    spread = "" if s["std"] is None else f" ± {s['std'] * scale:.2f}"
-    text = f"{s['mean'] * scale:.2f}{spread}{unit}"
+    text = mean_std_text(s["mean"] * scale, None if s["std"] is None else s["std"] * scale, 2) + unit
     return text if s["n"] == s["of"] else f"{text} ({s['n']}/{s['of']} reached)"
 
 

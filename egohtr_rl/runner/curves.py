@@ -28,3 +28,11 @@ def summarize(values: list[float | None]) -> dict:
         "n": int(got.size),
         "of": len(values),
     }
+
+
+def mean_std_text(mean: float | None, std: float | None, digits: int) -> str:
+    """``summarize``'s mean ± std as a table cell: the mean alone where there is no std (one seed), a
+    dash where there is no mean."""
+    if mean is None:
+        return "–"
+    return f"{mean:.{digits}f}" if std is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
